@@ -1,0 +1,234 @@
+//! Generalised forces by the principle of virtual work (eq. 12-14), friction (eq. 21) and
+//! force-to-torque conversion (eq. 22); the Jacobians J, K_ij of eq. 3-11 for inspection.
+//!
+//! The hot path never forms J = A^-1 B: every body's contribution K_ij^T p_ij is sparse except
+//! through the platform, so the platform-side terms are gathered into one wrench W and mapped
+//! once, J^T W = B^T (A^-T W), with a single 3x3 solve per sample.
+
+use super::vec2::{dot, perp};
+use super::{CHAINS, MAX_JOINTS, Manipulator, PoseRates, Workspace};
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// Fill `ws.tau_g` (eq. 14, Theta order) from the chain states of `inverse_kinematics`.
+/// Returns false where A is singular (then tau_g is +inf).
+pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) -> bool {
+    let mut tau = [0.0; MAX_JOINTS];
+    // Platform wrench W = p_e + the platform-side part of every link-2 term.
+    let mut w = [m.me * x.x_ddot[0], m.me * x.x_ddot[1], m.ie * x.x_ddot[2]];
+    for i in 0..CHAINS {
+        let s = &ws.chains[i];
+        let g = &m.chains[i];
+        let n_theta = perp(s.e_theta);
+        let n_beta = perp(s.e_beta);
+
+        // j = 0: the carriage, a point mass at A_i (only on an unlocked axis).
+        // j = 1: link A_iB_i, pivot A_i, phi = theta_i (eq. 12).
+        let f1 = [
+            m.m1 * (s.a_ddot[0]
+                + m.s1 * (s.theta_ddot * n_theta[0] - s.theta_dot * s.theta_dot * s.e_theta[0])),
+            m.m1 * (s.a_ddot[1]
+                + m.s1 * (s.theta_ddot * n_theta[1] - s.theta_dot * s.theta_dot * s.e_theta[1])),
+        ];
+        let t1 = m.m1 * m.s1 * dot(n_theta, s.a_ddot) + m.i1_pivot * s.theta_ddot;
+        // j = 2: link B_iC_i, pivot B_i, phi = beta_i.
+        let f2 = [
+            m.m2 * (s.b_ddot[0]
+                + m.s2 * (s.beta_ddot * n_beta[0] - s.beta_dot * s.beta_dot * s.e_beta[0])),
+            m.m2 * (s.b_ddot[1]
+                + m.s2 * (s.beta_ddot * n_beta[1] - s.beta_dot * s.beta_dot * s.e_beta[1])),
+        ];
+        let t2 = m.m2 * m.s2 * dot(n_beta, s.b_ddot) + m.i2_pivot * s.beta_ddot;
+        let t2_l2 = t2 / m.l2;
+
+        // theta_i: link 1 turns with it; link 2's pivot B moves by l1 n(theta) per unit theta_dot,
+        // and beta_dot loses n(beta).(l1 n(theta))/l2 of it.
+        tau[i] += t1 + m.l1 * dot(n_theta, f2) - t2_l2 * m.l1 * dot(n_beta, n_theta);
+        if let Some(col) = g.column {
+            let e = g.e_gamma;
+            tau[col] += m.m0 * dot(e, s.a_ddot) + dot(e, f1) + dot(e, f2) - t2_l2 * dot(n_beta, e);
+        }
+        // beta_dot = n(beta).(C_dot - B_dot)/l2 with C_dot = D_dot - h alpha_dot n(alpha + eta).
+        let n_ae = perp(ws.e_ae[i]);
+        w[0] += t2_l2 * n_beta[0];
+        w[1] += t2_l2 * n_beta[1];
+        w[2] -= t2_l2 * m.h * dot(n_ae, n_beta);
+    }
+    // J^T W = B^T A^-T W: solve A^T q = W by the adjugate.
+    let a = &ws.a;
+    let det = ws.det_a;
+    if det == 0.0 || !det.is_finite() {
+        ws.tau_g = [f64::INFINITY; MAX_JOINTS];
+        return false;
+    }
+    let cof = cofactors(a);
+    // A^-T = cof / det, so q_i = sum_k cof[i][k] W_k / det.
+    let mut q = [0.0; 3];
+    for (i, qi) in q.iter_mut().enumerate() {
+        *qi = (cof[i][0] * w[0] + cof[i][1] * w[1] + cof[i][2] * w[2]) / det;
+    }
+    for i in 0..CHAINS {
+        let s = &ws.chains[i];
+        tau[i] += m.l1 * m.l2 * s.sin_bt * q[i];
+        if let Some(col) = m.chains[i].column {
+            tau[col] += m.l2 * dot(s.e_beta, m.chains[i].e_gamma) * q[i];
+        }
+    }
+    ws.tau_g = tau;
+    true
+}
+
+/// Friction (eq. 21) and the force-to-torque conversion of the prismatic axes (eq. 22):
+/// fills `ws.tau_nm` from `ws.tau_g`.
+pub fn motor_torques(m: &Manipulator, ws: &mut Workspace) {
+    let k = m.lead_m / (2.0 * std::f64::consts::PI);
+    ws.tau_nm = ws.tau_g;
+    for i in 0..CHAINS {
+        if let Some(col) = m.chains[i].column {
+            ws.tau_nm[col] = k * (ws.tau_g[col] + m.mu * ws.chains[i].delta_dot);
+        }
+    }
+    for t in ws.tau_nm.iter_mut() {
+        if t.is_nan() {
+            *t = f64::INFINITY;
+        }
+    }
+}
+
+/// cof[i][j] = cofactor of a[i][j].
+fn cofactors(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    [
+        [
+            a[1][1] * a[2][2] - a[1][2] * a[2][1],
+            a[1][2] * a[2][0] - a[1][0] * a[2][2],
+            a[1][0] * a[2][1] - a[1][1] * a[2][0],
+        ],
+        [
+            a[0][2] * a[2][1] - a[0][1] * a[2][2],
+            a[0][0] * a[2][2] - a[0][2] * a[2][0],
+            a[0][1] * a[2][0] - a[0][0] * a[2][1],
+        ],
+        [
+            a[0][1] * a[1][2] - a[0][2] * a[1][1],
+            a[0][2] * a[1][0] - a[0][0] * a[1][2],
+            a[0][0] * a[1][1] - a[0][1] * a[1][0],
+        ],
+    ]
+}
+
+/// K_ij of eq. 7-11 for one chain: rows [P_dot_x, P_dot_y, phi_dot] of each body per Theta_dot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyJacobians {
+    /// j = 0, the carriage (zero for a locked axis).
+    pub k0: SMatrix<f64, 3, MAX_JOINTS>,
+    /// j = 1, link A_iB_i.
+    pub k1: SMatrix<f64, 3, MAX_JOINTS>,
+    /// j = 2, link B_iC_i (its pivot B_i).
+    pub k2: SMatrix<f64, 3, MAX_JOINTS>,
+}
+
+/// A, B, J of eq. 2-3 and the body Jacobians; columns beyond `n_theta` are zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jacobians {
+    pub a: Matrix3<f64>,
+    pub b: SMatrix<f64, 3, MAX_JOINTS>,
+    /// J = A^-1 B, or None at a Type-II singularity.
+    pub j: Option<SMatrix<f64, 3, MAX_JOINTS>>,
+    pub bodies: [BodyJacobians; CHAINS],
+    pub n_theta: usize,
+}
+
+/// The Jacobians at the configuration held in `ws` (after `inverse_kinematics`). For inspection
+/// and tests; the hot path does not need them.
+pub fn jacobians(m: &Manipulator, ws: &Workspace) -> Jacobians {
+    let a = Matrix3::from_fn(|r, c| ws.a[r][c]);
+    let mut b = SMatrix::<f64, 3, MAX_JOINTS>::zeros();
+    for i in 0..CHAINS {
+        let s = &ws.chains[i];
+        b[(i, i)] = m.l1 * m.l2 * s.sin_bt;
+        if let Some(col) = m.chains[i].column {
+            b[(i, col)] = m.l2 * dot(s.e_beta, m.chains[i].e_gamma);
+        }
+    }
+    let j = a.try_inverse().map(|ai| ai * b);
+    let zero = SMatrix::<f64, 3, MAX_JOINTS>::zeros();
+    let bodies = std::array::from_fn(|i| {
+        let s = &ws.chains[i];
+        let g = &m.chains[i];
+        let n_theta = perp(s.e_theta);
+        let n_beta = perp(s.e_beta);
+        let (mut k0, mut k1, mut k2) = (zero, zero, zero);
+        k1[(2, i)] = 1.0;
+        k2[(0, i)] = m.l1 * n_theta[0];
+        k2[(1, i)] = m.l1 * n_theta[1];
+        if let Some(col) = g.column {
+            for k in [&mut k0, &mut k1, &mut k2] {
+                k[(0, col)] = g.e_gamma[0];
+                k[(1, col)] = g.e_gamma[1];
+            }
+        }
+        // G_i2 (eq. 11): beta_dot = n(beta).([I | -h n(alpha+eta)] J Theta_dot - H_i2 Theta_dot) / l2.
+        if let Some(j) = &j {
+            let n_ae = perp(ws.e_ae[i]);
+            let row = Vector3::new(n_beta[0], n_beta[1], -m.h * dot(n_ae, n_beta)) / m.l2;
+            let through_platform = row.transpose() * j;
+            for c in 0..MAX_JOINTS {
+                let h_col = [k2[(0, c)], k2[(1, c)]];
+                k2[(2, c)] = through_platform[c] - dot(n_beta, h_col) / m.l2;
+            }
+        }
+        BodyJacobians { k0, k1, k2 }
+    });
+    Jacobians {
+        a,
+        b,
+        j,
+        bodies,
+        n_theta: m.n_theta,
+    }
+}
+
+/// Kinetic energy rate dT/dt from the body velocities and accelerations, computed without any
+/// Jacobian (an independent check of eq. 14: with no friction, tau_g . Theta_dot = dT/dt).
+pub fn kinetic_energy_rate(m: &Manipulator, x: &PoseRates, ws: &Workspace) -> f64 {
+    let mut p = m.me * (x.x_dot[0] * x.x_ddot[0] + x.x_dot[1] * x.x_ddot[1])
+        + m.ie * x.x_dot[2] * x.x_ddot[2];
+    // A body with pivot velocity v, acceleration a, angle phi: mass centre velocity
+    // v + s phi_dot n(phi), acceleration a + s phi_ddot n - s phi_dot^2 e; inertia about its mass centre.
+    let body =
+        |mass: f64, s: f64, i_cm: f64, v: [f64; 2], a: [f64; 2], e: [f64; 2], w: f64, wd: f64| {
+            let n = perp(e);
+            let vc = [v[0] + s * w * n[0], v[1] + s * w * n[1]];
+            let ac = [
+                a[0] + s * (wd * n[0] - w * w * e[0]),
+                a[1] + s * (wd * n[1] - w * w * e[1]),
+            ];
+            mass * dot(vc, ac) + i_cm * w * wd
+        };
+    for i in 0..CHAINS {
+        let s = &ws.chains[i];
+        if m.chains[i].column.is_some() {
+            p += m.m0 * dot(s.a_dot, s.a_ddot);
+        }
+        p += body(
+            m.m1,
+            m.s1,
+            m.i1_pivot - m.m1 * m.s1 * m.s1,
+            s.a_dot,
+            s.a_ddot,
+            s.e_theta,
+            s.theta_dot,
+            s.theta_ddot,
+        );
+        p += body(
+            m.m2,
+            m.s2,
+            m.i2_pivot - m.m2 * m.s2 * m.s2,
+            s.b_dot,
+            s.b_ddot,
+            s.e_beta,
+            s.beta_dot,
+            s.beta_ddot,
+        );
+    }
+    p
+}

@@ -1,0 +1,148 @@
+//! Inverse kinematics (eq. 1) with rates and accelerations computed analytically
+//! (MODEL.md: differentiate |C_i - B_i| = l2), and the matrix A of eq. 2.
+
+use super::vec2::{add, cross, dot, perp, scale, sub};
+use super::{CHAINS, DeltaRates, Manipulator, PoseRates, Unreachable, Workspace};
+
+/// |sin(beta_i - theta_i)| below this is a Type-I singularity (arm stretched or folded).
+pub(crate) const TYPE_I_SIN: f64 = 1e-9;
+
+/// One chain at one sample: points, link directions, and their rates.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChainState {
+    pub delta_m: f64,
+    pub delta_dot: f64,
+    pub delta_ddot: f64,
+    /// Joint points A_i (motor), B_i (elbow), C_i (platform).
+    pub a_pt: [f64; 2],
+    pub b_pt: [f64; 2],
+    pub c_pt: [f64; 2],
+    /// e(theta_i), e(beta_i): unit vectors of links A_iB_i and B_iC_i.
+    pub e_theta: [f64; 2],
+    pub e_beta: [f64; 2],
+    /// sin and cos of beta_i - theta_i.
+    pub sin_bt: f64,
+    pub cos_bt: f64,
+    pub theta_dot: f64,
+    pub theta_ddot: f64,
+    pub beta_dot: f64,
+    pub beta_ddot: f64,
+    pub a_dot: [f64; 2],
+    pub a_ddot: [f64; 2],
+    pub b_dot: [f64; 2],
+    pub b_ddot: [f64; 2],
+    pub c_dot: [f64; 2],
+    pub c_ddot: [f64; 2],
+}
+
+impl ChainState {
+    /// theta_i (rad), from its unit vector; only computed when asked (an atan2).
+    pub fn theta_rad(&self) -> f64 {
+        self.e_theta[1].atan2(self.e_theta[0])
+    }
+    pub fn beta_rad(&self) -> f64 {
+        self.e_beta[1].atan2(self.e_beta[0])
+    }
+    /// An arm stretched straight or folded (Type-I singularity).
+    pub fn is_type_i_singular(&self) -> bool {
+        self.sin_bt.abs() < TYPE_I_SIN
+    }
+}
+
+/// Solve eq. 1 for every chain at pose `x` with the prismatic axes at `d`, and fill the chain
+/// states (positions, rates, accelerations) and A of eq. 2 in `ws`. No allocation, no trigonometry
+/// but one sin_cos: link directions are built from unit vectors.
+pub fn inverse_kinematics(
+    m: &Manipulator,
+    x: &PoseRates,
+    d: &DeltaRates,
+    ws: &mut Workspace,
+) -> Result<(), Unreachable> {
+    let (l1, l2, h) = (m.l1, m.l2, m.h);
+    let (sa, ca) = x.x[2].sin_cos();
+    let pos = [x.x[0], x.x[1]];
+    let vel = [x.x_dot[0], x.x_dot[1]];
+    let acc = [x.x_ddot[0], x.x_ddot[1]];
+    let (ad, add_) = (x.x_dot[2], x.x_ddot[2]);
+    for i in 0..CHAINS {
+        let g = &m.chains[i];
+        // e(alpha + eta_i) = R(alpha) e(eta_i)
+        let u = [
+            ca * g.e_eta[0] - sa * g.e_eta[1],
+            sa * g.e_eta[0] + ca * g.e_eta[1],
+        ];
+        let nu = perp(u);
+        ws.e_ae[i] = u;
+        let s = &mut ws.chains[i];
+        s.delta_m = d.delta_m[i];
+        s.delta_dot = d.delta_dot[i];
+        s.delta_ddot = d.delta_ddot[i];
+        s.a_pt = add(g.guide_origin, scale(d.delta_m[i], g.e_gamma));
+        s.a_dot = scale(d.delta_dot[i], g.e_gamma);
+        s.a_ddot = scale(d.delta_ddot[i], g.e_gamma);
+        s.c_pt = sub(pos, scale(h, u));
+        s.c_dot = sub(vel, scale(h * ad, nu));
+        s.c_ddot = add(sub(acc, scale(h * add_, nu)), scale(h * ad * ad, u));
+
+        let v = sub(s.c_pt, s.a_pt);
+        let dist = dot(v, v).sqrt();
+        let c = (dist * dist + l1 * l1 - l2 * l2) / (2.0 * l1 * dist);
+        if c.is_nan() || c.abs() > 1.0 {
+            return Err(Unreachable {
+                chain: i + 1,
+                x_m: x.x[0],
+                y_m: x.x[1],
+                alpha_rad: x.x[2],
+                delta_m: d.delta_m[i],
+                distance_m: dist,
+                reach_min_m: (l1 - l2).abs(),
+                reach_max_m: l1 + l2,
+            });
+        }
+        // theta = atan2(v) + m acos(c): rotate v/|v| by the angle whose cosine is c.
+        let sn = g.mode * (1.0 - c * c).max(0.0).sqrt();
+        let ev = scale(1.0 / dist, v);
+        s.e_theta = [ev[0] * c - ev[1] * sn, ev[0] * sn + ev[1] * c];
+        s.b_pt = add(s.a_pt, scale(l1, s.e_theta));
+        let cb = sub(s.c_pt, s.b_pt);
+        s.e_beta = scale(1.0 / l2, cb);
+        s.sin_bt = cross(s.e_theta, s.e_beta);
+        s.cos_bt = dot(s.e_theta, s.e_beta);
+
+        let n_theta = perp(s.e_theta);
+        let n_beta = perp(s.e_beta);
+        let den = l1 * s.sin_bt;
+        s.theta_dot = dot(s.e_beta, sub(s.c_dot, s.a_dot)) / den;
+        s.b_dot = add(s.a_dot, scale(l1 * s.theta_dot, n_theta));
+        s.beta_dot = dot(n_beta, sub(s.c_dot, s.b_dot)) / l2;
+        s.theta_ddot = (dot(s.e_beta, sub(s.c_ddot, s.a_ddot))
+            + l1 * s.theta_dot * s.theta_dot * s.cos_bt
+            + l2 * s.beta_dot * s.beta_dot)
+            / den;
+        s.b_ddot = sub(
+            add(s.a_ddot, scale(l1 * s.theta_ddot, n_theta)),
+            scale(l1 * s.theta_dot * s.theta_dot, s.e_theta),
+        );
+        s.beta_ddot = dot(n_beta, sub(s.c_ddot, s.b_ddot)) / l2;
+
+        // Row i of A (eq. 2): l2 [cos b, sin b, -h sin(b - eta - alpha)]; sin(b - (alpha+eta)) = cross(u, e_beta).
+        ws.a[i] = [
+            l2 * s.e_beta[0],
+            l2 * s.e_beta[1],
+            -l2 * h * cross(u, s.e_beta),
+        ];
+    }
+    let a = &ws.a;
+    ws.det_a = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
+    // Theta_dot in Theta order.
+    ws.theta_dot = [0.0; super::MAX_JOINTS];
+    for i in 0..CHAINS {
+        ws.theta_dot[i] = ws.chains[i].theta_dot;
+        if let Some(col) = m.chains[i].column {
+            ws.theta_dot[col] = ws.chains[i].delta_dot;
+        }
+    }
+    Ok(())
+}

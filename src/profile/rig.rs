@@ -1,0 +1,481 @@
+//! The rig profile: geometry, inertias, friction, limits, motors, bus and drives.
+
+use super::{ConfigError, Invalid, finite, in_range, invalid, non_negative, positive};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub geometry: Geometry,
+    pub inertia: Inertia,
+    pub friction: Friction,
+    pub transmission: Transmission,
+    pub cost: CostWeights,
+    pub limits: Limits,
+    pub motor: Motor,
+    pub bus: Bus,
+    pub axis: Vec<Axis>,
+    #[serde(default)]
+    pub sim: SimSettings,
+}
+
+/// Section 5 of the paper and MODEL.md's conventions. Angles in rad, lengths in m.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Geometry {
+    /// a: distance from O to each guide.
+    pub base_distance_m: f64,
+    /// h: distance from the platform centre D to each C_i.
+    pub platform_radius_m: f64,
+    /// l1 = |A_i B_i|.
+    pub link1_m: f64,
+    /// l2 = |B_i C_i|.
+    pub link2_m: f64,
+    /// lambda_i: guide i passes through a e(lambda_i).
+    pub lambda_rad: [f64; 3],
+    /// gamma_i: direction of guide i.
+    pub gamma_rad: [f64; 3],
+    /// eta_i: angle of C_i on the platform relative to alpha (MODEL.md: lambda_i + pi).
+    pub eta_rad: [f64; 3],
+    /// m_i: +1 or -1, the root of eq. 1.
+    pub working_mode: [i8; 3],
+    /// [delta_min, delta_max] of every guide.
+    pub stroke_m: [f64; 2],
+    /// Where a locked prismatic axis stands.
+    pub locked_delta_m: [f64; 3],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InertiaReference {
+    /// Table 3's I1, I2 are about the mass centre (MODEL.md): I_P = I + m s^2.
+    CentreOfMass,
+    /// I1, I2 are already about the pivot.
+    Pivot,
+}
+
+/// Table 3 of the paper.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Inertia {
+    pub link1_mass_kg: f64,
+    pub link1_inertia_kg_m2: f64,
+    /// s1: pivot A_i to the mass centre of link 1.
+    pub link1_com_m: f64,
+    pub link2_mass_kg: f64,
+    pub link2_inertia_kg_m2: f64,
+    /// s2: pivot B_i to the mass centre of link 2.
+    pub link2_com_m: f64,
+    pub inertia_reference: InertiaReference,
+    /// m0: carriage and motor at A_i, a point mass on an unlocked axis.
+    pub carriage_mass_kg: f64,
+    /// I0 of Table 3 (the carriage does not rotate; kept for completeness).
+    pub carriage_inertia_kg_m2: f64,
+    pub end_effector_mass_kg: f64,
+    pub end_effector_inertia_kg_m2: f64,
+}
+
+/// Eq. 21: viscous sliding friction on each unlocked guide.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Friction {
+    pub prismatic_viscous_n_s_per_m: f64,
+}
+
+/// Eq. 22: ball-screw lead turning guide forces into motor torques.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Transmission {
+    pub screw_lead_m: f64,
+}
+
+/// Eq. 26/31: weights and normalisers of the cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CostWeights {
+    pub w_torque: f64,
+    pub w_kappa: f64,
+    /// tau_max of the paper (normaliser, not a limit).
+    pub torque_norm_nm: f64,
+    /// kappa_max of the paper (normaliser, not a limit).
+    pub kappa_norm: f64,
+    /// Normaliser of the energy objective.
+    #[serde(default = "default_energy_norm")]
+    pub energy_norm_j: f64,
+}
+
+fn default_energy_norm() -> f64 {
+    1.0
+}
+
+/// What a plan must respect before the rig moves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// The singularity limit: a plan whose kappa exceeds it is refused.
+    pub kappa_limit: f64,
+    /// Largest |tau| a plan may ask of a motor (after the gearhead).
+    pub torque_limit_nm: f64,
+    pub revolute_speed_limit_rad_s: f64,
+    pub prismatic_speed_limit_m_s: f64,
+    /// Following error that faults a drive, joint units.
+    pub following_error_rad: f64,
+    pub following_error_m: f64,
+    /// Start pose of the plan and the rig must agree within these.
+    pub start_tolerance_rad: f64,
+    pub start_tolerance_m: f64,
+    /// From a fault or e-stop to every axis stopped.
+    pub reaction_time_s: f64,
+}
+
+/// Maxon EC60 flat with GP52C 3.5:1 (Section 2 of the paper).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motor {
+    pub model: String,
+    /// After the gearhead: 0.82 N.m.
+    pub nominal_torque_nm: f64,
+    /// After the gearhead: 1200 rpm.
+    pub nominal_speed_rpm: f64,
+    pub gear_ratio: f64,
+    /// At the motor shaft (data sheet).
+    pub torque_constant_nm_per_a: f64,
+    /// Quadrature counts per motor revolution (4 x encoder pulses).
+    pub encoder_qc_per_rev: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bus {
+    /// `sim`, `socketcan:can0`, `slcan:/dev/ttyACM0`, `slcan+tcp:127.0.0.1:5000`.
+    pub uri: String,
+    pub bitrate_bps: u32,
+    /// The console's own CANopen node id (its heartbeat producer).
+    pub master_node_id: u8,
+    pub heartbeat_period_ms: u16,
+    /// Drives watch the master's heartbeat (0x1016) with this timeout, and we theirs.
+    pub heartbeat_timeout_ms: u16,
+    pub sdo_timeout_ms: u16,
+    /// SYNC period (EPOS4 CSP) and PVT record spacing (EPOS2 IPM).
+    pub sync_period_ms: u16,
+    pub ipm_record_ms: u8,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AxisKind {
+    Revolute,
+    Prismatic,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveModel {
+    Epos2,
+    Epos4,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HoldMode {
+    /// Enabled at its position (position control holds it).
+    Enabled,
+    /// Disabled (the ball screw holds it).
+    Disabled,
+}
+
+/// One motor on the bus.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axis {
+    /// Joint name in the paper's words: theta1..theta3, delta1..delta3.
+    pub name: String,
+    pub kind: AxisKind,
+    /// Chain 1..3.
+    pub chain: u8,
+    pub node_id: u8,
+    pub drive: DriveModel,
+    /// +1 or -1: motor sense relative to the model's joint sense.
+    pub direction: i8,
+    /// CiA 402 homing method (0x6098), e.g. -3 current threshold positive.
+    pub homing_method: i8,
+    /// Joint position at the home (rad or m).
+    pub home_position: f64,
+    pub homing_current_ma: u16,
+    pub homing_speed_rpm: u32,
+    /// How a locked prismatic axis is held.
+    #[serde(default = "default_hold")]
+    pub locked_hold: HoldMode,
+}
+
+fn default_hold() -> HoldMode {
+    HoldMode::Enabled
+}
+
+/// Simulated rig behaviour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSettings {
+    /// Relative noise on the simulated current.
+    pub current_noise: f64,
+    /// Coulomb friction at each revolute joint, N.m (the model has none).
+    pub revolute_friction_nm: f64,
+    pub seed: u64,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        SimSettings {
+            current_noise: 0.01,
+            revolute_friction_nm: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+impl Profile {
+    /// Load and validate a profile file.
+    pub fn load(path: &Path) -> Result<Profile, ConfigError> {
+        let src = super::read_file(path)?;
+        Profile::parse(&src, path)
+    }
+
+    /// Parse and validate profile text; `file` names it in errors.
+    pub fn parse(src: &str, file: &Path) -> Result<Profile, ConfigError> {
+        super::parse_validated(src, file, Profile::validate)
+    }
+
+    /// The axis of a joint: revolute chain i (theta_i) or prismatic chain i (delta_i).
+    pub fn axis(&self, kind: AxisKind, chain: u8) -> Option<&Axis> {
+        self.axis
+            .iter()
+            .find(|a| a.kind == kind && a.chain == chain)
+    }
+
+    fn validate(&self) -> Result<(), Invalid> {
+        let g = &self.geometry;
+        positive("geometry.base_distance_m", g.base_distance_m)?;
+        positive("geometry.platform_radius_m", g.platform_radius_m)?;
+        positive("geometry.link1_m", g.link1_m)?;
+        positive("geometry.link2_m", g.link2_m)?;
+        for i in 0..3 {
+            finite(&format!("geometry.lambda_rad[{i}]"), g.lambda_rad[i])?;
+            finite(&format!("geometry.gamma_rad[{i}]"), g.gamma_rad[i])?;
+            finite(&format!("geometry.eta_rad[{i}]"), g.eta_rad[i])?;
+            if g.working_mode[i] != 1 && g.working_mode[i] != -1 {
+                return Err(invalid(
+                    format!("geometry.working_mode[{i}]"),
+                    format!("expected +1 or -1, got {}", g.working_mode[i]),
+                ));
+            }
+        }
+        finite("geometry.stroke_m[0]", g.stroke_m[0])?;
+        finite("geometry.stroke_m[1]", g.stroke_m[1])?;
+        if g.stroke_m[0] >= g.stroke_m[1] {
+            return Err(invalid(
+                "geometry.stroke_m",
+                format!(
+                    "expected [min, max] with min < max, got [{}, {}]",
+                    g.stroke_m[0], g.stroke_m[1]
+                ),
+            ));
+        }
+        for i in 0..3 {
+            in_range(
+                &format!("geometry.locked_delta_m[{i}]"),
+                g.locked_delta_m[i],
+                g.stroke_m[0],
+                g.stroke_m[1],
+            )?;
+        }
+        let n = &self.inertia;
+        positive("inertia.link1_mass_kg", n.link1_mass_kg)?;
+        non_negative("inertia.link1_inertia_kg_m2", n.link1_inertia_kg_m2)?;
+        in_range("inertia.link1_com_m", n.link1_com_m, 0.0, g.link1_m)?;
+        positive("inertia.link2_mass_kg", n.link2_mass_kg)?;
+        non_negative("inertia.link2_inertia_kg_m2", n.link2_inertia_kg_m2)?;
+        in_range("inertia.link2_com_m", n.link2_com_m, 0.0, g.link2_m)?;
+        non_negative("inertia.carriage_mass_kg", n.carriage_mass_kg)?;
+        non_negative("inertia.carriage_inertia_kg_m2", n.carriage_inertia_kg_m2)?;
+        non_negative("inertia.end_effector_mass_kg", n.end_effector_mass_kg)?;
+        non_negative(
+            "inertia.end_effector_inertia_kg_m2",
+            n.end_effector_inertia_kg_m2,
+        )?;
+        non_negative(
+            "friction.prismatic_viscous_n_s_per_m",
+            self.friction.prismatic_viscous_n_s_per_m,
+        )?;
+        positive("transmission.screw_lead_m", self.transmission.screw_lead_m)?;
+        let c = &self.cost;
+        non_negative("cost.w_torque", c.w_torque)?;
+        non_negative("cost.w_kappa", c.w_kappa)?;
+        positive("cost.torque_norm_nm", c.torque_norm_nm)?;
+        positive("cost.kappa_norm", c.kappa_norm)?;
+        positive("cost.energy_norm_j", c.energy_norm_j)?;
+        let l = &self.limits;
+        if !(l.kappa_limit.is_finite() && l.kappa_limit >= 1.0) {
+            return Err(invalid(
+                "limits.kappa_limit",
+                format!("expected a finite number >= 1, got {}", l.kappa_limit),
+            ));
+        }
+        positive("limits.torque_limit_nm", l.torque_limit_nm)?;
+        positive(
+            "limits.revolute_speed_limit_rad_s",
+            l.revolute_speed_limit_rad_s,
+        )?;
+        positive(
+            "limits.prismatic_speed_limit_m_s",
+            l.prismatic_speed_limit_m_s,
+        )?;
+        positive("limits.following_error_rad", l.following_error_rad)?;
+        positive("limits.following_error_m", l.following_error_m)?;
+        positive("limits.start_tolerance_rad", l.start_tolerance_rad)?;
+        positive("limits.start_tolerance_m", l.start_tolerance_m)?;
+        in_range("limits.reaction_time_s", l.reaction_time_s, 1e-3, 10.0)?;
+        let m = &self.motor;
+        positive("motor.nominal_torque_nm", m.nominal_torque_nm)?;
+        positive("motor.nominal_speed_rpm", m.nominal_speed_rpm)?;
+        positive("motor.gear_ratio", m.gear_ratio)?;
+        positive("motor.torque_constant_nm_per_a", m.torque_constant_nm_per_a)?;
+        if m.encoder_qc_per_rev == 0 {
+            return Err(invalid(
+                "motor.encoder_qc_per_rev",
+                "expected a positive count per revolution, got 0",
+            ));
+        }
+        let b = &self.bus;
+        if b.uri.trim().is_empty() {
+            return Err(invalid("bus.uri", "expected a bus URI such as `sim`"));
+        }
+        if !matches!(
+            b.bitrate_bps,
+            10_000 | 20_000 | 50_000 | 100_000 | 125_000 | 250_000 | 500_000 | 800_000 | 1_000_000
+        ) {
+            return Err(invalid(
+                "bus.bitrate_bps",
+                format!(
+                    "expected a CiA bitrate (10000, 20000, 50000, 100000, 125000, 250000, 500000, 800000 or 1000000), got {}",
+                    b.bitrate_bps
+                ),
+            ));
+        }
+        if !(1..=127).contains(&b.master_node_id) {
+            return Err(invalid(
+                "bus.master_node_id",
+                format!("expected a node id in 1..=127, got {}", b.master_node_id),
+            ));
+        }
+        for (f, v) in [
+            ("bus.heartbeat_period_ms", b.heartbeat_period_ms),
+            ("bus.heartbeat_timeout_ms", b.heartbeat_timeout_ms),
+            ("bus.sdo_timeout_ms", b.sdo_timeout_ms),
+            ("bus.sync_period_ms", b.sync_period_ms),
+        ] {
+            if v == 0 {
+                return Err(invalid(f, "expected a positive time in ms, got 0"));
+            }
+        }
+        if b.heartbeat_timeout_ms <= b.heartbeat_period_ms {
+            return Err(invalid(
+                "bus.heartbeat_timeout_ms",
+                format!(
+                    "expected more than heartbeat_period_ms ({}), got {}",
+                    b.heartbeat_period_ms, b.heartbeat_timeout_ms
+                ),
+            ));
+        }
+        if b.ipm_record_ms == 0 {
+            return Err(invalid(
+                "bus.ipm_record_ms",
+                "expected a PVT record time in 1..=255 ms, got 0",
+            ));
+        }
+        self.validate_axes()?;
+        in_range("sim.current_noise", self.sim.current_noise, 0.0, 1.0)?;
+        non_negative("sim.revolute_friction_nm", self.sim.revolute_friction_nm)?;
+        Ok(())
+    }
+
+    fn validate_axes(&self) -> Result<(), Invalid> {
+        for (k, a) in self.axis.iter().enumerate() {
+            let f = |name: &str| format!("axis[{k}].{name}");
+            if !(1..=3).contains(&a.chain) {
+                return Err(invalid(
+                    f("chain"),
+                    format!("expected a chain number 1, 2 or 3, got {}", a.chain),
+                ));
+            }
+            if !(1..=127).contains(&a.node_id) {
+                return Err(invalid(
+                    f("node_id"),
+                    format!("expected a node id in 1..=127, got {}", a.node_id),
+                ));
+            }
+            if a.node_id == self.bus.master_node_id {
+                return Err(invalid(
+                    f("node_id"),
+                    format!("node id {} clashes with bus.master_node_id", a.node_id),
+                ));
+            }
+            if let Some((j, other)) = self.axis[..k]
+                .iter()
+                .enumerate()
+                .find(|(_, o)| o.node_id == a.node_id)
+            {
+                return Err(invalid(
+                    f("node_id"),
+                    format!(
+                        "node id {} clashes with axis[{j}] ({}); node ids must be unique",
+                        a.node_id, other.name
+                    ),
+                ));
+            }
+            if self.axis[..k]
+                .iter()
+                .any(|o| o.kind == a.kind && o.chain == a.chain)
+            {
+                return Err(invalid(
+                    f("chain"),
+                    format!(
+                        "a second {:?} axis for chain {}; expected one per joint",
+                        a.kind, a.chain
+                    ),
+                ));
+            }
+            if a.direction != 1 && a.direction != -1 {
+                return Err(invalid(
+                    f("direction"),
+                    format!("expected +1 or -1, got {}", a.direction),
+                ));
+            }
+            finite(&f("home_position"), a.home_position)?;
+            if a.kind == AxisKind::Prismatic {
+                in_range(
+                    &f("home_position"),
+                    a.home_position,
+                    self.geometry.stroke_m[0],
+                    self.geometry.stroke_m[1],
+                )?;
+            }
+        }
+        for kind in [AxisKind::Revolute, AxisKind::Prismatic] {
+            for chain in 1..=3 {
+                if self.axis(kind, chain).is_none() {
+                    return Err(invalid(
+                        "axis",
+                        format!(
+                            "expected an axis of kind {kind:?} on chain {chain} (six axes: theta1..3, delta1..3)"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
