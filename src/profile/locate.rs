@@ -72,7 +72,7 @@ fn span_of(src: &str, field: &str) -> Option<usize> {
             .or_else(|| next.span().map(|s| s.start))
             .or(best);
         item = next;
-        for idx in indices {
+        if let Some(&idx) = indices.first() {
             match item {
                 toml_edit::Item::ArrayOfTables(a) => {
                     let t = a.get(idx)?;
