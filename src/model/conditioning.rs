@@ -47,14 +47,13 @@ pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
     let lmax = if p2 <= f64::EPSILON * q * q * 1e-6 {
         q
     } else {
-        let p = (p2 / 6.0).sqrt();
-        // B = (S - qI)/p; r = det(B)/2 in [-1, 1].
-        let (b00, b11, b22) = ((s00 - q) / p, (s11 - q) / p, (s22 - q) / p);
-        let (b01, b02, b12) = (s01 / p, s02 / p, s12 / p);
-        let det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
-            + b02 * (b01 * b12 - b11 * b02);
-        let r = (det_b / 2.0).clamp(-1.0, 1.0);
-        q + 2.0 * p * (r.acos() / 3.0).cos()
+        largest_root(
+            tr,
+            s00 * s11 - s01 * s01 + s00 * s22 - s02 * s02 + s11 * s22 - s12 * s12,
+            det * det,
+            q + 2.0 * (p2 / 6.0).sqrt(),
+        )
+        .unwrap_or_else(|| trig_largest(q, p2, [s00, s11, s22, s01, s02, s12]))
     };
     // The other two eigenvalues: sum = tr - lmax, product = det(S)/lmax.
     let sum = (tr - lmax).max(0.0);
@@ -72,6 +71,38 @@ pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
         sigma_min,
         kappa: (sigma_max / sigma_min).max(1.0),
     }
+}
+
+/// Largest root of x^3 - c1 x^2 + c2 x - c3 (three real roots) by Newton from an upper bound:
+/// monotone convergence on the convex right flank, no trigonometry. None if slow (a near-double
+/// largest root), then the trigonometric method decides.
+fn largest_root(c1: f64, c2: f64, c3: f64, upper: f64) -> Option<f64> {
+    let mut x = upper;
+    for _ in 0..16 {
+        let f = ((x - c1) * x + c2) * x - c3;
+        let df = (3.0 * x - 2.0 * c1) * x + c2;
+        if df <= 0.0 {
+            return None;
+        }
+        let step = f / df;
+        x -= step;
+        if step.abs() <= 1e-13 * x.abs() {
+            return Some(x);
+        }
+    }
+    None
+}
+
+/// Largest eigenvalue of the symmetric S by the trigonometric method (Smith 1961).
+fn trig_largest(q: f64, p2: f64, s: [f64; 6]) -> f64 {
+    let [s00, s11, s22, s01, s02, s12] = s;
+    let p = (p2 / 6.0).sqrt();
+    let (b00, b11, b22) = ((s00 - q) / p, (s11 - q) / p, (s22 - q) / p);
+    let (b01, b02, b12) = (s01 / p, s02 / p, s12 / p);
+    let det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+        + b02 * (b01 * b12 - b11 * b02);
+    let r = (det_b / 2.0).clamp(-1.0, 1.0);
+    q + 2.0 * p * (r.acos() / 3.0).cos()
 }
 
 fn singular(tr: f64) -> KappaParts {

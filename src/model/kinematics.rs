@@ -85,8 +85,10 @@ pub fn inverse_kinematics(
         s.c_ddot = add(sub(acc, scale(h * add_, nu)), scale(h * ad * ad, u));
 
         let v = sub(s.c_pt, s.a_pt);
-        let dist = dot(v, v).sqrt();
-        let c = (dist * dist + l1 * l1 - l2 * l2) / (2.0 * l1 * dist);
+        let dist2 = dot(v, v);
+        let dist = dist2.sqrt();
+        let inv_d = 1.0 / dist;
+        let c = (dist2 + l1 * l1 - l2 * l2) * inv_d * m.inv_2l1;
         if c.is_nan() || c.abs() > 1.0 {
             return Err(Unreachable {
                 chain: i + 1,
@@ -101,29 +103,29 @@ pub fn inverse_kinematics(
         }
         // theta = atan2(v) + m acos(c): rotate v/|v| by the angle whose cosine is c.
         let sn = g.mode * (1.0 - c * c).max(0.0).sqrt();
-        let ev = scale(1.0 / dist, v);
+        let ev = scale(inv_d, v);
         s.e_theta = [ev[0] * c - ev[1] * sn, ev[0] * sn + ev[1] * c];
         s.b_pt = add(s.a_pt, scale(l1, s.e_theta));
         let cb = sub(s.c_pt, s.b_pt);
-        s.e_beta = scale(1.0 / l2, cb);
+        s.e_beta = scale(m.inv_l2, cb);
         s.sin_bt = cross(s.e_theta, s.e_beta);
         s.cos_bt = dot(s.e_theta, s.e_beta);
 
         let n_theta = perp(s.e_theta);
         let n_beta = perp(s.e_beta);
-        let den = l1 * s.sin_bt;
-        s.theta_dot = dot(s.e_beta, sub(s.c_dot, s.a_dot)) / den;
+        let inv_den = 1.0 / (l1 * s.sin_bt);
+        s.theta_dot = dot(s.e_beta, sub(s.c_dot, s.a_dot)) * inv_den;
         s.b_dot = add(s.a_dot, scale(l1 * s.theta_dot, n_theta));
-        s.beta_dot = dot(n_beta, sub(s.c_dot, s.b_dot)) / l2;
+        s.beta_dot = dot(n_beta, sub(s.c_dot, s.b_dot)) * m.inv_l2;
         s.theta_ddot = (dot(s.e_beta, sub(s.c_ddot, s.a_ddot))
             + l1 * s.theta_dot * s.theta_dot * s.cos_bt
             + l2 * s.beta_dot * s.beta_dot)
-            / den;
+            * inv_den;
         s.b_ddot = sub(
             add(s.a_ddot, scale(l1 * s.theta_ddot, n_theta)),
             scale(l1 * s.theta_dot * s.theta_dot, s.e_theta),
         );
-        s.beta_ddot = dot(n_beta, sub(s.c_ddot, s.b_ddot)) / l2;
+        s.beta_ddot = dot(n_beta, sub(s.c_ddot, s.b_ddot)) * m.inv_l2;
 
         // Row i of A (eq. 2): l2 [cos b, sin b, -h sin(b - eta - alpha)]; sin(b - (alpha+eta)) = cross(u, e_beta).
         ws.a[i] = [

@@ -1,1 +1,12 @@
-//! resolve
+//! Redundancy resolution: a scheme maps decision variables to delta(t); an objective scores the
+//! resulting trajectory; the optimiser (global then local) finds the best decision variables.
+//! CPU-heavy: runs on rayon/std threads, never on the async runtime.
+
+mod objective;
+mod optimise;
+mod scheme;
+pub mod study;
+
+pub use objective::{CostEval, Objective, Problem, Weights};
+pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, optimise};
+pub use scheme::{Scheme, SchemeKind, SchemeParseError};

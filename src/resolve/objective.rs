@@ -1,0 +1,206 @@
+//! Objectives (eq. 26/31 and more) and the optimisation problem: a machine, a sampled task, a
+//! scheme and an objective, scored at given decision variables.
+
+use super::scheme::Scheme;
+use crate::model::{
+    Evaluation, Manipulator, TaskSamples, TrajectoryInput, TrajectoryUnreachable, Workspace,
+    evaluate_trajectory,
+};
+use crate::profile::CostWeights;
+use std::fmt;
+use std::str::FromStr;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Objective {
+    /// w1 maxtau / tau_norm + w2 maxkappa / kappa_norm (the paper's, eq. 26/31).
+    Weighted,
+    /// maxtau / tau_norm alone.
+    Torque,
+    /// maxkappa / kappa_norm alone.
+    Kappa,
+    /// Integral of sum_i |tau_i omega_i| over the task, / energy_norm (the paper's future work).
+    Energy,
+}
+
+impl FromStr for Objective {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "weighted" | "paper" => Ok(Objective::Weighted),
+            "torque" => Ok(Objective::Torque),
+            "kappa" => Ok(Objective::Kappa),
+            "energy" => Ok(Objective::Energy),
+            _ => Err(format!(
+                "objective `{s}`: expected weighted, torque, kappa or energy"
+            )),
+        }
+    }
+}
+
+impl fmt::Display for Objective {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Objective::Weighted => "weighted",
+            Objective::Torque => "torque",
+            Objective::Kappa => "kappa",
+            Objective::Energy => "energy",
+        })
+    }
+}
+
+/// Weights and normalisers (from the profile, overridable).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Weights {
+    pub w_torque: f64,
+    pub w_kappa: f64,
+    pub torque_norm_nm: f64,
+    pub kappa_norm: f64,
+    pub energy_norm_j: f64,
+}
+
+impl From<&CostWeights> for Weights {
+    fn from(c: &CostWeights) -> Self {
+        Weights {
+            w_torque: c.w_torque,
+            w_kappa: c.w_kappa,
+            torque_norm_nm: c.torque_norm_nm,
+            kappa_norm: c.kappa_norm,
+            energy_norm_j: c.energy_norm_j,
+        }
+    }
+}
+
+/// The score of one set of decision variables.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CostEval {
+    /// The objective; +inf where infeasible (unreachable, singular, outside the stroke).
+    pub cost: f64,
+    /// The two terms of the paper's cost, each weighted and normalised.
+    pub torque_term: f64,
+    pub kappa_term: f64,
+    pub evaluation: Option<Evaluation>,
+    /// Largest excursion beyond the stroke over the samples (m); 0 when within.
+    pub stroke_violation_m: f64,
+}
+
+impl CostEval {
+    pub fn infeasible() -> CostEval {
+        CostEval {
+            cost: f64::INFINITY,
+            torque_term: f64::INFINITY,
+            kappa_term: f64::INFINITY,
+            evaluation: None,
+            stroke_violation_m: 0.0,
+        }
+    }
+    pub fn feasible(&self) -> bool {
+        self.cost.is_finite()
+    }
+}
+
+/// One redundancy resolution problem.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    pub manipulator: Manipulator,
+    pub samples: TaskSamples,
+    pub scheme: Scheme,
+    pub objective: Objective,
+    pub weights: Weights,
+}
+
+impl Problem {
+    /// Bounds of every decision variable: the stroke.
+    pub fn bounds(&self) -> Vec<[f64; 2]> {
+        vec![self.scheme.stroke_m; self.scheme.n_vars()]
+    }
+
+    /// Evaluate the trajectory for x (the unreachable pose as an error).
+    pub fn evaluate(
+        &self,
+        x: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<(Evaluation, f64), TrajectoryUnreachable> {
+        let stroke = self.scheme.stroke_m;
+        let mut violation: f64 = 0.0;
+        let ev = evaluate_trajectory(
+            &self.manipulator,
+            &self.samples,
+            |k| {
+                let d = self.scheme.deltas(x, self.samples.t_s[k]);
+                for c in self.scheme.unlocked.chains() {
+                    let v = d.delta_m[c - 1];
+                    violation = violation.max(stroke[0] - v).max(v - stroke[1]);
+                }
+                d
+            },
+            TrajectoryInput {
+                count_prismatic: self.scheme.moves_prismatic(),
+            },
+            ws,
+            None,
+        )?;
+        Ok((ev, violation))
+    }
+
+    /// The objective at x; +inf where infeasible.
+    pub fn cost(&self, x: &[f64], ws: &mut Workspace) -> CostEval {
+        let Ok((ev, violation)) = self.evaluate(x, ws) else {
+            return CostEval::infeasible();
+        };
+        let w = &self.weights;
+        let torque_term = w.w_torque * ev.max_torque_nm / w.torque_norm_nm;
+        let kappa_term = w.w_kappa * ev.max_kappa / w.kappa_norm;
+        let mut cost = match self.objective {
+            Objective::Weighted => torque_term + kappa_term,
+            Objective::Torque => ev.max_torque_nm / w.torque_norm_nm,
+            Objective::Kappa => ev.max_kappa / w.kappa_norm,
+            Objective::Energy => ev.energy_j / w.energy_norm_j,
+        };
+        if ev.singular || cost.is_nan() || violation > 0.0 {
+            cost = f64::INFINITY;
+        }
+        CostEval {
+            cost,
+            torque_term,
+            kappa_term,
+            evaluation: Some(ev),
+            stroke_violation_m: violation.max(0.0),
+        }
+    }
+
+    /// The same problem sampled at `n` points.
+    pub fn resampled(&self, samples: TaskSamples) -> Problem {
+        Problem {
+            samples,
+            ..self.clone()
+        }
+    }
+}
+
+impl Problem {
+    /// The problem for a profile, task, machine, scheme and objective at `n_samples` samples.
+    pub fn new(
+        profile: &crate::profile::Profile,
+        task: &crate::model::Task,
+        unlocked: crate::model::UnlockSet,
+        kind: super::SchemeKind,
+        objective: Objective,
+        weights: Weights,
+        n_samples: usize,
+    ) -> Problem {
+        let manipulator = Manipulator::new(profile, unlocked);
+        Problem {
+            scheme: Scheme {
+                kind,
+                unlocked,
+                duration_s: task.duration_s,
+                locked_delta_m: profile.geometry.locked_delta_m,
+                stroke_m: profile.geometry.stroke_m,
+            },
+            manipulator,
+            samples: task.sample(n_samples),
+            objective,
+            weights,
+        }
+    }
+}

@@ -1,0 +1,506 @@
+//! The optimiser: differential evolution over the whole box (seeded, deterministic, population
+//! scored in parallel), then a local refinement on the fine sampling (Nelder-Mead restarts and a
+//! shrinking compass search, both projected onto the bounds). The cost is a max over samples,
+//! non-smooth where the worst sample changes; direct search handles those kinks without
+//! gradients, and every result is re-evaluated at the fine sampling.
+
+use super::objective::{CostEval, Problem};
+use crate::model::Workspace;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Global,
+    Local,
+    Done,
+    Cancelled,
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Phase::Global => "global",
+            Phase::Local => "local",
+            Phase::Done => "done",
+            Phase::Cancelled => "cancelled",
+        })
+    }
+}
+
+/// A progress event, reported after every generation or local iteration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    pub phase: Phase,
+    pub iteration: usize,
+    pub evaluations: usize,
+    pub best_cost: f64,
+    pub torque_term: f64,
+    pub kappa_term: f64,
+    pub best_x: Vec<f64>,
+    pub elapsed_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimiseOptions {
+    pub seed: u64,
+    /// Population size; default 15 per variable within [20, 90].
+    pub population: Option<usize>,
+    pub max_generations: usize,
+    /// Stop the global phase after this many generations without improvement.
+    pub stall_generations: usize,
+    /// Run the population on the rayon pool (both cores).
+    pub parallel: bool,
+}
+
+impl Default for OptimiseOptions {
+    fn default() -> Self {
+        OptimiseOptions {
+            seed: 1,
+            population: None,
+            max_generations: 300,
+            stall_generations: 25,
+            parallel: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimiseResult {
+    pub x: Vec<f64>,
+    /// The score at the fine sampling.
+    pub eval: CostEval,
+    pub evaluations: usize,
+    pub wall_s: f64,
+    pub cancelled: bool,
+    /// (evaluations, best cost) after each iteration: the convergence curve.
+    pub history: Vec<(usize, f64)>,
+}
+
+/// splitmix64: small, seedable, deterministic.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+}
+
+struct Tracker<'a> {
+    start: Instant,
+    evaluations: usize,
+    history: Vec<(usize, f64)>,
+    progress: &'a mut dyn FnMut(&Progress),
+}
+
+impl Tracker<'_> {
+    fn report(&mut self, phase: Phase, iteration: usize, best: &(Vec<f64>, CostEval)) {
+        self.history.push((self.evaluations, best.1.cost));
+        (self.progress)(&Progress {
+            phase,
+            iteration,
+            evaluations: self.evaluations,
+            best_cost: best.1.cost,
+            torque_term: best.1.torque_term,
+            kappa_term: best.1.kappa_term,
+            best_x: best.0.clone(),
+            elapsed_s: self.start.elapsed().as_secs_f64(),
+        });
+    }
+}
+
+fn score_all(problem: &Problem, xs: &[Vec<f64>], parallel: bool) -> Vec<CostEval> {
+    if parallel {
+        xs.par_iter()
+            .map_init(Workspace::new, |ws, x| problem.cost(x, ws))
+            .collect()
+    } else {
+        let mut ws = Workspace::new();
+        xs.iter().map(|x| problem.cost(x, &mut ws)).collect()
+    }
+}
+
+/// Minimise `fine`'s objective: the global phase scores on `coarse` (same problem, fewer samples),
+/// Nelder-Mead runs on `mid`, the final polish and the answer on `fine`. `cancel` is polled every iteration (well under 100 ms).
+pub fn optimise(
+    coarse: &Problem,
+    mid: &Problem,
+    fine: &Problem,
+    opts: &OptimiseOptions,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+) -> OptimiseResult {
+    let mut t = Tracker {
+        start: Instant::now(),
+        evaluations: 0,
+        history: Vec::new(),
+        progress,
+    };
+    let bounds = fine.bounds();
+    let dim = bounds.len();
+    let mut ws = Workspace::new();
+    if dim == 0 {
+        let eval = fine.cost(&[], &mut ws);
+        t.evaluations = 1;
+        let best = (Vec::new(), eval);
+        t.report(Phase::Done, 0, &best);
+        return finish(t, best, false);
+    }
+    let mut rng = Rng(opts.seed ^ 0xD1B5_4A32_D192_ED03);
+    let np = opts.population.unwrap_or((10 * dim).clamp(16, 60));
+    let lo: Vec<f64> = bounds.iter().map(|b| b[0]).collect();
+    let hi: Vec<f64> = bounds.iter().map(|b| b[1]).collect();
+
+    // Global phase: DE/rand/1/bin with dithered F, on the coarse sampling.
+    let mut pop: Vec<Vec<f64>> = (0..np)
+        .map(|_| {
+            (0..dim)
+                .map(|j| lo[j] + rng.uniform() * (hi[j] - lo[j]))
+                .collect()
+        })
+        .collect();
+    let mut scores = score_all(coarse, &pop, opts.parallel);
+    t.evaluations += np;
+    let argmin = |s: &[CostEval]| {
+        (0..s.len())
+            .min_by(|&a, &b| s[a].cost.total_cmp(&s[b].cost))
+            .unwrap_or(0)
+    };
+    let mut ib = argmin(&scores);
+    let mut best = (pop[ib].clone(), scores[ib]);
+    t.report(Phase::Global, 0, &best);
+    let mut stall = 0;
+    let mut cancelled = false;
+    for generation in 1..=opts.max_generations {
+        if cancel.load(Ordering::Relaxed) {
+            cancelled = true;
+            break;
+        }
+        let f = 0.5 + 0.4 * rng.uniform();
+        let cr = 0.9;
+        let trials: Vec<Vec<f64>> = (0..np)
+            .map(|i| {
+                let (mut a, mut b, mut c) = (i, i, i);
+                while a == i {
+                    a = rng.below(np);
+                }
+                while b == i || b == a {
+                    b = rng.below(np);
+                }
+                while c == i || c == a || c == b {
+                    c = rng.below(np);
+                }
+                let jr = rng.below(dim);
+                (0..dim)
+                    .map(|j| {
+                        if j == jr || rng.uniform() < cr {
+                            let v = pop[a][j] + f * (pop[b][j] - pop[c][j]);
+                            // Out of the box: land between the parent and the violated bound.
+                            if v < lo[j] {
+                                lo[j] + rng.uniform() * (pop[i][j] - lo[j])
+                            } else if v > hi[j] {
+                                hi[j] - rng.uniform() * (hi[j] - pop[i][j])
+                            } else {
+                                v
+                            }
+                        } else {
+                            pop[i][j]
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let trial_scores = score_all(coarse, &trials, opts.parallel);
+        t.evaluations += np;
+        for (i, (x, s)) in trials.into_iter().zip(trial_scores).enumerate() {
+            if s.cost <= scores[i].cost {
+                pop[i] = x;
+                scores[i] = s;
+            }
+        }
+        ib = argmin(&scores);
+        if scores[ib].cost < best.1.cost - 1e-6 * best.1.cost.abs().max(1e-3) {
+            stall = 0;
+        } else {
+            stall += 1;
+        }
+        if scores[ib].cost <= best.1.cost {
+            best = (pop[ib].clone(), scores[ib]);
+        }
+        t.report(Phase::Global, generation, &best);
+        let worst = scores
+            .iter()
+            .map(|s| s.cost)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if stall >= opts.stall_generations || (worst - best.1.cost).abs() < 1e-10 {
+            break;
+        }
+    }
+
+    // Local phase on the fine sampling, from the best few distinct population members.
+    let mut order: Vec<usize> = (0..np).collect();
+    order.sort_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
+    let mut starts: Vec<Vec<f64>> = Vec::new();
+    for &i in &order {
+        if starts.len() >= 2 || !scores[i].feasible() {
+            break;
+        }
+        let far = starts.iter().all(|s| {
+            s.iter()
+                .zip(&pop[i])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+                > 0.01
+        });
+        if far {
+            starts.push(pop[i].clone());
+        }
+    }
+    if starts.is_empty() {
+        starts.push(best.0.clone());
+    }
+    // Nelder-Mead on the coarse sampling from each start, then a compass polish of the best on
+    // the fine sampling (the fine cost differs from the coarse one by ~1e-4 relative).
+    let mut coarse_best: Option<(Vec<f64>, CostEval)> = None;
+    let mut iteration = 0;
+    for x0 in starts {
+        if cancelled || cancel.load(Ordering::Relaxed) {
+            cancelled = true;
+            break;
+        }
+        let e0 = mid.cost(&x0, &mut ws);
+        t.evaluations += 1;
+        let local = nelder_mead(
+            mid,
+            (x0, e0),
+            &lo,
+            &hi,
+            &mut ws,
+            &mut t,
+            &mut iteration,
+            cancel,
+        );
+        if coarse_best.as_ref().is_none_or(|b| local.1.cost < b.1.cost) {
+            coarse_best = Some(local);
+        }
+    }
+    let x0 = coarse_best.map_or(best.0, |b| b.0);
+    let e0 = fine.cost(&x0, &mut ws);
+    t.evaluations += 1;
+    let best = compass(
+        fine,
+        (x0, e0),
+        &lo,
+        &hi,
+        1e-4,
+        &mut ws,
+        &mut t,
+        &mut iteration,
+        cancel,
+    );
+    if cancel.load(Ordering::Relaxed) {
+        cancelled = true;
+    }
+    t.report(
+        if cancelled {
+            Phase::Cancelled
+        } else {
+            Phase::Done
+        },
+        iteration,
+        &best,
+    );
+    finish(t, best, cancelled)
+}
+
+fn finish(t: Tracker<'_>, best: (Vec<f64>, CostEval), cancelled: bool) -> OptimiseResult {
+    OptimiseResult {
+        x: best.0,
+        eval: best.1,
+        evaluations: t.evaluations,
+        wall_s: t.start.elapsed().as_secs_f64(),
+        cancelled,
+        history: t.history,
+    }
+}
+
+fn project(x: &mut [f64], lo: &[f64], hi: &[f64]) {
+    for j in 0..x.len() {
+        x[j] = x[j].clamp(lo[j], hi[j]);
+    }
+}
+
+/// Nelder-Mead with restarts while it improves, projected onto the bounds.
+#[allow(clippy::too_many_arguments)]
+fn nelder_mead(
+    p: &Problem,
+    start: (Vec<f64>, CostEval),
+    lo: &[f64],
+    hi: &[f64],
+    ws: &mut Workspace,
+    t: &mut Tracker<'_>,
+    iteration: &mut usize,
+    cancel: &AtomicBool,
+) -> (Vec<f64>, CostEval) {
+    let dim = start.0.len();
+    let mut best = start;
+    let mut step = 0.02;
+    for _restart in 0..6 {
+        let mut simplex: Vec<(Vec<f64>, CostEval)> = vec![best.clone()];
+        for j in 0..dim {
+            let mut x = best.0.clone();
+            x[j] += if x[j] + step <= hi[j] { step } else { -step };
+            project(&mut x, lo, hi);
+            let e = p.cost(&x, ws);
+            t.evaluations += 1;
+            simplex.push((x, e));
+        }
+        let before = best.1.cost;
+        for _ in 0..200 * dim {
+            if cancel.load(Ordering::Relaxed) {
+                return best;
+            }
+            simplex.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+            let spread = simplex[dim].1.cost - simplex[0].1.cost;
+            let size = simplex
+                .iter()
+                .flat_map(|s| s.0.iter().zip(&simplex[0].0).map(|(a, b)| (a - b).abs()))
+                .fold(0.0, f64::max);
+            if (spread.is_finite() && spread < 1e-12) || size < 1e-9 {
+                break;
+            }
+            let centroid: Vec<f64> = (0..dim)
+                .map(|j| simplex[..dim].iter().map(|s| s.0[j]).sum::<f64>() / dim as f64)
+                .collect();
+            let worst = simplex[dim].clone();
+            let point = |c: f64| -> Vec<f64> {
+                let mut x: Vec<f64> = (0..dim)
+                    .map(|j| centroid[j] + c * (worst.0[j] - centroid[j]))
+                    .collect();
+                project(&mut x, lo, hi);
+                x
+            };
+            let xr = point(-1.0);
+            let er = p.cost(&xr, ws);
+            t.evaluations += 1;
+            if er.cost < simplex[0].1.cost {
+                let xe = point(-2.0);
+                let ee = p.cost(&xe, ws);
+                t.evaluations += 1;
+                simplex[dim] = if ee.cost < er.cost {
+                    (xe, ee)
+                } else {
+                    (xr, er)
+                };
+            } else if er.cost < simplex[dim - 1].1.cost {
+                simplex[dim] = (xr, er);
+            } else {
+                let xc = if er.cost < worst.1.cost {
+                    point(-0.5)
+                } else {
+                    point(0.5)
+                };
+                let ec = p.cost(&xc, ws);
+                t.evaluations += 1;
+                if ec.cost < worst.1.cost.min(er.cost) {
+                    simplex[dim] = (xc, ec);
+                } else {
+                    // Shrink towards the best vertex.
+                    let b = simplex[0].0.clone();
+                    for s in simplex.iter_mut().skip(1) {
+                        for j in 0..dim {
+                            s.0[j] = b[j] + 0.5 * (s.0[j] - b[j]);
+                        }
+                        s.1 = p.cost(&s.0, ws);
+                        t.evaluations += 1;
+                    }
+                }
+            }
+            *iteration += 1;
+            simplex.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+            if simplex[0].1.cost < best.1.cost {
+                best = simplex[0].clone();
+            }
+            if *iteration % 20 == 0 {
+                t.report(Phase::Local, *iteration, &best);
+            }
+        }
+        if best.1.cost >= before - 1e-10 {
+            break;
+        }
+        step *= 0.5;
+    }
+    best
+}
+
+/// Compass search with a shrinking step: polishes the corner a max-type cost often sits on.
+#[allow(clippy::too_many_arguments)]
+fn compass(
+    p: &Problem,
+    start: (Vec<f64>, CostEval),
+    lo: &[f64],
+    hi: &[f64],
+    first_step: f64,
+    ws: &mut Workspace,
+    t: &mut Tracker<'_>,
+    iteration: &mut usize,
+    cancel: &AtomicBool,
+) -> (Vec<f64>, CostEval) {
+    let dim = start.0.len();
+    let mut best = start;
+    let mut step = first_step;
+    while step > 1e-6 {
+        if cancel.load(Ordering::Relaxed) {
+            break;
+        }
+        let mut improved = false;
+        for j in 0..dim {
+            for sign in [1.0, -1.0] {
+                let mut x = best.0.clone();
+                x[j] += sign * step;
+                project(&mut x, lo, hi);
+                let e = p.cost(&x, ws);
+                t.evaluations += 1;
+                if e.cost < best.1.cost {
+                    best = (x, e);
+                    improved = true;
+                }
+            }
+        }
+        // Diagonal moves between pairs: the ridge of a max of two terms runs diagonally.
+        if !improved && dim <= 4 {
+            for a in 0..dim {
+                for b in a + 1..dim {
+                    for (sa, sb) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                        let mut x = best.0.clone();
+                        x[a] += sa * step;
+                        x[b] += sb * step;
+                        project(&mut x, lo, hi);
+                        let e = p.cost(&x, ws);
+                        t.evaluations += 1;
+                        if e.cost < best.1.cost {
+                            best = (x, e);
+                            improved = true;
+                        }
+                    }
+                }
+            }
+        }
+        *iteration += 1;
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    best
+}

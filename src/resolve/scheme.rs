@@ -1,0 +1,278 @@
+//! Schemes: how the unlocked prismatic axes stand or move during the task.
+
+use crate::model::{DeltaRates, TimeLaw, UnlockSet};
+use std::fmt;
+use std::str::FromStr;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SchemeKind {
+    /// Nothing moves: the 3RRR, or unlocked axes held at the locked delta.
+    None,
+    /// One constant delta per unlocked axis (eq. 26).
+    Prepositioning,
+    /// Quintic from delta0 to deltaf with zero rate and acceleration at both ends (eq. 27-31).
+    Ongoing,
+    /// A natural cubic spline through delta0, `via` interior points and deltaf, run by the
+    /// quintic time law: zero end rates and accelerations, C2 in between. `via = 0` is `Ongoing`.
+    OngoingSpline { via: usize },
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "scheme `{0}`: expected none, prepositioning, ongoing or ongoing-spline[:K] (K via-points, default 2)"
+)]
+pub struct SchemeParseError(pub String);
+
+impl FromStr for SchemeKind {
+    type Err = SchemeParseError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let t = s.trim().to_ascii_lowercase();
+        match t.as_str() {
+            "none" => Ok(SchemeKind::None),
+            "prepositioning" | "prep" => Ok(SchemeKind::Prepositioning),
+            "ongoing" => Ok(SchemeKind::Ongoing),
+            "ongoing-spline" | "spline" => Ok(SchemeKind::OngoingSpline { via: 2 }),
+            _ => {
+                if let Some(k) = t
+                    .strip_prefix("ongoing-spline:")
+                    .or_else(|| t.strip_prefix("spline:"))
+                {
+                    let via: usize = k.parse().map_err(|_| SchemeParseError(s.to_string()))?;
+                    if (1..=8).contains(&via) {
+                        return Ok(SchemeKind::OngoingSpline { via });
+                    }
+                }
+                Err(SchemeParseError(s.to_string()))
+            }
+        }
+    }
+}
+
+impl fmt::Display for SchemeKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SchemeKind::None => write!(f, "none"),
+            SchemeKind::Prepositioning => write!(f, "prepositioning"),
+            SchemeKind::Ongoing => write!(f, "ongoing"),
+            SchemeKind::OngoingSpline { via } => write!(f, "ongoing-spline:{via}"),
+        }
+    }
+}
+
+/// A scheme for a machine (its unlocked axes) and a task duration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scheme {
+    pub kind: SchemeKind,
+    pub unlocked: UnlockSet,
+    pub duration_s: f64,
+    /// Where locked axes stand (and unlocked ones under `SchemeKind::None`).
+    pub locked_delta_m: [f64; 3],
+    pub stroke_m: [f64; 2],
+}
+
+impl Scheme {
+    /// Number of decision variables: M, 2M, (K+2)M or 0.
+    pub fn n_vars(&self) -> usize {
+        let m = self.unlocked.len();
+        match self.kind {
+            SchemeKind::None => 0,
+            SchemeKind::Prepositioning => m,
+            SchemeKind::Ongoing => 2 * m,
+            SchemeKind::OngoingSpline { via } => (via + 2) * m,
+        }
+    }
+
+    /// Whether the unlocked axes move (then their torques count in the maximum).
+    pub fn moves_prismatic(&self) -> bool {
+        matches!(
+            self.kind,
+            SchemeKind::Ongoing | SchemeKind::OngoingSpline { .. }
+        ) && !self.unlocked.is_empty()
+    }
+
+    /// Names of the decision variables in order: `delta1`, or `delta0_1`.. then `deltaf_1`..,
+    /// or per via-point `delta1@1/3`.
+    pub fn var_names(&self) -> Vec<String> {
+        let chains: Vec<usize> = self.unlocked.chains().collect();
+        match self.kind {
+            SchemeKind::None => vec![],
+            SchemeKind::Prepositioning => chains.iter().map(|c| format!("delta{c}")).collect(),
+            SchemeKind::Ongoing => chains
+                .iter()
+                .map(|c| format!("delta0_{c}"))
+                .chain(chains.iter().map(|c| format!("deltaf_{c}")))
+                .collect(),
+            SchemeKind::OngoingSpline { via } => (0..via + 2)
+                .flat_map(|p| {
+                    chains
+                        .iter()
+                        .map(move |c| format!("delta{c}@{p}/{}", via + 1))
+                })
+                .collect(),
+        }
+    }
+
+    /// The delta of every chain (locked ones fixed) at time t for decision variables x.
+    /// x is laid out as in `var_names`: points major, unlocked chains minor.
+    pub fn deltas(&self, x: &[f64], t_s: f64) -> DeltaRates {
+        let mut d = DeltaRates {
+            delta_m: self.locked_delta_m,
+            ..DeltaRates::default()
+        };
+        let m = self.unlocked.len();
+        match self.kind {
+            SchemeKind::None => {}
+            SchemeKind::Prepositioning => {
+                for (k, c) in self.unlocked.chains().enumerate() {
+                    d.delta_m[c - 1] = x[k];
+                }
+            }
+            SchemeKind::Ongoing => {
+                let t = self.duration_s;
+                let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s / t);
+                for (k, c) in self.unlocked.chains().enumerate() {
+                    let (d0, df) = (x[k], x[m + k]);
+                    d.delta_m[c - 1] = d0 + (df - d0) * s;
+                    d.delta_dot[c - 1] = (df - d0) * sd / t;
+                    d.delta_ddot[c - 1] = (df - d0) * sdd / (t * t);
+                }
+            }
+            SchemeKind::OngoingSpline { via } => {
+                let t = self.duration_s;
+                let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s / t);
+                let (sdot, sddot) = (sd / t, sdd / (t * t));
+                let n = via + 2;
+                for (k, c) in self.unlocked.chains().enumerate() {
+                    let mut pts = [0.0; 10];
+                    for (p, v) in pts.iter_mut().enumerate().take(n) {
+                        *v = x[p * m + k];
+                    }
+                    let (y, dy, ddy) = natural_spline(&pts[..n], s);
+                    d.delta_m[c - 1] = y;
+                    d.delta_dot[c - 1] = dy * sdot;
+                    d.delta_ddot[c - 1] = ddy * sdot * sdot + dy * sddot;
+                }
+            }
+        }
+        d
+    }
+
+    /// An initial guess: every variable at `delta`.
+    pub fn constant(&self, delta: f64) -> Vec<f64> {
+        vec![delta; self.n_vars()]
+    }
+}
+
+/// Natural cubic spline through y at equally spaced knots on [0, 1]: value and derivatives at s.
+/// At most 10 knots; no allocation.
+fn natural_spline(y: &[f64], s: f64) -> (f64, f64, f64) {
+    let n = y.len();
+    if n == 2 {
+        return (y[0] + (y[1] - y[0]) * s, y[1] - y[0], 0.0);
+    }
+    let h = 1.0 / (n - 1) as f64;
+    // Second derivatives M_i: M_0 = M_{n-1} = 0, tridiagonal (1, 4, 1) system (Thomas algorithm).
+    let mut mm = [0.0; 10];
+    let mut c = [0.0; 10];
+    let mut r = [0.0; 10];
+    for i in 1..n - 1 {
+        r[i] = 6.0 * (y[i + 1] - 2.0 * y[i] + y[i - 1]) / (h * h);
+    }
+    // Forward sweep over the interior unknowns 1..n-2.
+    let mut b = 4.0;
+    c[1] = 1.0 / b;
+    r[1] /= b;
+    for i in 2..n - 1 {
+        b = 4.0 - c[i - 1];
+        c[i] = 1.0 / b;
+        r[i] = (r[i] - r[i - 1]) / b;
+    }
+    mm[n - 2] = r[n - 2];
+    for i in (1..n - 2).rev() {
+        mm[i] = r[i] - c[i] * mm[i + 1];
+    }
+    let s = s.clamp(0.0, 1.0);
+    let k = ((s / h) as usize).min(n - 2);
+    let (a, bb) = ((k + 1) as f64 * h - s, s - k as f64 * h);
+    let val = mm[k] * a * a * a / (6.0 * h)
+        + mm[k + 1] * bb * bb * bb / (6.0 * h)
+        + (y[k] / h - mm[k] * h / 6.0) * a
+        + (y[k + 1] / h - mm[k + 1] * h / 6.0) * bb;
+    let der = -mm[k] * a * a / (2.0 * h) + mm[k + 1] * bb * bb / (2.0 * h)
+        - (y[k] / h - mm[k] * h / 6.0)
+        + (y[k + 1] / h - mm[k + 1] * h / 6.0);
+    let dd = mm[k] * a / h + mm[k + 1] * bb / h;
+    (val, der, dd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scheme(kind: SchemeKind, chains: &[u8]) -> Scheme {
+        Scheme {
+            kind,
+            unlocked: UnlockSet::from_chains(chains).unwrap(),
+            duration_s: 1.0,
+            locked_delta_m: [0.0; 3],
+            stroke_m: [-0.3, 0.3],
+        }
+    }
+
+    #[test]
+    fn ongoing_is_quintic_with_rest_ends() {
+        let s = scheme(SchemeKind::Ongoing, &[1, 3]);
+        assert_eq!(s.n_vars(), 4);
+        assert_eq!(
+            s.var_names(),
+            ["delta0_1", "delta0_3", "deltaf_1", "deltaf_3"]
+        );
+        let x = [0.1, -0.2, -0.1, 0.05];
+        let d0 = s.deltas(&x, 0.0);
+        let d1 = s.deltas(&x, 1.0);
+        assert_eq!(d0.delta_m, [0.1, 0.0, -0.2]);
+        assert!((d1.delta_m[0] + 0.1).abs() < 1e-12 && (d1.delta_m[2] - 0.05).abs() < 1e-12);
+        assert!(
+            d0.delta_dot
+                .iter()
+                .chain(d1.delta_ddot.iter())
+                .all(|v| v.abs() < 1e-12)
+        );
+    }
+
+    #[test]
+    fn spline_passes_through_its_points_with_rest_ends_and_consistent_rates() {
+        let s = scheme(SchemeKind::OngoingSpline { via: 2 }, &[2]);
+        let x = [0.0, 0.1, -0.05, 0.02];
+        // Via-points at s = 1/3, 2/3: quintic s(u) = 1/3 at some u; check ends and smoothness.
+        let a = s.deltas(&x, 0.0);
+        let b = s.deltas(&x, 1.0);
+        assert!((a.delta_m[1] - 0.0).abs() < 1e-12 && (b.delta_m[1] - 0.02).abs() < 1e-12);
+        assert!(a.delta_dot[1].abs() < 1e-12 && b.delta_ddot[1].abs() < 1e-9);
+        let (v1, _, _) = natural_spline(&x, 1.0 / 3.0);
+        let (v2, _, _) = natural_spline(&x, 2.0 / 3.0);
+        assert!((v1 - 0.1).abs() < 1e-12 && (v2 + 0.05).abs() < 1e-12);
+        let e = 1e-6;
+        for t in [0.2, 0.5, 0.8] {
+            let d = s.deltas(&x, t);
+            let fd = (s.deltas(&x, t + e).delta_m[1] - s.deltas(&x, t - e).delta_m[1]) / (2.0 * e);
+            let fdd =
+                (s.deltas(&x, t + e).delta_dot[1] - s.deltas(&x, t - e).delta_dot[1]) / (2.0 * e);
+            assert!((d.delta_dot[1] - fd).abs() < 1e-7, "rate at {t}");
+            assert!((d.delta_ddot[1] - fdd).abs() < 1e-5, "acceleration at {t}");
+        }
+    }
+
+    #[test]
+    fn parses_scheme_names() {
+        assert_eq!(
+            "ongoing".parse::<SchemeKind>().unwrap(),
+            SchemeKind::Ongoing
+        );
+        assert_eq!(
+            "ongoing-spline:3".parse::<SchemeKind>().unwrap(),
+            SchemeKind::OngoingSpline { via: 3 }
+        );
+        assert!("sideways".parse::<SchemeKind>().is_err());
+    }
+}
