@@ -419,8 +419,8 @@ fn nelder_mead(
                     // Shrink towards the best vertex.
                     let b = simplex[0].0.clone();
                     for s in simplex.iter_mut().skip(1) {
-                        for j in 0..dim {
-                            s.0[j] = b[j] + 0.5 * (s.0[j] - b[j]);
+                        for (v, bj) in s.0.iter_mut().zip(&b) {
+                            *v = bj + 0.5 * (*v - bj);
                         }
                         s.1 = p.cost(&s.0, ws);
                         t.evaluations += 1;
@@ -432,7 +432,7 @@ fn nelder_mead(
             if simplex[0].1.cost < best.1.cost {
                 best = simplex[0].clone();
             }
-            if *iteration % 20 == 0 {
+            if (*iteration).is_multiple_of(20) {
                 t.report(Phase::Local, *iteration, &best);
             }
         }
