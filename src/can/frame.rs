@@ -127,6 +127,15 @@ impl Frame {
     pub fn is_remote(&self) -> bool {
         self.kind == FrameKind::Remote
     }
+    /// The same frame with payload bit `bit` (0 = LSB of byte 0) inverted; for
+    /// fault injection. A bit beyond the payload leaves the frame unchanged.
+    pub fn with_bit_flipped(mut self, bit: usize) -> Frame {
+        if self.kind == FrameKind::Data && bit < self.len as usize * 8 {
+            self.data[bit / 8] ^= 1 << (bit % 8);
+        }
+        self
+    }
+
     pub fn error_kind(&self) -> Option<CanError> {
         match self.kind {
             FrameKind::Error(e) => Some(e),

@@ -1,0 +1,717 @@
+//! The in-process simulated bus: the console and every simulated drive get a
+//! [`SimPort`]; a frame sent on one port is received by every other port, as on
+//! a real CAN bus. Faults (drop, delay, corruption, bus-off, error passive,
+//! unplugged nodes) are injected through the [`SimBus`] handle. All timing uses
+//! `tokio::time`, so tests run under paused time.
+
+use std::ops::RangeInclusive;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, Weak};
+use std::time::Duration;
+
+use tokio::sync::{broadcast, mpsc};
+use tokio::time::Instant;
+
+use super::prng::SplitMix64;
+use super::transport::{BoxFuture, CanTransport, TransportError};
+use super::{CanError, Frame, FrameKind};
+
+/// Frames a port can hold unread before the bus drops new ones for it (an RX overrun).
+pub const DEFAULT_QUEUE_CAPACITY: usize = 4096;
+/// Frames the tap buffers before a slow recorder sees `Lagged`.
+const TAP_CAPACITY: usize = 16384;
+const DEFAULT_SEED: u64 = 0x5EED_CA4B_0000_0001;
+
+/// Identifies a port on one bus.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct PortId(pub u32);
+
+/// Faults applied to frames as they are sent. The default is a perfect bus.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Faults {
+    /// Fraction of frames lost, 0.0..=1.0.
+    pub drop_fraction: f64,
+    /// Fraction of data frames with one payload bit flipped, 0.0..=1.0.
+    pub corrupt_fraction: f64,
+    /// Time between send and delivery. Order is kept (a delayed frame delays the next).
+    pub delay: Duration,
+    /// If set, faults apply only to frames whose id is in this range.
+    pub ids: Option<RangeInclusive<u16>>,
+}
+
+/// A snapshot of the bus counters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct BusCounters {
+    /// Frames accepted for transmission (including those later dropped by a fault).
+    pub sent: u64,
+    /// Frame receptions (one frame received by three ports counts three).
+    pub delivered: u64,
+    /// Frames lost to the drop fault or to `drop_next`.
+    pub dropped: u64,
+    /// Frames with a flipped bit.
+    pub corrupted: u64,
+    /// Receptions lost because a port's queue was full.
+    pub overruns: u64,
+    /// Sends refused because the bus was off.
+    pub refused: u64,
+    /// Frames sent by unplugged ports (lost).
+    pub unplugged_sends: u64,
+}
+
+/// What the tap sees: every frame put on the wire (after faults), with its time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TappedFrame {
+    pub at: Instant,
+    /// The sending port; `None` for error frames injected by the bus.
+    pub from: Option<PortId>,
+    pub frame: Frame,
+}
+
+/// A handle on a simulated bus. Cheap to clone; all clones are the same bus.
+#[derive(Clone)]
+pub struct SimBus {
+    inner: Arc<BusInner>,
+}
+
+struct BusInner {
+    state: Mutex<BusState>,
+    counters: Counters,
+    tap: broadcast::Sender<TappedFrame>,
+    queue_capacity: usize,
+}
+
+#[derive(Default)]
+struct Counters {
+    sent: AtomicU64,
+    delivered: AtomicU64,
+    dropped: AtomicU64,
+    corrupted: AtomicU64,
+    overruns: AtomicU64,
+    refused: AtomicU64,
+    unplugged_sends: AtomicU64,
+}
+
+struct BusState {
+    ports: Vec<PortSlot>,
+    next_port: u32,
+    faults: Faults,
+    drop_next: u32,
+    bus_off: bool,
+    prng: SplitMix64,
+    /// Feeds the delay line task, spawned on the first delayed frame.
+    delay_line: Option<mpsc::UnboundedSender<DelayedFrame>>,
+}
+
+struct PortSlot {
+    id: PortId,
+    name: String,
+    tx: mpsc::Sender<Frame>,
+    plugged: bool,
+}
+
+struct DelayedFrame {
+    due: Instant,
+    from: Option<PortId>,
+    frame: Frame,
+}
+
+impl Default for SimBus {
+    fn default() -> Self {
+        SimBus::new()
+    }
+}
+
+impl std::fmt::Debug for SimBus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let st = self.inner.lock();
+        f.debug_struct("SimBus")
+            .field(
+                "ports",
+                &st.ports.iter().map(|p| &p.name).collect::<Vec<_>>(),
+            )
+            .field("faults", &st.faults)
+            .field("bus_off", &st.bus_off)
+            .finish()
+    }
+}
+
+impl SimBus {
+    pub fn new() -> SimBus {
+        SimBus::with_options(DEFAULT_SEED, DEFAULT_QUEUE_CAPACITY)
+    }
+
+    /// A bus whose fault PRNG starts from `seed` and whose ports hold up to
+    /// `queue_capacity` unread frames each.
+    pub fn with_options(seed: u64, queue_capacity: usize) -> SimBus {
+        let (tap, _) = broadcast::channel(TAP_CAPACITY);
+        SimBus {
+            inner: Arc::new(BusInner {
+                state: Mutex::new(BusState {
+                    ports: Vec::new(),
+                    next_port: 0,
+                    faults: Faults::default(),
+                    drop_next: 0,
+                    bus_off: false,
+                    prng: SplitMix64::new(seed),
+                    delay_line: None,
+                }),
+                counters: Counters::default(),
+                tap,
+                queue_capacity: queue_capacity.max(1),
+            }),
+        }
+    }
+
+    /// Connect a new node to the bus. `name` is for messages (`sim:name` is its URI).
+    pub fn connect(&self, name: &str) -> SimPort {
+        let (tx, rx) = mpsc::channel(self.inner.queue_capacity);
+        let mut st = self.inner.lock();
+        let id = PortId(st.next_port);
+        st.next_port += 1;
+        st.ports.push(PortSlot {
+            id,
+            name: name.to_owned(),
+            tx,
+            plugged: true,
+        });
+        drop(st);
+        SimPort {
+            bus: self.inner.clone(),
+            id,
+            uri: format!("sim:{name}"),
+            rx: tokio::sync::Mutex::new(rx),
+        }
+    }
+
+    /// The id of the first connected port with this name.
+    pub fn find_port(&self, name: &str) -> Option<PortId> {
+        self.inner
+            .lock()
+            .ports
+            .iter()
+            .find(|p| p.name == name)
+            .map(|p| p.id)
+    }
+
+    /// Replace the fault settings.
+    pub fn set_faults(&self, faults: Faults) {
+        self.inner.lock().faults = faults;
+    }
+
+    pub fn faults(&self) -> Faults {
+        self.inner.lock().faults.clone()
+    }
+
+    pub fn set_drop_fraction(&self, fraction: f64) {
+        self.inner.lock().faults.drop_fraction = fraction;
+    }
+
+    pub fn set_corrupt_fraction(&self, fraction: f64) {
+        self.inner.lock().faults.corrupt_fraction = fraction;
+    }
+
+    pub fn set_delay(&self, delay: Duration) {
+        self.inner.lock().faults.delay = delay;
+    }
+
+    /// Lose exactly the next `n` frames (within the fault id range, if set):
+    /// for tests that need one precise loss rather than a fraction.
+    pub fn drop_next(&self, n: u32) {
+        self.inner.lock().drop_next = n;
+    }
+
+    /// Bus-off: every send fails with [`TransportError::BusOff`] until cleared.
+    /// Entering bus-off delivers `Frame::error(CanError::BusOff)` to every plugged port.
+    pub fn set_bus_off(&self, off: bool) {
+        let entered = {
+            let mut st = self.inner.lock();
+            let entered = off && !st.bus_off;
+            st.bus_off = off;
+            entered
+        };
+        if entered {
+            self.inject_error(CanError::BusOff);
+        }
+    }
+
+    pub fn is_bus_off(&self) -> bool {
+        self.inner.lock().bus_off
+    }
+
+    /// Deliver an error frame (error passive, warning, no ack...) to every plugged
+    /// port, as if each controller reported it.
+    pub fn inject_error(&self, err: CanError) {
+        let st = self.inner.lock();
+        self.inner.deliver(&st, None, Frame::error(err));
+    }
+
+    /// Error passive: every controller reports it; frames still flow.
+    pub fn set_error_passive(&self) {
+        self.inject_error(CanError::ErrorPassive);
+    }
+
+    /// Disconnect a node: its frames are neither sent nor received until replugged.
+    /// Returns false if no such port.
+    pub fn unplug(&self, port: PortId) -> bool {
+        self.set_plugged(port, false)
+    }
+
+    pub fn replug(&self, port: PortId) -> bool {
+        self.set_plugged(port, true)
+    }
+
+    fn set_plugged(&self, port: PortId, plugged: bool) -> bool {
+        let mut st = self.inner.lock();
+        match st.ports.iter_mut().find(|p| p.id == port) {
+            Some(slot) => {
+                slot.plugged = plugged;
+                true
+            }
+            None => false,
+        }
+    }
+
+    pub fn counters(&self) -> BusCounters {
+        let c = &self.inner.counters;
+        BusCounters {
+            sent: c.sent.load(Ordering::Relaxed),
+            delivered: c.delivered.load(Ordering::Relaxed),
+            dropped: c.dropped.load(Ordering::Relaxed),
+            corrupted: c.corrupted.load(Ordering::Relaxed),
+            overruns: c.overruns.load(Ordering::Relaxed),
+            refused: c.refused.load(Ordering::Relaxed),
+            unplugged_sends: c.unplugged_sends.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Every frame that goes on the wire from now on, with its time: for recorders.
+    pub fn tap(&self) -> broadcast::Receiver<TappedFrame> {
+        self.inner.tap.subscribe()
+    }
+}
+
+impl BusInner {
+    fn lock(&self) -> MutexGuard<'_, BusState> {
+        // A panic while holding this lock cannot leave the state half-updated in a
+        // way that matters to a simulation, so poisoning is ignored.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn send_from(
+        self: &Arc<Self>,
+        from: PortId,
+        uri: &str,
+        frame: Frame,
+    ) -> Result<(), TransportError> {
+        if let FrameKind::Error(_) = frame.kind() {
+            return Err(TransportError::Unsendable {
+                uri: uri.to_owned(),
+                frame,
+                reason: "error frames are generated by controllers, not sent",
+            });
+        }
+        let mut st = self.lock();
+        if st.bus_off {
+            self.counters.refused.fetch_add(1, Ordering::Relaxed);
+            return Err(TransportError::BusOff {
+                uri: uri.to_owned(),
+            });
+        }
+        self.counters.sent.fetch_add(1, Ordering::Relaxed);
+        if !st.ports.iter().any(|p| p.id == from && p.plugged) {
+            self.counters
+                .unplugged_sends
+                .fetch_add(1, Ordering::Relaxed);
+            return Ok(());
+        }
+        let mut frame = frame;
+        let in_scope = st
+            .faults
+            .ids
+            .as_ref()
+            .is_none_or(|r| r.contains(&frame.id()));
+        if in_scope {
+            if st.drop_next > 0 {
+                st.drop_next -= 1;
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                return Ok(());
+            }
+            let drop_fraction = st.faults.drop_fraction;
+            if st.prng.chance(drop_fraction) {
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                return Ok(());
+            }
+            let corrupt_fraction = st.faults.corrupt_fraction;
+            if !frame.payload().is_empty() && st.prng.chance(corrupt_fraction) {
+                let bit = (st.prng.next_u64() % (frame.len() as u64 * 8)) as usize;
+                frame = frame.with_bit_flipped(bit);
+                self.counters.corrupted.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        let delay = if in_scope {
+            st.faults.delay
+        } else {
+            Duration::ZERO
+        };
+        if delay.is_zero() && st.delay_line.is_none() {
+            self.deliver(&st, Some(from), frame);
+            return Ok(());
+        }
+        // Once a delay line exists, every frame goes through it so order is kept
+        // even when the delay is later set back to zero.
+        let line = match &st.delay_line {
+            Some(line) if !line.is_closed() => line.clone(),
+            _ => match spawn_delay_line(Arc::downgrade(self)) {
+                Some(line) => {
+                    st.delay_line = Some(line.clone());
+                    line
+                }
+                None => {
+                    // No tokio runtime to time the delay: deliver now rather than panic.
+                    self.deliver(&st, Some(from), frame);
+                    return Ok(());
+                }
+            },
+        };
+        drop(st);
+        let _ = line.send(DelayedFrame {
+            due: Instant::now() + delay,
+            from: Some(from),
+            frame,
+        });
+        Ok(())
+    }
+
+    /// Put a frame in the queue of every plugged port but the sender.
+    fn deliver(&self, st: &BusState, from: Option<PortId>, frame: Frame) {
+        if from.is_some_and(|id| !st.ports.iter().any(|p| p.id == id && p.plugged)) {
+            // Unplugged while the frame was in the delay line.
+            return;
+        }
+        for slot in st.ports.iter().filter(|p| p.plugged && Some(p.id) != from) {
+            match slot.tx.try_send(frame) {
+                Ok(()) => {
+                    self.counters.delivered.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(mpsc::error::TrySendError::Full(_)) => {
+                    self.counters.overruns.fetch_add(1, Ordering::Relaxed);
+                }
+                // The port is being dropped; its slot goes with it.
+                Err(mpsc::error::TrySendError::Closed(_)) => {}
+            }
+        }
+        if self.tap.receiver_count() > 0 {
+            let _ = self.tap.send(TappedFrame {
+                at: Instant::now(),
+                from,
+                frame,
+            });
+        }
+    }
+}
+
+/// The task that releases delayed frames in send order at their due time. It
+/// holds the bus weakly so that dropping every handle ends it.
+fn spawn_delay_line(bus: Weak<BusInner>) -> Option<mpsc::UnboundedSender<DelayedFrame>> {
+    let runtime = tokio::runtime::Handle::try_current().ok()?;
+    let (tx, mut rx) = mpsc::unbounded_channel::<DelayedFrame>();
+    runtime.spawn(async move {
+        while let Some(d) = rx.recv().await {
+            tokio::time::sleep_until(d.due).await;
+            let Some(bus) = bus.upgrade() else { return };
+            let st = bus.lock();
+            bus.deliver(&st, d.from, d.frame);
+        }
+    });
+    Some(tx)
+}
+
+/// One node's connection to a [`SimBus`]. Dropping it disconnects the node.
+pub struct SimPort {
+    bus: Arc<BusInner>,
+    id: PortId,
+    uri: String,
+    rx: tokio::sync::Mutex<mpsc::Receiver<Frame>>,
+}
+
+impl std::fmt::Debug for SimPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimPort")
+            .field("id", &self.id)
+            .field("uri", &self.uri)
+            .finish()
+    }
+}
+
+impl SimPort {
+    pub fn id(&self) -> PortId {
+        self.id
+    }
+
+    /// A handle on the bus this port is connected to.
+    pub fn bus(&self) -> SimBus {
+        SimBus {
+            inner: self.bus.clone(),
+        }
+    }
+
+    /// Send without awaiting: the simulated bus never blocks a sender.
+    pub fn send_now(&self, frame: Frame) -> Result<(), TransportError> {
+        self.bus.send_from(self.id, &self.uri, frame)
+    }
+
+    /// A frame already queued for this port, if any (for polling simulated drives).
+    /// Returns `None` while another task is inside `recv`.
+    pub fn try_recv(&self) -> Option<Frame> {
+        self.rx.try_lock().ok()?.try_recv().ok()
+    }
+}
+
+impl Drop for SimPort {
+    fn drop(&mut self) {
+        let mut st = self.bus.lock();
+        st.ports.retain(|p| p.id != self.id);
+    }
+}
+
+impl CanTransport for SimPort {
+    fn send(&self, frame: Frame) -> BoxFuture<'_, Result<(), TransportError>> {
+        let result = self.send_now(frame);
+        Box::pin(async move { result })
+    }
+
+    fn recv(&self) -> BoxFuture<'_, Result<Frame, TransportError>> {
+        Box::pin(async move {
+            // The sender lives in the bus slot, which exists as long as this port.
+            self.rx
+                .lock()
+                .await
+                .recv()
+                .await
+                .ok_or_else(|| TransportError::Disconnected {
+                    uri: self.uri.clone(),
+                    reason: "simulated bus closed".into(),
+                })
+        })
+    }
+
+    fn uri(&self) -> &str {
+        &self.uri
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn f(id: u16, data: &[u8]) -> Frame {
+        Frame::data(id, data)
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn frame_reaches_every_other_port_but_not_the_sender() {
+        let bus = SimBus::new();
+        let (a, b, c) = (bus.connect("a"), bus.connect("b"), bus.connect("c"));
+        a.send(f(0x601, &[0x40, 0x41, 0x60, 0])).await.unwrap();
+        assert_eq!(b.recv().await.unwrap(), f(0x601, &[0x40, 0x41, 0x60, 0]));
+        assert_eq!(c.recv().await.unwrap(), f(0x601, &[0x40, 0x41, 0x60, 0]));
+        assert_eq!(a.try_recv(), None);
+        let n = bus.counters();
+        assert_eq!((n.sent, n.delivered), (1, 2));
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn dropped_port_leaves_the_bus() {
+        let bus = SimBus::new();
+        let a = bus.connect("a");
+        let b = bus.connect("b");
+        drop(b);
+        a.send_now(f(0x80, &[])).unwrap();
+        assert_eq!(bus.counters().delivered, 0);
+        assert_eq!(bus.find_port("b"), None);
+        assert_eq!(bus.find_port("a"), Some(a.id()));
+    }
+
+    #[test]
+    fn drop_fraction_is_deterministic_for_a_seed_and_close_to_the_fraction() {
+        let pattern = |seed| {
+            let bus = SimBus::with_options(seed, 10_000);
+            let (a, b) = (bus.connect("a"), bus.connect("b"));
+            bus.set_drop_fraction(0.25);
+            let mut got = Vec::new();
+            for i in 0..2000u16 {
+                a.send_now(f(0x100, &i.to_le_bytes())).unwrap();
+                got.push(b.try_recv().is_some());
+            }
+            (got, bus.counters().dropped)
+        };
+        let (p1, dropped) = pattern(7);
+        assert_eq!(pattern(7).0, p1);
+        assert_ne!(pattern(8).0, p1);
+        assert!((400..600).contains(&dropped), "{dropped}");
+        assert_eq!(p1.iter().filter(|r| !**r).count() as u64, dropped);
+    }
+
+    #[test]
+    fn drop_next_loses_exactly_n_frames_within_the_fault_id_range() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        bus.set_faults(Faults {
+            ids: Some(0x580..=0x5FF),
+            ..Faults::default()
+        });
+        bus.drop_next(2);
+        for id in [0x581, 0x701, 0x581, 0x581] {
+            a.send_now(f(id, &[1])).unwrap();
+        }
+        assert_eq!(b.try_recv(), Some(f(0x701, &[1])));
+        assert_eq!(b.try_recv(), Some(f(0x581, &[1])));
+        assert_eq!(b.try_recv(), None);
+        assert_eq!(bus.counters().dropped, 2);
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn delay_holds_frames_for_the_delay_and_keeps_their_order() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        bus.set_delay(Duration::from_millis(5));
+        let t0 = Instant::now();
+        a.send_now(f(0x181, &[1])).unwrap();
+        a.send_now(f(0x181, &[2])).unwrap();
+        tokio::time::sleep(Duration::from_millis(4)).await;
+        assert_eq!(b.try_recv(), None);
+        assert_eq!(b.recv().await.unwrap(), f(0x181, &[1]));
+        assert_eq!(t0.elapsed(), Duration::from_millis(5));
+        // Back to no delay: a new frame still queues behind the delayed one.
+        bus.set_delay(Duration::ZERO);
+        a.send_now(f(0x181, &[3])).unwrap();
+        assert_eq!(b.recv().await.unwrap(), f(0x181, &[2]));
+        assert_eq!(b.recv().await.unwrap(), f(0x181, &[3]));
+    }
+
+    #[test]
+    fn corruption_flips_exactly_one_payload_bit() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        bus.set_corrupt_fraction(1.0);
+        let sent = f(0x201, &[0x11, 0x22, 0x33, 0x44]);
+        for _ in 0..50 {
+            a.send_now(sent).unwrap();
+            let got = b.try_recv().unwrap();
+            assert_eq!((got.id(), got.len()), (sent.id(), sent.len()));
+            let flipped: u32 = got
+                .payload()
+                .iter()
+                .zip(sent.payload())
+                .map(|(x, y)| (x ^ y).count_ones())
+                .sum();
+            assert_eq!(flipped, 1);
+        }
+        assert_eq!(bus.counters().corrupted, 50);
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn bus_off_refuses_sends_and_reports_an_error_frame_until_recovered() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        bus.set_bus_off(true);
+        assert_eq!(b.recv().await.unwrap(), Frame::error(CanError::BusOff));
+        assert_eq!(a.recv().await.unwrap(), Frame::error(CanError::BusOff));
+        let err = a.send(f(0x80, &[])).await.unwrap_err();
+        assert!(matches!(err, TransportError::BusOff { .. }), "{err}");
+        assert_eq!(err.to_string(), "sim:a: bus-off, frame not sent");
+        // Staying off does not repeat the error frame.
+        bus.set_bus_off(true);
+        assert_eq!(b.try_recv(), None);
+        bus.set_bus_off(false);
+        a.send(f(0x80, &[])).await.unwrap();
+        assert_eq!(b.recv().await.unwrap(), f(0x80, &[]));
+        assert_eq!(bus.counters().refused, 1);
+    }
+
+    #[test]
+    fn error_passive_is_delivered_to_every_port_and_frames_still_flow() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        bus.set_error_passive();
+        assert_eq!(a.try_recv(), Some(Frame::error(CanError::ErrorPassive)));
+        assert_eq!(b.try_recv(), Some(Frame::error(CanError::ErrorPassive)));
+        a.send_now(f(0x80, &[])).unwrap();
+        assert_eq!(b.try_recv(), Some(f(0x80, &[])));
+    }
+
+    #[test]
+    fn unplugged_node_neither_sends_nor_receives_until_replugged() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("console"), bus.connect("drive3"));
+        let drive = bus.find_port("drive3").unwrap();
+        assert!(bus.unplug(drive));
+        b.send_now(f(0x703, &[5])).unwrap();
+        a.send_now(f(0x603, &[0x40])).unwrap();
+        assert_eq!(a.try_recv(), None);
+        assert_eq!(b.try_recv(), None);
+        assert_eq!(bus.counters().unplugged_sends, 1);
+        assert!(bus.replug(drive));
+        b.send_now(f(0x703, &[5])).unwrap();
+        assert_eq!(a.try_recv(), Some(f(0x703, &[5])));
+        assert!(!bus.unplug(PortId(999)));
+    }
+
+    #[test]
+    fn full_queue_counts_an_overrun_instead_of_blocking_the_sender() {
+        let bus = SimBus::with_options(1, 2);
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        for i in 0..3u8 {
+            a.send_now(f(0x100, &[i])).unwrap();
+        }
+        assert_eq!(bus.counters().overruns, 1);
+        assert_eq!(b.try_recv(), Some(f(0x100, &[0])));
+        assert_eq!(b.try_recv(), Some(f(0x100, &[1])));
+        assert_eq!(b.try_recv(), None);
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn tap_sees_wire_frames_with_sender_and_time_but_not_dropped_ones() {
+        let bus = SimBus::new();
+        let mut tap = bus.tap();
+        let (a, _b) = (bus.connect("a"), bus.connect("b"));
+        let t0 = Instant::now();
+        a.send_now(f(0x181, &[1])).unwrap();
+        bus.drop_next(1);
+        a.send_now(f(0x181, &[2])).unwrap();
+        tokio::time::sleep(Duration::from_millis(3)).await;
+        bus.inject_error(CanError::NoAck);
+        let first = tap.recv().await.unwrap();
+        assert_eq!(
+            (first.at, first.from, first.frame),
+            (t0, Some(a.id()), f(0x181, &[1]))
+        );
+        let second = tap.recv().await.unwrap();
+        assert_eq!(
+            (second.at - t0, second.from, second.frame),
+            (
+                Duration::from_millis(3),
+                None,
+                Frame::error(CanError::NoAck)
+            )
+        );
+        assert!(tap.try_recv().is_err());
+    }
+
+    #[test]
+    fn error_frames_cannot_be_sent() {
+        let bus = SimBus::new();
+        let a = bus.connect("a");
+        let err = a.send_now(Frame::error(CanError::BusOff)).unwrap_err();
+        assert!(matches!(err, TransportError::Unsendable { .. }), "{err}");
+    }
+
+    #[test]
+    fn delay_without_a_runtime_delivers_at_once_rather_than_panicking() {
+        let bus = SimBus::new();
+        let (a, b) = (bus.connect("a"), bus.connect("b"));
+        bus.set_delay(Duration::from_millis(1));
+        a.send_now(f(0x80, &[])).unwrap();
+        assert_eq!(b.try_recv(), Some(f(0x80, &[])));
+    }
+}

@@ -1,0 +1,342 @@
+//! slcan transports: a Lawicel adapter on a serial device (blocking I/O on
+//! dedicated threads, bridged to tokio channels) or behind a TCP socket.
+
+use std::io::{Read, Write};
+use std::time::Duration;
+
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::tcp::OwnedWriteHalf;
+use tokio::sync::mpsc;
+
+use super::codec::{self, Bitrate, Command, DecodeErrorKind, Decoder, Event, Line};
+use crate::can::transport::{BoxFuture, CanTransport, TransportError};
+use crate::can::{Frame, OpenError};
+
+/// How long the adapter may take to answer `C`, `Sn`, `O` while opening.
+pub const COMMAND_TIMEOUT: Duration = Duration::from_secs(1);
+/// Decoded events buffered between the reader and `recv`; beyond it the reader
+/// waits, which back-pressures TCP or fills the adapter's own buffer.
+const EVENT_QUEUE: usize = 1024;
+/// Serial read timeout: how often the reader thread checks whether it is still wanted.
+const SERIAL_POLL: Duration = Duration::from_millis(50);
+const SERIAL_BAUD: u32 = 115_200;
+
+/// What the reader hands the transport.
+#[derive(Debug)]
+enum ReaderEvent {
+    Event(Event),
+    Closed(String),
+}
+
+enum Writer {
+    Tcp(tokio::sync::Mutex<OwnedWriteHalf>),
+    /// Lines for the serial writer thread.
+    Serial(mpsc::Sender<Line>),
+}
+
+/// A CAN bus reached through an slcan adapter.
+pub struct SlcanTransport {
+    uri: String,
+    writer: Writer,
+    events: tokio::sync::Mutex<mpsc::Receiver<ReaderEvent>>,
+}
+
+impl std::fmt::Debug for SlcanTransport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SlcanTransport")
+            .field("uri", &self.uri)
+            .finish()
+    }
+}
+
+/// Feed bytes to the decoder and forward what matters. Returns false once the
+/// transport is gone. Bad lines are logged and skipped: garbage on the wire must
+/// not stop the rig, and the error names the line.
+fn forward_decoded(
+    decoder: &mut Decoder,
+    bytes: &[u8],
+    uri: &str,
+    mut forward: impl FnMut(ReaderEvent) -> bool,
+) -> bool {
+    let mut alive = true;
+    decoder.push_all(bytes, |result| match result {
+        Ok(ev) => {
+            if alive {
+                alive = forward(ReaderEvent::Event(ev));
+            }
+        }
+        Err(e) if matches!(e.kind, DecodeErrorKind::ExtendedFrame { .. }) => {
+            tracing::debug!(%uri, "skipping {e}");
+        }
+        Err(e) => tracing::warn!(%uri, "{e}"),
+    });
+    alive
+}
+
+impl SlcanTransport {
+    /// Connect to an adapter (or the test hub) over TCP and open the channel.
+    pub async fn open_tcp(
+        uri: &str,
+        addr: &str,
+        bitrate: Bitrate,
+    ) -> Result<SlcanTransport, OpenError> {
+        let stream = tokio::net::TcpStream::connect(addr)
+            .await
+            .map_err(|source| OpenError::Connect {
+                uri: uri.to_owned(),
+                addr: addr.to_owned(),
+                source,
+            })?;
+        // slcan lines are tiny and latency matters more than packing.
+        let _ = stream.set_nodelay(true);
+        let (mut read_half, write_half) = stream.into_split();
+        let (tx, rx) = mpsc::channel(EVENT_QUEUE);
+        let reader_uri = uri.to_owned();
+        tokio::spawn(async move {
+            let mut decoder = Decoder::new();
+            let mut buf = [0u8; 4096];
+            loop {
+                let reason = match read_half.read(&mut buf).await {
+                    Ok(0) => "peer closed the connection".to_owned(),
+                    Ok(n) => {
+                        let mut pending = Vec::new();
+                        forward_decoded(&mut decoder, &buf[..n], &reader_uri, |ev| {
+                            pending.push(ev);
+                            true
+                        });
+                        for ev in pending {
+                            if tx.send(ev).await.is_err() {
+                                return;
+                            }
+                        }
+                        continue;
+                    }
+                    Err(e) => e.to_string(),
+                };
+                let _ = tx.send(ReaderEvent::Closed(reason)).await;
+                return;
+            }
+        });
+        let transport = SlcanTransport {
+            uri: uri.to_owned(),
+            writer: Writer::Tcp(tokio::sync::Mutex::new(write_half)),
+            events: tokio::sync::Mutex::new(rx),
+        };
+        transport.handshake(bitrate).await?;
+        Ok(transport)
+    }
+
+    /// Open a serial adapter (`/dev/ttyACM0`...) and open the channel.
+    pub async fn open_serial(
+        uri: &str,
+        path: &str,
+        bitrate: Bitrate,
+    ) -> Result<SlcanTransport, OpenError> {
+        let serial_err = |source| OpenError::Serial {
+            uri: uri.to_owned(),
+            path: path.to_owned(),
+            source,
+        };
+        // USB CDC adapters ignore the baud rate; UART ones commonly default to 115200.
+        let port = serialport::new(path, SERIAL_BAUD)
+            .timeout(SERIAL_POLL)
+            .open()
+            .map_err(serial_err)?;
+        let mut reader = port.try_clone().map_err(serial_err)?;
+        let mut writer = port;
+
+        let (tx, rx) = mpsc::channel(EVENT_QUEUE);
+        let reader_uri = uri.to_owned();
+        std::thread::Builder::new()
+            .name("slcan-serial-rx".into())
+            .spawn(move || {
+                let mut decoder = Decoder::new();
+                let mut buf = [0u8; 1024];
+                loop {
+                    match reader.read(&mut buf) {
+                        Ok(0) => {}
+                        Ok(n) => {
+                            let alive =
+                                forward_decoded(&mut decoder, &buf[..n], &reader_uri, |ev| {
+                                    tx.blocking_send(ev).is_ok()
+                                });
+                            if !alive {
+                                return;
+                            }
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                        Err(e) => {
+                            let _ = tx.blocking_send(ReaderEvent::Closed(e.to_string()));
+                            return;
+                        }
+                    }
+                    if tx.is_closed() {
+                        return;
+                    }
+                }
+            })
+            .map_err(|e| serial_err(e.into()))?;
+
+        let (line_tx, mut line_rx) = mpsc::channel::<Line>(EVENT_QUEUE);
+        let writer_uri = uri.to_owned();
+        std::thread::Builder::new()
+            .name("slcan-serial-tx".into())
+            .spawn(move || {
+                while let Some(line) = line_rx.blocking_recv() {
+                    if let Err(e) = writer.write_all(line.as_bytes()) {
+                        // Ending the thread closes the channel: later sends report Disconnected.
+                        tracing::warn!(uri = %writer_uri, "serial write failed: {e}");
+                        return;
+                    }
+                }
+            })
+            .map_err(|e| serial_err(e.into()))?;
+
+        let transport = SlcanTransport {
+            uri: uri.to_owned(),
+            writer: Writer::Serial(line_tx),
+            events: tokio::sync::Mutex::new(rx),
+        };
+        transport.handshake(bitrate).await?;
+        Ok(transport)
+    }
+
+    /// `C` (whatever the answer: a closed adapter may refuse it), `Sn`, `O`.
+    async fn handshake(&self, bitrate: Bitrate) -> Result<(), OpenError> {
+        let _ = self.command(Command::Close).await;
+        self.command(Command::SetBitrate(bitrate)).await?;
+        self.command(Command::Open).await
+    }
+
+    async fn command(&self, cmd: Command) -> Result<(), OpenError> {
+        let line = codec::encode(&cmd).expect("adapter commands always encode");
+        let command =
+            String::from_utf8_lossy(&line.as_bytes()[..line.as_bytes().len() - 1]).into_owned();
+        self.write_line(line)
+            .await
+            .map_err(|e| OpenError::AdapterGone {
+                uri: self.uri.clone(),
+                reason: e.to_string(),
+            })?;
+        let mut events = self.events.lock().await;
+        let reply = tokio::time::timeout(COMMAND_TIMEOUT, async {
+            loop {
+                match events.recv().await {
+                    Some(ReaderEvent::Event(Event::Ack)) => return Ok(()),
+                    Some(ReaderEvent::Event(Event::Bell)) => {
+                        return Err(OpenError::AdapterRejected {
+                            uri: self.uri.clone(),
+                            command: command.clone(),
+                        });
+                    }
+                    // Frames or stray acks before the channel is open are not ours.
+                    Some(ReaderEvent::Event(_)) => {}
+                    Some(ReaderEvent::Closed(reason)) => {
+                        return Err(OpenError::AdapterGone {
+                            uri: self.uri.clone(),
+                            reason,
+                        });
+                    }
+                    None => {
+                        return Err(OpenError::AdapterGone {
+                            uri: self.uri.clone(),
+                            reason: "reader stopped".into(),
+                        });
+                    }
+                }
+            }
+        })
+        .await;
+        reply.unwrap_or_else(|_| {
+            Err(OpenError::AdapterSilent {
+                uri: self.uri.clone(),
+                command: command.clone(),
+                timeout_ms: COMMAND_TIMEOUT.as_millis() as u64,
+            })
+        })
+    }
+
+    async fn write_line(&self, line: Line) -> Result<(), TransportError> {
+        match &self.writer {
+            Writer::Tcp(w) => w
+                .lock()
+                .await
+                .write_all(line.as_bytes())
+                .await
+                .map_err(|e| match e.kind() {
+                    std::io::ErrorKind::BrokenPipe
+                    | std::io::ErrorKind::ConnectionReset
+                    | std::io::ErrorKind::ConnectionAborted => TransportError::Disconnected {
+                        uri: self.uri.clone(),
+                        reason: e.to_string(),
+                    },
+                    _ => TransportError::Io {
+                        uri: self.uri.clone(),
+                        source: e,
+                    },
+                }),
+            Writer::Serial(tx) => tx
+                .send(line)
+                .await
+                .map_err(|_| TransportError::Disconnected {
+                    uri: self.uri.clone(),
+                    reason: "serial writer stopped".into(),
+                }),
+        }
+    }
+}
+
+impl CanTransport for SlcanTransport {
+    /// Resolves once the line is written; the adapter's `z` ack is not awaited
+    /// (a refusal, BEL, is logged by `recv`).
+    fn send(&self, frame: Frame) -> BoxFuture<'_, Result<(), TransportError>> {
+        Box::pin(async move {
+            let line = codec::encode(&Command::Transmit(frame)).map_err(|e| {
+                TransportError::Unsendable {
+                    uri: self.uri.clone(),
+                    frame,
+                    reason: match e {
+                        codec::EncodeError::ErrorFrame => {
+                            "error frames are generated by controllers, not sent"
+                        }
+                    },
+                }
+            })?;
+            self.write_line(line).await
+        })
+    }
+
+    fn recv(&self) -> BoxFuture<'_, Result<Frame, TransportError>> {
+        Box::pin(async move {
+            let mut events = self.events.lock().await;
+            loop {
+                match events.recv().await {
+                    Some(ReaderEvent::Event(Event::Frame(f))) => return Ok(f),
+                    Some(ReaderEvent::Event(Event::Bell)) => {
+                        tracing::warn!(uri = %self.uri, "slcan adapter refused a command (BEL)");
+                    }
+                    Some(ReaderEvent::Event(_)) => {}
+                    Some(ReaderEvent::Closed(reason)) => {
+                        // Keep reporting it: the reader is gone for good.
+                        events.close();
+                        return Err(TransportError::Disconnected {
+                            uri: self.uri.clone(),
+                            reason,
+                        });
+                    }
+                    None => {
+                        return Err(TransportError::Disconnected {
+                            uri: self.uri.clone(),
+                            reason: "connection closed".into(),
+                        });
+                    }
+                }
+            }
+        })
+    }
+
+    fn uri(&self) -> &str {
+        &self.uri
+    }
+}
