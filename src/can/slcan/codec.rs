@@ -362,3 +362,202 @@ fn hex_digit(c: u8) -> Option<u8> {
         _ => None,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn enc(cmd: Command) -> Vec<u8> {
+        encode(&cmd).unwrap().as_bytes().to_vec()
+    }
+
+    fn decode(bytes: &[u8]) -> Vec<Result<Event, DecodeError>> {
+        let mut d = Decoder::new();
+        let mut out = Vec::new();
+        d.push_all(bytes, |e| out.push(e));
+        out
+    }
+
+    fn err(line: &str, kind: DecodeErrorKind) -> Result<Event, DecodeError> {
+        Err(DecodeError {
+            line: line.into(),
+            kind,
+        })
+    }
+
+    #[test]
+    fn bitrate_commands_are_s0_to_s8() {
+        let lines: Vec<Vec<u8>> = Bitrate::ALL
+            .iter()
+            .map(|&b| enc(Command::SetBitrate(b)))
+            .collect();
+        let expected: Vec<Vec<u8>> = (0..9).map(|n| format!("S{n}\r").into_bytes()).collect();
+        assert_eq!(lines, expected);
+        assert_eq!(Bitrate::B10k.bits_per_s(), 10_000);
+        assert_eq!(Bitrate::B800k.bits_per_s(), 800_000);
+        assert_eq!(Bitrate::parse("1M"), Some(Bitrate::B1M));
+        assert_eq!(Bitrate::parse("1000k"), Some(Bitrate::B1M));
+        assert_eq!(Bitrate::parse("250000"), Some(Bitrate::B250k));
+        assert_eq!(Bitrate::parse("300k"), None);
+        assert_eq!(Bitrate::parse("99999999999M"), None);
+        assert_eq!(Bitrate::parse(""), None);
+        assert_eq!(Bitrate::B125k.to_string(), "125k");
+    }
+
+    #[test]
+    fn open_close_listen_commands() {
+        assert_eq!(enc(Command::Open), b"O\r");
+        assert_eq!(enc(Command::Close), b"C\r");
+        assert_eq!(enc(Command::ListenOnly), b"L\r");
+    }
+
+    #[test]
+    fn transmit_encodes_standard_data_and_remote_frames() {
+        // SDO upload request of 0x6041 to node 1, as in CiA 301.
+        let sdo = Frame::data(0x601, &[0x40, 0x41, 0x60, 0x00, 0, 0, 0, 0]);
+        assert_eq!(enc(Command::Transmit(sdo)), b"t60184041600000000000\r");
+        assert_eq!(enc(Command::Transmit(Frame::data(0x080, &[]))), b"t0800\r");
+        assert_eq!(
+            enc(Command::Transmit(Frame::data(0x7FF, &[0xAB]))),
+            b"t7FF1AB\r"
+        );
+        assert_eq!(
+            enc(Command::Transmit(Frame::remote(0x701, 1).unwrap())),
+            b"r7011\r"
+        );
+        assert_eq!(
+            encode(&Command::Transmit(Frame::error(
+                crate::can::CanError::BusOff
+            ))),
+            Err(EncodeError::ErrorFrame)
+        );
+    }
+
+    #[test]
+    fn decoder_yields_frames_and_acks_across_split_reads() {
+        let stream = b"t18124DD2\rz\r\rZ\rr7011\r\x07t0800\r";
+        let expected = vec![
+            Ok(Event::Frame(Frame::data(0x181, &[0x4D, 0xD2]))),
+            Ok(Event::TransmitAck),
+            Ok(Event::Ack),
+            Ok(Event::TransmitAckExtended),
+            Ok(Event::Frame(Frame::remote(0x701, 1).unwrap())),
+            Ok(Event::Bell),
+            Ok(Event::Frame(Frame::data(0x080, &[]))),
+        ];
+        assert_eq!(decode(stream), expected);
+        // The same stream one byte at a time gives the same events.
+        let mut d = Decoder::new();
+        let one_by_one: Vec<_> = stream.iter().filter_map(|&b| d.push(b)).collect();
+        assert_eq!(one_by_one, expected);
+        assert_eq!(d.pending(), 0);
+    }
+
+    #[test]
+    fn decoder_accepts_lowercase_hex_crlf_and_timestamps() {
+        assert_eq!(
+            decode(b"t1a11ff\r\n"),
+            vec![Ok(Event::Frame(Frame::data(0x1A1, &[0xFF])))]
+        );
+        // Adapters with timestamps on (`Z1`) append 4 hex digits of milliseconds.
+        assert_eq!(
+            decode(b"t1812ABCD1234\rr70111234\r"),
+            vec![
+                Ok(Event::Frame(Frame::data(0x181, &[0xAB, 0xCD]))),
+                Ok(Event::Frame(Frame::remote(0x701, 1).unwrap())),
+            ]
+        );
+    }
+
+    #[test]
+    fn bad_lines_are_typed_errors_naming_the_line() {
+        assert_eq!(
+            decode(b"t12\r"),
+            vec![err("t12", DecodeErrorKind::TooShort)]
+        );
+        assert_eq!(
+            decode(b"t1G10\r"),
+            vec![err("t1G10", DecodeErrorKind::BadHex { at: 2 })]
+        );
+        assert_eq!(
+            decode(b"t1819\r"),
+            vec![err("t1819", DecodeErrorKind::BadLength)]
+        );
+        assert_eq!(
+            decode(b"t18120\r"),
+            vec![err(
+                "t18120",
+                DecodeErrorKind::LengthMismatch { dlc: 2, digits: 1 }
+            )]
+        );
+        assert_eq!(
+            decode(b"t80000\r"),
+            vec![err("t80000", DecodeErrorKind::IdOutOfRange(0x800))]
+        );
+        assert_eq!(
+            decode(b"t1811x0\r"),
+            vec![err("t1811x0", DecodeErrorKind::BadHex { at: 5 })]
+        );
+        assert_eq!(
+            decode(b"hello\r"),
+            vec![err("hello", DecodeErrorKind::Unknown)]
+        );
+        assert_eq!(
+            decode(b"\xff\x00\r"),
+            vec![err("\\xff\\x00", DecodeErrorKind::Unknown)]
+        );
+        let msg = decode(b"t12\r").remove(0).unwrap_err().to_string();
+        assert_eq!(msg, "bad slcan line \"t12\": line too short for a frame");
+    }
+
+    #[test]
+    fn extended_frames_are_reported_not_decoded() {
+        assert_eq!(
+            decode(b"T1234567821122\rR123456780\r"),
+            vec![
+                err(
+                    "T1234567821122",
+                    DecodeErrorKind::ExtendedFrame { id: 0x1234_5678 }
+                ),
+                err(
+                    "R123456780",
+                    DecodeErrorKind::ExtendedFrame { id: 0x1234_5678 }
+                ),
+            ]
+        );
+    }
+
+    #[test]
+    fn overlong_garbage_is_one_error_and_the_decoder_recovers() {
+        let mut stream = vec![b'x'; 1000];
+        stream.extend_from_slice(b"\rt0800\r");
+        let out = decode(&stream);
+        assert_eq!(out.len(), 2);
+        let e = out[0].clone().unwrap_err();
+        assert_eq!(
+            (e.kind, e.line.len()),
+            (DecodeErrorKind::TooLong, MAX_INPUT_LINE)
+        );
+        assert_eq!(out[1], Ok(Event::Frame(Frame::data(0x080, &[]))));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn any_bytes_decode_without_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..512)) {
+            let mut d = Decoder::new();
+            d.push_all(&bytes, |_| {});
+            proptest::prop_assert!(d.pending() <= MAX_INPUT_LINE);
+        }
+
+        #[test]
+        fn every_standard_frame_round_trips(id in 0u16..=0x7FF, data in proptest::collection::vec(proptest::num::u8::ANY, 0..=8), remote: bool) {
+            let frame = if remote {
+                Frame::remote(u32::from(id), data.len() as u8).unwrap()
+            } else {
+                Frame::data(id, &data)
+            };
+            let line = encode(&Command::Transmit(frame)).unwrap();
+            proptest::prop_assert_eq!(decode(line.as_bytes()), vec![Ok(Event::Frame(frame))]);
+        }
+    }
+}
