@@ -13,9 +13,13 @@ pub struct BenchReport {
     /// slcan: encode each frame to a line and decode it back.
     pub slcan_codec_frames_per_s: f64,
     pub slcan_codec_elapsed: Duration,
+    /// Frames that came back equal to what was encoded (should be `frames`).
+    pub slcan_codec_round_trips: u64,
     /// Simulated bus: send on one port, receive on another.
     pub sim_bus_frames_per_s: f64,
     pub sim_bus_elapsed: Duration,
+    /// Frames received on the other port (should be `frames`).
+    pub sim_bus_received: u64,
 }
 
 /// Run both measurements over `frames` eight-byte frames.
@@ -29,8 +33,10 @@ pub fn run(frames: u64) -> BenchReport {
         frames,
         slcan_codec_frames_per_s: rate(codec_ok, codec_elapsed),
         slcan_codec_elapsed: codec_elapsed,
+        slcan_codec_round_trips: codec_ok,
         sim_bus_frames_per_s: rate(bus_ok, bus_elapsed),
         sim_bus_elapsed: bus_elapsed,
+        sim_bus_received: bus_ok,
     }
 }
 
@@ -79,4 +85,18 @@ fn sim_bus(frames: u64) -> (Duration, u64) {
         i += batch;
     }
     (start.elapsed(), ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_moves_every_frame_through_both_paths() {
+        let report = run(2000);
+        assert_eq!(report.frames, 2000);
+        assert_eq!(report.slcan_codec_round_trips, 2000, "{report:?}");
+        assert_eq!(report.sim_bus_received, 2000, "{report:?}");
+        assert!(report.slcan_codec_frames_per_s > 0.0 && report.sim_bus_frames_per_s > 0.0);
+    }
 }

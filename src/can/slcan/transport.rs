@@ -204,7 +204,10 @@ impl SlcanTransport {
 
     /// `C` (whatever the answer: a closed adapter may refuse it), `Sn`, `O`.
     async fn handshake(&self, bitrate: Bitrate) -> Result<(), OpenError> {
-        let _ = self.command(Command::Close).await;
+        match self.command(Command::Close).await {
+            Ok(()) | Err(OpenError::AdapterRejected { .. } | OpenError::AdapterSilent { .. }) => {}
+            Err(e) => return Err(e),
+        }
         self.command(Command::SetBitrate(bitrate)).await?;
         self.command(Command::Open).await
     }
