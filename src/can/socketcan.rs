@@ -152,3 +152,60 @@ impl CanTransport for SocketCanTransport {
         &self.uri
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_frames_decode_by_priority_bus_off_passive_ack_warning() {
+        // Class bits and data[1] as linux/can/error.h lays them out.
+        assert_eq!(
+            decode_error_frame(CAN_ERR_BUSOFF | CAN_ERR_CRTL, &[0, 0x20]),
+            CanError::BusOff
+        );
+        assert_eq!(
+            decode_error_frame(CAN_ERR_CRTL, &[0, CAN_ERR_CRTL_TX_PASSIVE]),
+            CanError::ErrorPassive
+        );
+        assert_eq!(
+            decode_error_frame(CAN_ERR_CRTL, &[0, CAN_ERR_CRTL_RX_PASSIVE]),
+            CanError::ErrorPassive
+        );
+        assert_eq!(decode_error_frame(CAN_ERR_ACK, &[0; 8]), CanError::NoAck);
+        assert_eq!(
+            decode_error_frame(CAN_ERR_CRTL, &[0, CAN_ERR_CRTL_RX_WARNING]),
+            CanError::ErrorWarning
+        );
+        // Controller status bits only count with the CRTL class; short data is tolerated.
+        assert_eq!(
+            decode_error_frame(0x0008, &[0, CAN_ERR_CRTL_TX_PASSIVE]),
+            CanError::Other(0x0008)
+        );
+        assert_eq!(
+            decode_error_frame(CAN_ERR_CRTL, &[]),
+            CanError::Other(CAN_ERR_CRTL)
+        );
+    }
+
+    #[test]
+    fn frames_convert_both_ways_and_extended_ids_are_skipped() {
+        for frame in [
+            Frame::data(0x601, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0]),
+            Frame::data(0x080, &[]),
+            Frame::remote(0x701, 1).unwrap(),
+        ] {
+            let raw = to_socketcan(&frame).unwrap();
+            assert_eq!(from_socketcan(&raw), Some(frame));
+        }
+        assert_eq!(to_socketcan(&Frame::error(CanError::BusOff)), None);
+        let ext = socketcan::CanFrame::new(socketcan::ExtendedId::new(0x1234_5678).unwrap(), &[1])
+            .unwrap();
+        assert_eq!(from_socketcan(&ext), None);
+        let bus_off = socketcan::CanErrorFrame::new_error(CAN_ERR_BUSOFF, &[]).unwrap();
+        assert_eq!(
+            from_socketcan(&socketcan::CanFrame::Error(bus_off)),
+            Some(Frame::error(CanError::BusOff))
+        );
+    }
+}
