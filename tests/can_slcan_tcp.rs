@@ -104,7 +104,9 @@ async fn hub_answers_commands_byte_for_byte_and_relays_only_to_open_clients() {
 
     b.write_all(b"O\r").await.unwrap();
     expect(&mut b, b"\r").await;
-    a.write_all(b"t1812ABCD\rT123456781AA\rt12\r").await.unwrap();
+    a.write_all(b"t1812ABCD\rT123456781AA\rt12\r")
+        .await
+        .unwrap();
     // Sender: z for standard, Z for extended, BEL for the malformed line.
     expect(&mut a, b"z\rZ\r\x07").await;
     // Receiver: both valid frame lines verbatim, the bad one not at all.
