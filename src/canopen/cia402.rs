@@ -1,0 +1,1 @@
+//! cia402 (in progress)

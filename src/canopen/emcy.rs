@@ -1,0 +1,1 @@
+//! emcy (in progress)

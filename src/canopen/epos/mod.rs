@@ -1,0 +1,1 @@
+//! epos (in progress)
