@@ -1,1 +1,17 @@
-//! epos (in progress)
+//! Maxon EPOS specifics: object indices, the EPOS2 IPM PVT record and buffer status,
+//! identity and drive family, trajectory streaming (EPOS2 IPM, EPOS4 CSP) and unit
+//! conversions. Sources: EPOS2 Firmware Specification, application note
+//! "Interpolated Position Mode", EPOS4 Firmware Specification (via CANOPEN.md).
+
+mod identity;
+mod ipm;
+pub mod objects;
+mod stream;
+pub mod units;
+
+pub use identity::{DriveFamily, Identity, IdentityError, MAXON_VENDOR_ID};
+pub use ipm::{BufferStatus, PVT_TIME_MAX_MS, PVT_VELOCITY_MAX_RPM, PvtError, PvtRecord};
+pub use stream::{
+    CspStreamer, DrivePoint, DriveTrajectory, IpmLevels, IpmStreamer, StreamError, StreamInput,
+    TrajectoryStreamer,
+};

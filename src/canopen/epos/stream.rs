@@ -1,0 +1,507 @@
+//! Trajectory streaming, sans-I/O, shared by EPOS2 (IPM: PVT records refilled from
+//! the buffer status) and EPOS4 (CSP: one target position per SYNC).
+
+use super::ipm::{BufferStatus, PvtError, PvtRecord};
+use crate::can::Frame;
+
+/// One point of a joint trajectory in drive units, at `t_ms` from the start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DrivePoint {
+    pub t_ms: u32,
+    pub position_qc: i32,
+    pub velocity_rpm: i32,
+}
+
+/// A trajectory in drive units: at least two points, strictly increasing times,
+/// starting at t = 0.
+///
+/// For IPM, point k becomes a PVT record whose time byte is `t[k+1] - t[k]` (the
+/// duration of the segment it starts) and the last point a record with time 0, which
+/// ends the motion without an underflow error (EPOS2 IPM application note).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DriveTrajectory {
+    points: Vec<DrivePoint>,
+}
+
+/// Why a trajectory cannot be streamed, or streaming failed.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum StreamError {
+    #[error("trajectory needs at least 2 points, has {0}")]
+    TooFewPoints(usize),
+    #[error("trajectory must start at t = 0 ms, starts at {0} ms")]
+    StartTime(u32),
+    #[error("trajectory time does not increase at point {index}")]
+    TimeNotIncreasing { index: usize },
+    #[error("point {index}: {source}")]
+    Pvt { index: usize, source: PvtError },
+    #[error("IPM buffer error: {0}")]
+    Buffer(BufferStatus),
+    #[error("drive left IP mode with {remaining} records still to send")]
+    IpStopped { remaining: usize },
+    #[error("CSP period must be positive")]
+    ZeroPeriod,
+    #[error("CSP sample at {t_ms} ms is outside the i32 position range")]
+    PositionOverflow { t_ms: u32 },
+}
+
+impl DriveTrajectory {
+    pub fn new(points: Vec<DrivePoint>) -> Result<DriveTrajectory, StreamError> {
+        if points.len() < 2 {
+            return Err(StreamError::TooFewPoints(points.len()));
+        }
+        if points[0].t_ms != 0 {
+            return Err(StreamError::StartTime(points[0].t_ms));
+        }
+        if let Some(i) = points.windows(2).position(|w| w[1].t_ms <= w[0].t_ms) {
+            return Err(StreamError::TimeNotIncreasing { index: i + 1 });
+        }
+        Ok(DriveTrajectory { points })
+    }
+
+    pub fn points(&self) -> &[DrivePoint] {
+        &self.points
+    }
+
+    pub fn duration_ms(&self) -> u32 {
+        self.points.last().map_or(0, |p| p.t_ms)
+    }
+
+    /// The PVT records for IPM (range-checked: velocity i24, segment time <= 255 ms).
+    pub fn pvt_records(&self) -> Result<Vec<PvtRecord>, StreamError> {
+        let n = self.points.len();
+        (0..n)
+            .map(|i| {
+                let p = self.points[i];
+                let dt = if i + 1 < n {
+                    self.points[i + 1].t_ms - p.t_ms
+                } else {
+                    0
+                };
+                PvtRecord::new(p.position_qc, p.velocity_rpm, dt)
+                    .map_err(|source| StreamError::Pvt { index: i, source })
+            })
+            .collect()
+    }
+
+    /// Cubic Hermite interpolation (the PVT spline of IPM) at `t_ms`, in qc.
+    /// `qc_per_rev` converts the rpm velocities to qc/ms.
+    pub fn position_at(&self, t_ms: f64, qc_per_rev: f64) -> f64 {
+        let pts = &self.points;
+        let last = pts[pts.len() - 1];
+        if t_ms >= f64::from(last.t_ms) {
+            return f64::from(last.position_qc);
+        }
+        if t_ms <= 0.0 {
+            return f64::from(pts[0].position_qc);
+        }
+        let k = pts.partition_point(|p| f64::from(p.t_ms) <= t_ms) - 1;
+        let (a, b) = (pts[k], pts[k + 1]);
+        let h = f64::from(b.t_ms - a.t_ms);
+        let s = (t_ms - f64::from(a.t_ms)) / h;
+        let to_qc_per_ms = qc_per_rev / 60_000.0;
+        let (p0, p1) = (f64::from(a.position_qc), f64::from(b.position_qc));
+        let (v0, v1) = (
+            f64::from(a.velocity_rpm) * to_qc_per_ms * h,
+            f64::from(b.velocity_rpm) * to_qc_per_ms * h,
+        );
+        let (s2, s3) = (s * s, s * s * s);
+        (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+            + (s3 - 2.0 * s2 + s) * v0
+            + (-2.0 * s3 + 3.0 * s2) * p1
+            + (s3 - s2) * v1
+    }
+}
+
+/// What the rig tells a streamer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StreamInput {
+    /// A TPDO carried the IPM buffer status (and, if mapped, 0x60C4 sub4 used entries).
+    BufferStatus {
+        status: BufferStatus,
+        used_entries: Option<u16>,
+    },
+    /// The SYNC producer just sent a SYNC.
+    Sync,
+}
+
+/// Streams one axis' trajectory to its drive as RPDO frames.
+pub trait TrajectoryStreamer {
+    /// Frames to send before the start command (IPM: fill the buffer; CSP: the first target).
+    fn prime(&mut self) -> Vec<Frame>;
+    /// Frames to send in reaction to `input`.
+    fn on_input(&mut self, input: StreamInput) -> Result<Vec<Frame>, StreamError>;
+    /// Frames not yet sent.
+    fn remaining(&self) -> usize;
+    /// Everything has been sent.
+    fn is_finished(&self) -> bool {
+        self.remaining() == 0
+    }
+}
+
+/// IPM buffer levels (0x60C4 sub1, 0x20C4 sub2/sub3); EPOS2 defaults 64, 4, 60.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct IpmLevels {
+    pub underflow_warning: u16,
+    pub overflow_warning: u16,
+}
+
+impl Default for IpmLevels {
+    fn default() -> Self {
+        IpmLevels {
+            underflow_warning: 4,
+            overflow_warning: 60,
+        }
+    }
+}
+
+/// EPOS2 IPM: PVT records on an RPDO that maps only 0x20C1 (64 bits, type 255).
+#[derive(Clone, Debug)]
+pub struct IpmStreamer {
+    cob_id: u16,
+    records: Vec<PvtRecord>,
+    next: usize,
+    levels: IpmLevels,
+    /// Refill on the underflow warning only once per warning episode.
+    armed: bool,
+    seen_active: bool,
+}
+
+impl IpmStreamer {
+    pub fn new(
+        cob_id: u16,
+        trajectory: &DriveTrajectory,
+        levels: IpmLevels,
+    ) -> Result<IpmStreamer, StreamError> {
+        Ok(IpmStreamer {
+            cob_id,
+            records: trajectory.pvt_records()?,
+            next: 0,
+            levels,
+            armed: true,
+            seen_active: false,
+        })
+    }
+
+    fn take(&mut self, n: usize) -> Vec<Frame> {
+        let end = (self.next + n).min(self.records.len());
+        let frames = self.records[self.next..end]
+            .iter()
+            .map(|r| Frame::data(self.cob_id, &r.to_bytes()))
+            .collect();
+        self.next = end;
+        frames
+    }
+}
+
+impl TrajectoryStreamer for IpmStreamer {
+    /// Up to the overflow warning level (the buffer is empty after 0x60C4 sub6 = 0, 1).
+    fn prime(&mut self) -> Vec<Frame> {
+        self.take(usize::from(self.levels.overflow_warning))
+    }
+
+    fn on_input(&mut self, input: StreamInput) -> Result<Vec<Frame>, StreamError> {
+        let StreamInput::BufferStatus {
+            status,
+            used_entries,
+        } = input
+        else {
+            return Ok(Vec::new());
+        };
+        if status.has_error() {
+            return Err(StreamError::Buffer(status));
+        }
+        if status.ip_active() {
+            self.seen_active = true;
+        } else if self.seen_active && !self.is_finished() {
+            return Err(StreamError::IpStopped {
+                remaining: self.remaining(),
+            });
+        }
+        if status.overflow_warning() {
+            return Ok(Vec::new());
+        }
+        let room = match used_entries {
+            Some(used) => self.levels.overflow_warning.saturating_sub(used),
+            None if status.underflow_warning() && self.armed => {
+                self.armed = false;
+                self.levels
+                    .overflow_warning
+                    .saturating_sub(self.levels.underflow_warning)
+            }
+            None => {
+                if !status.underflow_warning() {
+                    self.armed = true;
+                }
+                0
+            }
+        };
+        Ok(self.take(usize::from(room)))
+    }
+
+    fn remaining(&self) -> usize {
+        self.records.len() - self.next
+    }
+}
+
+/// EPOS4 CSP: one 0x607A target per SYNC on a synchronous RPDO mapping only 0x607A.
+#[derive(Clone, Debug)]
+pub struct CspStreamer {
+    cob_id: u16,
+    targets: Vec<i32>,
+    next: usize,
+}
+
+impl CspStreamer {
+    /// Samples `trajectory` every `period_ms` (0x60C2) from t = 0 to its end inclusive.
+    pub fn new(
+        cob_id: u16,
+        trajectory: &DriveTrajectory,
+        period_ms: u32,
+        qc_per_rev: f64,
+    ) -> Result<CspStreamer, StreamError> {
+        if period_ms == 0 {
+            return Err(StreamError::ZeroPeriod);
+        }
+        let end = trajectory.duration_ms();
+        let mut targets = Vec::with_capacity((end / period_ms + 2) as usize);
+        let mut t = 0u32;
+        loop {
+            let t_eff = t.min(end);
+            let p = trajectory.position_at(f64::from(t_eff), qc_per_rev).round();
+            if !(f64::from(i32::MIN)..=f64::from(i32::MAX)).contains(&p) {
+                return Err(StreamError::PositionOverflow { t_ms: t_eff });
+            }
+            targets.push(p as i32);
+            if t >= end {
+                break;
+            }
+            t += period_ms;
+        }
+        Ok(CspStreamer {
+            cob_id,
+            targets,
+            next: 0,
+        })
+    }
+
+    /// Streams these targets as given, one per SYNC.
+    pub fn from_targets(cob_id: u16, targets: Vec<i32>) -> CspStreamer {
+        CspStreamer {
+            cob_id,
+            targets,
+            next: 0,
+        }
+    }
+
+    pub fn targets(&self) -> &[i32] {
+        &self.targets
+    }
+
+    fn take(&mut self) -> Vec<Frame> {
+        match self.targets.get(self.next) {
+            Some(p) => {
+                self.next += 1;
+                vec![Frame::data(self.cob_id, &p.to_le_bytes())]
+            }
+            None => Vec::new(),
+        }
+    }
+}
+
+impl TrajectoryStreamer for CspStreamer {
+    fn prime(&mut self) -> Vec<Frame> {
+        self.take()
+    }
+
+    fn on_input(&mut self, input: StreamInput) -> Result<Vec<Frame>, StreamError> {
+        Ok(match input {
+            StreamInput::Sync => self.take(),
+            StreamInput::BufferStatus { .. } => Vec::new(),
+        })
+    }
+
+    fn remaining(&self) -> usize {
+        self.targets.len() - self.next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pt(t_ms: u32, position_qc: i32, velocity_rpm: i32) -> DrivePoint {
+        DrivePoint {
+            t_ms,
+            position_qc,
+            velocity_rpm,
+        }
+    }
+
+    /// 100 points 10 ms apart, constant 60 rpm with 2000 qc/rev = 2 qc/ms.
+    fn ramp(n: u32) -> DriveTrajectory {
+        DriveTrajectory::new((0..n).map(|i| pt(i * 10, (i * 20) as i32, 60)).collect()).unwrap()
+    }
+
+    fn status(bits: u16) -> StreamInput {
+        StreamInput::BufferStatus {
+            status: BufferStatus(bits),
+            used_entries: None,
+        }
+    }
+
+    #[test]
+    fn trajectory_validation() {
+        assert_eq!(
+            DriveTrajectory::new(vec![pt(0, 0, 0)]),
+            Err(StreamError::TooFewPoints(1))
+        );
+        assert_eq!(
+            DriveTrajectory::new(vec![pt(5, 0, 0), pt(6, 0, 0)]),
+            Err(StreamError::StartTime(5))
+        );
+        assert_eq!(
+            DriveTrajectory::new(vec![pt(0, 0, 0), pt(10, 0, 0), pt(10, 0, 0)]),
+            Err(StreamError::TimeNotIncreasing { index: 2 })
+        );
+    }
+
+    #[test]
+    fn pvt_records_carry_segment_times_and_end_with_zero_time() {
+        let t = DriveTrajectory::new(vec![pt(0, 0, 0), pt(10, 100, 600), pt(30, 300, 0)]).unwrap();
+        let r = t.pvt_records().unwrap();
+        assert_eq!(
+            r.iter().map(|r| r.time_ms()).collect::<Vec<_>>(),
+            [10, 20, 0]
+        );
+        let long = DriveTrajectory::new(vec![pt(0, 0, 0), pt(300, 0, 0)]).unwrap();
+        assert_eq!(
+            long.pvt_records(),
+            Err(StreamError::Pvt {
+                index: 0,
+                source: PvtError::TimeOutOfRange(300)
+            })
+        );
+        let fast = DriveTrajectory::new(vec![pt(0, 0, 9_000_000), pt(1, 0, 0)]).unwrap();
+        assert!(matches!(
+            fast.pvt_records(),
+            Err(StreamError::Pvt { index: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn ipm_primes_to_overflow_level_and_sends_rpdo_bytes() {
+        let mut s = IpmStreamer::new(0x401, &ramp(100), IpmLevels::default()).unwrap();
+        let f = s.prime();
+        assert_eq!(f.len(), 60);
+        assert_eq!(f[0].id(), 0x401);
+        // point 1: 20 qc, 60 rpm, 10 ms
+        assert_eq!(f[1].payload(), [20, 0, 0, 0, 60, 0, 0, 10]);
+        assert_eq!(s.remaining(), 40);
+    }
+
+    #[test]
+    fn ipm_refills_once_per_underflow_warning_and_stops_at_overflow() {
+        let mut s = IpmStreamer::new(0x401, &ramp(200), IpmLevels::default()).unwrap();
+        s.prime();
+        assert!(
+            s.on_input(status(0xC000)).unwrap().is_empty(),
+            "no warning: wait"
+        );
+        assert_eq!(s.on_input(status(0xC001)).unwrap().len(), 56, "60 - 4");
+        assert!(
+            s.on_input(status(0xC001)).unwrap().is_empty(),
+            "same episode"
+        );
+        assert!(
+            s.on_input(status(0xC002)).unwrap().is_empty(),
+            "overflow: stop"
+        );
+        assert!(s.on_input(status(0xC000)).unwrap().is_empty());
+        assert_eq!(s.on_input(status(0xC001)).unwrap().len(), 56, "re-armed");
+        assert!(s.on_input(StreamInput::Sync).unwrap().is_empty());
+    }
+
+    #[test]
+    fn ipm_uses_used_entries_when_mapped_and_ends_with_zero_time_record() {
+        let mut s = IpmStreamer::new(0x401, &ramp(100), IpmLevels::default()).unwrap();
+        s.prime();
+        let f = s
+            .on_input(StreamInput::BufferStatus {
+                status: BufferStatus(0xC000),
+                used_entries: Some(30),
+            })
+            .unwrap();
+        assert_eq!(f.len(), 30);
+        let f = s
+            .on_input(StreamInput::BufferStatus {
+                status: BufferStatus(0xC000),
+                used_entries: Some(10),
+            })
+            .unwrap();
+        assert_eq!(f.len(), 10);
+        assert!(s.is_finished());
+        assert_eq!(f.last().unwrap().payload()[7], 0, "final record has time 0");
+        // drive leaves IP mode after the end: fine
+        assert!(s.on_input(status(0x4000)).is_ok());
+    }
+
+    #[test]
+    fn ipm_reports_buffer_errors_and_premature_stop() {
+        let mut s = IpmStreamer::new(0x401, &ramp(100), IpmLevels::default()).unwrap();
+        s.prime();
+        assert_eq!(
+            s.on_input(status(0xC100)),
+            Err(StreamError::Buffer(BufferStatus(0xC100)))
+        );
+        let mut s = IpmStreamer::new(0x401, &ramp(100), IpmLevels::default()).unwrap();
+        s.prime();
+        assert!(
+            s.on_input(status(0x4000)).unwrap().is_empty(),
+            "not started yet"
+        );
+        s.on_input(status(0xC000)).unwrap();
+        assert_eq!(
+            s.on_input(status(0x4000)),
+            Err(StreamError::IpStopped { remaining: 40 })
+        );
+    }
+
+    #[test]
+    fn csp_sends_one_target_per_sync_on_the_pvt_spline() {
+        // 2000 qc/rev: 60 rpm = 2 qc/ms, so constant-velocity points lie on a line
+        let mut s = CspStreamer::new(0x301, &ramp(11), 2, 2000.0).unwrap();
+        assert_eq!(s.targets().len(), 51);
+        assert_eq!(s.targets()[..4], [0, 4, 8, 12]);
+        assert_eq!(*s.targets().last().unwrap(), 200);
+        let f = s.prime();
+        assert_eq!((f[0].id(), f[0].payload()), (0x301, &[0u8, 0, 0, 0][..]));
+        let f = s.on_input(StreamInput::Sync).unwrap();
+        assert_eq!(f[0].payload(), 4i32.to_le_bytes());
+        assert!(s.on_input(status(0x0001)).unwrap().is_empty());
+        while !s.is_finished() {
+            assert_eq!(s.on_input(StreamInput::Sync).unwrap().len(), 1);
+        }
+        assert!(s.on_input(StreamInput::Sync).unwrap().is_empty());
+    }
+
+    #[test]
+    fn hermite_matches_endpoints_and_velocities() {
+        // rest to rest over 100 ms, 1000 qc: midpoint of the cubic is 500
+        let t = DriveTrajectory::new(vec![pt(0, 0, 0), pt(100, 1000, 0)]).unwrap();
+        assert_eq!(t.position_at(50.0, 2000.0), 500.0);
+        assert_eq!(t.position_at(100.0, 2000.0), 1000.0);
+        assert_eq!(t.position_at(-1.0, 2000.0), 0.0);
+        assert!(
+            t.position_at(10.0, 2000.0) < 100.0,
+            "starts slowly from rest"
+        );
+        assert_eq!(
+            CspStreamer::new(0x301, &t, 0, 2000.0).unwrap_err(),
+            StreamError::ZeroPeriod
+        );
+        // a period that does not divide the duration still ends on the last point
+        let s = CspStreamer::new(0x301, &t, 30, 2000.0).unwrap();
+        assert_eq!(s.targets().len(), 5);
+        assert_eq!(*s.targets().last().unwrap(), 1000);
+    }
+}
