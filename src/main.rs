@@ -1,3 +1,8 @@
+//! pkmctl: the operator console's command line.
+
+mod cli;
+
 fn main() {
-    println!("pkmctl");
+    let code = cli::main();
+    std::process::exit(code);
 }

@@ -1,7 +1,10 @@
 //! A plan: machine + task + scheme + decision variables, sampled into joint trajectories with
 //! predicted torques and kappa, and the preflight checks that must pass before the rig moves.
 
-use crate::model::{Evaluation, Manipulator, Task, Trace, UnlockSet, Workspace, evaluate_trajectory, TrajectoryInput, TrajectoryUnreachable};
+use crate::model::{
+    Evaluation, Manipulator, Task, Trace, TrajectoryInput, TrajectoryUnreachable, UnlockSet,
+    Workspace, evaluate_trajectory,
+};
 use crate::profile::{AxisKind, Profile};
 use crate::resolve::{CostEval, Objective, Problem, SchemeKind, Weights};
 use serde::Serialize;
@@ -156,7 +159,9 @@ pub enum CheckFailure {
         limit: f64,
         unit: &'static str,
     },
-    #[error("delta{chain} reaches {delta_m:.4} m at t = {t_s:.3} s, outside the stroke [{min:.3}, {max:.3}] m")]
+    #[error(
+        "delta{chain} reaches {delta_m:.4} m at t = {t_s:.3} s, outside the stroke [{min:.3}, {max:.3}] m"
+    )]
     Stroke {
         chain: usize,
         delta_m: f64,
@@ -166,7 +171,9 @@ pub enum CheckFailure {
     },
     #[error("the plan is for {plan} but the rig has {rig} unlocked")]
     LockPattern { plan: String, rig: String },
-    #[error("{joint} stands at {actual:.4}, the plan starts at {planned:.4} (tolerance {tolerance:.4})")]
+    #[error(
+        "{joint} stands at {actual:.4}, the plan starts at {planned:.4} (tolerance {tolerance:.4})"
+    )]
     StartPose {
         joint: String,
         actual: f64,
@@ -191,7 +198,7 @@ pub fn preflight(plan: &Plan, profile: &Profile) -> Vec<CheckFailure> {
     }
     for (j, name) in plan.joint_names.iter().enumerate() {
         let tau = e.peak_torque_nm[j];
-        if !(tau <= l.torque_limit_nm) {
+        if tau.is_nan() || tau > l.torque_limit_nm {
             out.push(CheckFailure::Torque {
                 joint: name.clone(),
                 torque_nm: tau,
@@ -203,7 +210,7 @@ pub fn preflight(plan: &Plan, profile: &Profile) -> Vec<CheckFailure> {
         } else {
             (l.prismatic_speed_limit_m_s, "m/s")
         };
-        if !(e.peak_rate[j] <= limit) {
+        if e.peak_rate[j].is_nan() || e.peak_rate[j] > limit {
             out.push(CheckFailure::Speed {
                 joint: name.clone(),
                 rate: e.peak_rate[j],
@@ -248,7 +255,11 @@ pub fn check_against_rig(
     }
     let start = plan.start_position();
     for (j, (&actual, &planned)) in rig_position.iter().zip(start.iter()).enumerate() {
-        let kind = if j < 3 { AxisKind::Revolute } else { AxisKind::Prismatic };
+        let kind = if j < 3 {
+            AxisKind::Revolute
+        } else {
+            AxisKind::Prismatic
+        };
         let tolerance = if j < 3 {
             profile.limits.start_tolerance_rad
         } else {
@@ -290,9 +301,9 @@ impl Plan {
         let mut out = [0.0; 6];
         if let Some(t) = self.trace.tau_nm.get(k) {
             out[..3].copy_from_slice(&t[..3]);
-            for col in 3..manipulator.n_theta() {
+            for (col, &tau) in t.iter().enumerate().take(manipulator.n_theta()).skip(3) {
                 if let Some(c) = manipulator.chain_of_column(col) {
-                    out[2 + c] = t[col];
+                    out[2 + c] = tau;
                 }
             }
         }

@@ -1,0 +1,139 @@
+//! `pkmctl bench`: figures with units and the machine they ran on.
+
+use super::{ProfileArg, load_profile, load_task};
+use clap::{Args, ValueEnum};
+use pkmctl::model::{UnlockSet, Workspace};
+use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BenchKind {
+    /// ns per sample of the full evaluation (kinematics, dynamics, kappa), single thread.
+    Model,
+    /// Wall time of the whole Table 5 study on all cores.
+    Study,
+    /// Frames/s through the slcan codec and the sim bus.
+    Bus,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    pub what: BenchKind,
+    #[command(flatten)]
+    pub profile: ProfileArg,
+}
+
+pub fn machine_line() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!(
+        "machine: {cpu}, {cores} cores; build: {}",
+        if cfg!(debug_assertions) {
+            "debug (use --release for figures)"
+        } else {
+            "release"
+        }
+    )
+}
+
+pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
+    println!("{}", machine_line());
+    match a.what {
+        BenchKind::Model => bench_model(&a),
+        BenchKind::Study => bench_study(&a),
+        BenchKind::Bus => bench_bus(),
+    }
+}
+
+fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
+    let profile = load_profile(&a.profile.profile)?;
+    let task = load_task("paper-line", &a.profile.profile)?;
+    let weights = Weights::from(&profile.cost);
+    let cases = [
+        ("3RRR {}", UnlockSet::NONE, SchemeKind::None, vec![]),
+        (
+            "3PRRR {1,2,3} ongoing",
+            UnlockSet::ALL,
+            SchemeKind::Ongoing,
+            vec![0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29],
+        ),
+    ];
+    println!(
+        "full evaluation (inverse kinematics, rates, generalised forces, friction, kappa) at 1001 samples, single thread:"
+    );
+    for (name, unlocked, kind, x) in cases {
+        let p = Problem::new(
+            &profile,
+            &task,
+            unlocked,
+            kind,
+            Objective::Weighted,
+            weights,
+            1001,
+        );
+        let mut ws = Workspace::new();
+        // Warm up, then the best of 7 rounds of ~0.15 s.
+        for _ in 0..50 {
+            std::hint::black_box(p.cost(&x, &mut ws));
+        }
+        let mut best = f64::INFINITY;
+        for _ in 0..7 {
+            let t0 = Instant::now();
+            let mut n = 0usize;
+            while t0.elapsed().as_secs_f64() < 0.15 {
+                std::hint::black_box(p.cost(std::hint::black_box(&x), &mut ws));
+                n += 1;
+            }
+            let ns = t0.elapsed().as_secs_f64() * 1e9 / (n as f64 * 1001.0);
+            best = best.min(ns);
+        }
+        println!(
+            "  {name:<24} {best:>8.1} ns/sample  ({:.1} us per 1001-sample trajectory)",
+            best * 1001.0 / 1e3
+        );
+    }
+    Ok(0)
+}
+
+fn bench_study(a: &BenchArgs) -> anyhow::Result<i32> {
+    let args = super::compute::StudyArgs {
+        profile: a.profile.clone(),
+        task: "paper-line".into(),
+        all_unlock_sets: false,
+        seed: 1,
+        json: false,
+    };
+    let mut walls = Vec::new();
+    for _ in 0..3 {
+        let (rows, wall) = super::compute::run_study_rows(&args)?;
+        walls.push((wall, rows));
+    }
+    walls.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (wall, rows) = &walls[1];
+    print!("{}", super::compute::study_table(rows, *wall));
+    let evals: usize = rows.iter().map(|r| r.evaluations).sum();
+    println!(
+        "study (7 rows, seed 1): median of 3 runs {:.3} s wall, {} evaluations, on {} threads",
+        wall,
+        evals,
+        rayon::current_num_threads()
+    );
+    Ok(0)
+}
+
+fn bench_bus() -> anyhow::Result<i32> {
+    let r = pkmctl::can::bench::run(200_000);
+    println!(
+        "slcan codec (encode + decode): {:.0} frames/s; sim bus (send -> receive): {:.0} frames/s",
+        r.slcan_codec_frames_per_s, r.sim_bus_frames_per_s
+    );
+    Ok(0)
+}

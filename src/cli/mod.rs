@@ -1,0 +1,98 @@
+//! Command-line front end: parses arguments (clap) and calls the library.
+
+mod bench;
+mod compute;
+
+use clap::{Args, Parser, Subcommand};
+use pkmctl::profile::{Profile, TaskFile};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pkmctl",
+    version,
+    about = "Operator console for kinematically redundant planar parallel manipulators (3PRRR)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Evaluate one trajectory: max torque, max kappa, cost.
+    Evaluate(compute::EvaluateArgs),
+    /// Optimise the redundant axes for a task and print the plan.
+    Plan(compute::PlanArgs),
+    /// The paper's Table 5 study: every machine and scheme, beside the paper's numbers.
+    Study(compute::StudyArgs),
+    /// Sweep w1/w2: the front of max torque against max kappa.
+    Pareto(compute::ParetoArgs),
+    /// Benchmarks: model, study, bus, tui, faults.
+    Bench(bench::BenchArgs),
+}
+
+/// Options every command that loads a profile shares.
+#[derive(Args, Debug, Clone)]
+pub struct ProfileArg {
+    /// Rig profile (TOML).
+    #[arg(long, default_value_os_t = default_profile())]
+    pub profile: PathBuf,
+}
+
+/// `profiles/usp-3prrr.toml` of the working directory, else of the source tree.
+pub fn default_profile() -> PathBuf {
+    let local = PathBuf::from("profiles/usp-3prrr.toml");
+    if local.exists() {
+        local
+    } else {
+        PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/profiles/usp-3prrr.toml"
+        ))
+    }
+}
+
+/// The tasks folder beside a profile.
+pub fn tasks_dir(profile: &Path) -> PathBuf {
+    profile
+        .parent()
+        .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"))
+}
+
+pub fn load_profile(path: &Path) -> anyhow::Result<Profile> {
+    Ok(Profile::load(path)?)
+}
+
+pub fn load_task(name: &str, profile: &Path) -> anyhow::Result<pkmctl::model::Task> {
+    let path = TaskFile::resolve_path(name, &tasks_dir(profile));
+    let file = TaskFile::load(&path)?;
+    Ok(pkmctl::model::Task::from_file(&file))
+}
+
+/// Exit codes: 0 ok, 1 failure, 2 bad input or an unreachable pose.
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Some(Command::Evaluate(a)) => compute::evaluate(a),
+        Some(Command::Plan(a)) => compute::plan(a),
+        Some(Command::Study(a)) => compute::study(a),
+        Some(Command::Pareto(a)) => compute::pareto(a),
+        Some(Command::Bench(a)) => bench::run(a),
+        None => {
+            eprintln!("pkmctl: the console is not built yet; try `pkmctl --help`");
+            Ok(1)
+        }
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("pkmctl: {e:#}");
+            if e.downcast_ref::<pkmctl::profile::ConfigError>().is_some() {
+                2
+            } else {
+                1
+            }
+        }
+    }
+}
