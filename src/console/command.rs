@@ -1,0 +1,304 @@
+//! Operator commands and their text form, shared by the script mode and the TUI's `:` line.
+
+use crate::resolve::{Objective, SchemeKind};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlatformDof {
+    X,
+    Y,
+    Alpha,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    Unlock(usize),
+    Lock(usize),
+    Task(String),
+    Scheme(SchemeKind),
+    Objective(Objective),
+    Weights {
+        w_torque: f64,
+        w_kappa: f64,
+    },
+    Seed(u64),
+    Optimise,
+    Cancel,
+    Connect,
+    Home,
+    /// Axis 0..6 (theta1..3, delta1..3), joint units per second.
+    Jog {
+        axis: usize,
+        velocity: f64,
+    },
+    /// The platform in x, y (m/s) or alpha (rad/s) through the inverse kinematics.
+    JogPlatform {
+        dof: PlatformDof,
+        velocity: f64,
+    },
+    JogStop,
+    GoToStart,
+    Execute,
+    Stop,
+    EStop,
+    Reset,
+    Disconnect,
+    Quit,
+}
+
+impl Command {
+    /// The command's word, as refusals name it.
+    pub fn name(&self) -> String {
+        match self {
+            Command::Unlock(_) => "unlock",
+            Command::Lock(_) => "lock",
+            Command::Task(_) => "task",
+            Command::Scheme(_) => "scheme",
+            Command::Objective(_) => "objective",
+            Command::Weights { .. } => "weights",
+            Command::Seed(_) => "seed",
+            Command::Optimise => "optimise",
+            Command::Cancel => "cancel",
+            Command::Connect => "connect",
+            Command::Home => "home",
+            Command::Jog { .. } | Command::JogPlatform { .. } => "jog",
+            Command::JogStop => "jog stop",
+            Command::GoToStart => "start",
+            Command::Execute => "execute",
+            Command::Stop => "stop",
+            Command::EStop => "estop",
+            Command::Reset => "reset",
+            Command::Disconnect => "disconnect",
+            Command::Quit => "quit",
+        }
+        .to_string()
+    }
+}
+
+/// A command line that does not parse: the 1-based column and what was expected there.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("column {column}: {message}")]
+pub struct ParseError {
+    pub column: usize,
+    pub message: String,
+}
+
+/// The words of a line with their 1-based columns.
+pub fn words(line: &str) -> Vec<(usize, &str)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (i, c) in line.char_indices() {
+        if c.is_whitespace() {
+            if let Some(s) = start.take() {
+                out.push((s + 1, &line[s..i]));
+            }
+        } else if start.is_none() {
+            start = Some(i);
+        }
+    }
+    if let Some(s) = start {
+        out.push((s + 1, &line[s..]));
+    }
+    out
+}
+
+pub const COMMAND_HELP: &str = "unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit";
+
+fn err(column: usize, message: impl Into<String>) -> ParseError {
+    ParseError {
+        column,
+        message: message.into(),
+    }
+}
+
+fn number(w: Option<&(usize, &str)>, after: usize, what: &str) -> Result<f64, ParseError> {
+    let (col, text) = w.ok_or_else(|| err(after, format!("expected {what}")))?;
+    text.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| err(*col, format!("expected {what}, got `{text}`")))
+}
+
+fn end(ws: &[(usize, &str)], n: usize) -> Result<(), ParseError> {
+    match ws.get(n) {
+        None => Ok(()),
+        Some((c, t)) => Err(err(
+            *c,
+            format!("unexpected `{t}` at the end of the command"),
+        )),
+    }
+}
+
+/// Parse one command; `Ok(vec)` because `unlock 1,2` is one command per axis.
+pub fn parse_command(line: &str) -> Result<Vec<Command>, ParseError> {
+    let ws = words(line);
+    let Some(&(c0, head)) = ws.first() else {
+        return Err(err(1, format!("expected a command: {COMMAND_HELP}")));
+    };
+    let after = c0 + head.len() + 1;
+    let arg = ws.get(1);
+    let one = |c: Command, n: usize| -> Result<Vec<Command>, ParseError> {
+        end(&ws, n)?;
+        Ok(vec![c])
+    };
+    match head.to_ascii_lowercase().as_str() {
+        "unlock" | "lock" => {
+            let (col, list) =
+                arg.ok_or_else(|| err(after, "expected prismatic axis numbers such as `1,3`"))?;
+            end(&ws, 2)?;
+            let mut out = Vec::new();
+            for p in list.split(',') {
+                let n: usize = p
+                    .trim()
+                    .parse()
+                    .ok()
+                    .filter(|n| (1..=3).contains(n))
+                    .ok_or_else(|| {
+                        err(
+                            *col,
+                            format!("expected prismatic axis numbers 1, 2 or 3, got `{p}`"),
+                        )
+                    })?;
+                out.push(if head.eq_ignore_ascii_case("unlock") {
+                    Command::Unlock(n)
+                } else {
+                    Command::Lock(n)
+                });
+            }
+            Ok(out)
+        }
+        "task" => {
+            let (_, t) = arg.ok_or_else(|| err(after, "expected a task name or path"))?;
+            one(Command::Task(t.to_string()), 2)
+        }
+        "scheme" => {
+            let (col, t) = arg.ok_or_else(|| err(after, "expected a scheme"))?;
+            let k = t
+                .parse::<SchemeKind>()
+                .map_err(|e| err(*col, e.to_string()))?;
+            one(Command::Scheme(k), 2)
+        }
+        "objective" => {
+            let (col, t) = arg.ok_or_else(|| err(after, "expected an objective"))?;
+            let o = t.parse::<Objective>().map_err(|e| err(*col, e))?;
+            one(Command::Objective(o), 2)
+        }
+        "weights" => {
+            let w1 = number(ws.get(1), after, "the torque weight w1")?;
+            let w2 = number(ws.get(2), after, "the kappa weight w2")?;
+            if w1 < 0.0 || w2 < 0.0 {
+                return Err(err(ws[1].0, "expected non-negative weights"));
+            }
+            one(
+                Command::Weights {
+                    w_torque: w1,
+                    w_kappa: w2,
+                },
+                3,
+            )
+        }
+        "seed" => {
+            let (col, t) = arg.ok_or_else(|| err(after, "expected a seed (an integer)"))?;
+            let s = t
+                .parse()
+                .map_err(|_| err(*col, format!("expected a seed (an integer), got `{t}`")))?;
+            one(Command::Seed(s), 2)
+        }
+        "optimise" | "optimize" | "plan" => one(Command::Optimise, 1),
+        "cancel" => one(Command::Cancel, 1),
+        "connect" => one(Command::Connect, 1),
+        "home" => one(Command::Home, 1),
+        "jog" => {
+            let (col, a) = arg.ok_or_else(|| {
+                err(
+                    after,
+                    "expected an axis (1..6, theta1..delta3) or x, y, alpha, or `stop`",
+                )
+            })?;
+            let lower = a.to_ascii_lowercase();
+            if lower == "stop" {
+                return one(Command::JogStop, 2);
+            }
+            let dof = match lower.as_str() {
+                "x" => Some(PlatformDof::X),
+                "y" => Some(PlatformDof::Y),
+                "alpha" => Some(PlatformDof::Alpha),
+                _ => None,
+            };
+            let v = number(ws.get(2), col + a.len() + 1, "a velocity (rad/s or m/s)")?;
+            if let Some(dof) = dof {
+                return one(Command::JogPlatform { dof, velocity: v }, 3);
+            }
+            let axis = match lower.as_str() {
+                "theta1" => Some(0),
+                "theta2" => Some(1),
+                "theta3" => Some(2),
+                "delta1" => Some(3),
+                "delta2" => Some(4),
+                "delta3" => Some(5),
+                n => n
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|n| (1..=6).contains(n))
+                    .map(|n| n - 1),
+            }
+            .ok_or_else(|| {
+                err(
+                    *col,
+                    format!("expected an axis 1..6, theta1..delta3, x, y or alpha, got `{a}`"),
+                )
+            })?;
+            one(Command::Jog { axis, velocity: v }, 3)
+        }
+        "start" | "goto-start" => one(Command::GoToStart, 1),
+        "execute" | "run" => one(Command::Execute, 1),
+        "stop" => one(Command::Stop, 1),
+        "estop" | "e-stop" => one(Command::EStop, 1),
+        "reset" => one(Command::Reset, 1),
+        "disconnect" => one(Command::Disconnect, 1),
+        "quit" | "exit" => one(Command::Quit, 1),
+        other => Err(err(
+            c0,
+            format!("unknown command `{other}`; expected one of: {COMMAND_HELP}"),
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_commands_and_names_the_bad_column() {
+        assert_eq!(
+            parse_command("unlock 1,3").unwrap(),
+            vec![Command::Unlock(1), Command::Unlock(3)]
+        );
+        assert_eq!(
+            parse_command("jog delta2 -0.01").unwrap(),
+            vec![Command::Jog {
+                axis: 4,
+                velocity: -0.01
+            }]
+        );
+        assert_eq!(
+            parse_command("jog alpha 0.1").unwrap(),
+            vec![Command::JogPlatform {
+                dof: PlatformDof::Alpha,
+                velocity: 0.1
+            }]
+        );
+        assert_eq!(
+            parse_command("scheme ongoing-spline:3").unwrap(),
+            vec![Command::Scheme(SchemeKind::OngoingSpline { via: 3 })]
+        );
+        let e = parse_command("unlock 4").unwrap_err();
+        assert_eq!(e.column, 8);
+        let e = parse_command("jog 2 fast").unwrap_err();
+        assert_eq!(e.column, 7);
+        assert!(e.message.contains("velocity"));
+        let e = parse_command("  fly away").unwrap_err();
+        assert_eq!(e.column, 3);
+        let e = parse_command("home now").unwrap_err();
+        assert_eq!(e.column, 6);
+    }
+}

@@ -1,0 +1,213 @@
+//! The console as a state machine, transition by transition, with its refusals.
+
+use pkmctl::console::*;
+use pkmctl::model::{Task, UnlockSet};
+use pkmctl::plan::Plan;
+use pkmctl::profile::{Profile, TaskFile};
+use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use std::path::Path;
+
+fn profile() -> Profile {
+    Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap()
+}
+
+fn plan_for(p: &Profile, chains: &[u8], kind: SchemeKind, x: &[f64]) -> Plan {
+    let task =
+        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
+    let u = UnlockSet::from_chains(chains).unwrap();
+    let prob = Problem::new(
+        p,
+        &task,
+        u,
+        kind,
+        Objective::Weighted,
+        Weights::from(&p.cost),
+        1001,
+    );
+    Plan::build(&prob, &task, x).unwrap()
+}
+
+fn cmd(c: &mut Console, line: &str) -> Result<Vec<Effect>, Refusal> {
+    let mut all = Vec::new();
+    for k in parse_command(line).unwrap() {
+        all.extend(c.command(&k)?);
+    }
+    Ok(all)
+}
+
+fn refused(c: &mut Console, line: &str) -> String {
+    cmd(c, line).unwrap_err().to_string()
+}
+
+#[test]
+fn refusals_say_why() {
+    let mut c = Console::new(profile());
+    assert_eq!(refused(&mut c, "execute"), "execute: no plan yet");
+    assert_eq!(refused(&mut c, "home"), "home: not connected");
+    assert_eq!(
+        refused(&mut c, "cancel"),
+        "cancel: nothing to cancel: not planning"
+    );
+    assert_eq!(
+        refused(&mut c, "scheme ongoing"),
+        "scheme: no prismatic axis is unlocked: the 3RRR has no scheme but none"
+    );
+    assert_eq!(refused(&mut c, "stop"), "stop: nothing is moving");
+    assert_eq!(refused(&mut c, "reset"), "reset: nothing to reset (idle)");
+}
+
+#[test]
+fn plan_connect_home_execute_done() {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "unlock 1,2,3").unwrap();
+    assert_eq!(c.selection.unlocked, UnlockSet::ALL);
+    assert_eq!(c.selection.scheme, SchemeKind::Prepositioning);
+    cmd(&mut c, "scheme ongoing").unwrap();
+    let fx = cmd(&mut c, "optimise").unwrap();
+    assert!(matches!(fx[0], Effect::StartOptimiser(_)));
+    assert_eq!(c.state, State::Planning);
+    assert!(refused(&mut c, "unlock 2").contains("cancel first"));
+    let plan = plan_for(
+        &p,
+        &[1, 2, 3],
+        SchemeKind::Ongoing,
+        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
+    );
+    c.event(Event::Planned(Ok(Box::new(plan.clone()))));
+    assert_eq!(c.state, State::Planned);
+    assert!(c.checks.is_empty(), "{:?}", c.checks);
+    assert_eq!(refused(&mut c, "execute"), "execute: not connected");
+    assert_eq!(cmd(&mut c, "connect").unwrap()[0], Effect::Connect);
+    assert_eq!(c.state, State::Connecting);
+    c.event(Event::Connected(Ok(())));
+    assert_eq!(c.state, State::Connected);
+    assert!(refused(&mut c, "unlock 2").contains("disconnect before"));
+    assert_eq!(refused(&mut c, "execute"), "execute: not homed: home first");
+    cmd(&mut c, "home").unwrap();
+    assert_eq!(c.state, State::Homing);
+    assert!(refused(&mut c, "execute").contains("busy (homing)"));
+    c.event(Event::Homed(Ok(())));
+    assert_eq!(c.state, State::Ready);
+    // Not at the start pose: refused, go to start first.
+    assert!(refused(&mut c, "execute").contains("go to start first"));
+    assert!(matches!(
+        cmd(&mut c, "start").unwrap()[0],
+        Effect::MoveToStart(_)
+    ));
+    assert_eq!(c.state, State::Moving);
+    c.event(Event::MovedToStart(Ok(())));
+    c.event(Event::Joints(JointView {
+        position: plan.start_position(),
+        ..JointView::default()
+    }));
+    assert!(matches!(
+        cmd(&mut c, "execute").unwrap()[0],
+        Effect::Execute(_)
+    ));
+    assert_eq!(c.state, State::Executing);
+    c.event(Event::Executed(Ok(Execution {
+        duration_s: 1.0,
+        measured_peak_nm: [0.18; 6],
+        predicted_peak_nm: [0.18; 6],
+        peak_following_error: [0.0; 6],
+    })));
+    assert_eq!(c.state, State::Done);
+    assert_eq!(c.measured_peak_nm(), Some(0.18));
+}
+
+#[test]
+fn estop_is_accepted_everywhere_and_holds_until_reset() {
+    let mut c = Console::new(profile());
+    for line in ["estop"] {
+        let fx = cmd(&mut c, line).unwrap();
+        assert!(matches!(fx[0], Effect::EStop(_)));
+    }
+    assert_eq!(c.state, State::EStopped);
+    assert!(refused(&mut c, "optimise").contains("e-stopped"));
+    cmd(&mut c, "reset").unwrap();
+    assert_eq!(c.state, State::Idle);
+    // During planning: e-stop cancels the optimiser too, and a late plan is ignored.
+    cmd(&mut c, "optimise").unwrap();
+    let fx = cmd(&mut c, "estop").unwrap();
+    assert!(fx.contains(&Effect::CancelOptimiser));
+    let p = profile();
+    c.event(Event::Planned(Ok(Box::new(plan_for(
+        &p,
+        &[],
+        SchemeKind::None,
+        &[],
+    )))));
+    assert_eq!(c.state, State::EStopped);
+}
+
+#[test]
+fn locked_axis_jog_refused_and_fault_needs_reset() {
+    let mut c = Console::new(profile());
+    cmd(&mut c, "unlock 1").unwrap();
+    cmd(&mut c, "connect").unwrap();
+    c.event(Event::Connected(Ok(())));
+    cmd(&mut c, "home").unwrap();
+    c.event(Event::Homed(Ok(())));
+    assert_eq!(
+        refused(&mut c, "jog 5 0.01"),
+        "jog: axis 5 (delta2) is locked"
+    );
+    cmd(&mut c, "jog 4 0.01").unwrap();
+    assert_eq!(c.state, State::Jogging);
+    cmd(&mut c, "jog 4 0.01").unwrap(); // the dead-man refresh
+    c.event(Event::Fault(
+        "delta1 (node 4): EMCY 0x8611 following error".into(),
+    ));
+    assert_eq!(c.state, State::Faulted);
+    assert!(c.reason.contains("node 4"));
+    assert!(refused(&mut c, "home").contains("faulted"));
+    assert_eq!(cmd(&mut c, "reset").unwrap(), vec![Effect::FaultReset]);
+    c.event(Event::ResetDone(Ok(())));
+    assert_eq!(c.state, State::Ready);
+}
+
+#[test]
+fn a_plan_for_another_lock_pattern_is_refused() {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "unlock 1").unwrap();
+    cmd(&mut c, "connect").unwrap();
+    c.event(Event::Connected(Ok(())));
+    cmd(&mut c, "home").unwrap();
+    c.event(Event::Homed(Ok(())));
+    // A plan made for the 3PRRR arrives (e.g. loaded): execution is refused.
+    cmd(&mut c, "optimise").unwrap();
+    c.event(Event::Planned(Ok(Box::new(plan_for(
+        &p,
+        &[1, 2, 3],
+        SchemeKind::Ongoing,
+        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
+    )))));
+    let r = refused(&mut c, "execute");
+    assert!(r.contains("the plan is for 3PRRR"), "{r}");
+}
+
+#[test]
+fn selection_change_discards_the_plan_and_quit_stops_motion() {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "optimise").unwrap();
+    c.event(Event::Planned(Ok(Box::new(plan_for(
+        &p,
+        &[],
+        SchemeKind::None,
+        &[],
+    )))));
+    assert!(c.plan.is_some());
+    cmd(&mut c, "unlock 2").unwrap();
+    assert!(c.plan.is_none());
+    assert_eq!(c.state, State::Idle);
+    cmd(&mut c, "connect").unwrap();
+    c.event(Event::Connected(Ok(())));
+    cmd(&mut c, "home").unwrap();
+    let fx = cmd(&mut c, "quit").unwrap();
+    assert!(matches!(fx[0], Effect::EStop(_)));
+    assert!(fx.contains(&Effect::Disconnect));
+    assert!(fx.contains(&Effect::Quit));
+}
