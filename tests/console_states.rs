@@ -118,12 +118,35 @@ fn plan_connect_home_execute_done() {
 
 #[test]
 fn estop_is_accepted_everywhere_and_holds_until_reset() {
-    let mut c = Console::new(profile());
-    for line in ["estop"] {
-        let fx = cmd(&mut c, line).unwrap();
-        assert!(matches!(fx[0], Effect::EStop(_)));
+    // From every state on the way to execution.
+    let steps: [&dyn Fn(&mut Console); 5] = [
+        &|_| {},
+        &|c| {
+            cmd(c, "connect").unwrap();
+        },
+        &|c| {
+            c.event(Event::Connected(Ok(())));
+        },
+        &|c| {
+            cmd(c, "home").unwrap();
+        },
+        &|c| {
+            c.event(Event::Homed(Ok(())));
+            cmd(c, "jog 1 0.1").unwrap();
+        },
+    ];
+    for n in 0..steps.len() {
+        let mut c = Console::new(profile());
+        for s in &steps[..=n] {
+            s(&mut c);
+        }
+        let before = c.state;
+        let fx = cmd(&mut c, "estop").unwrap();
+        assert!(matches!(fx[0], Effect::EStop(_)), "from {before}");
+        assert_eq!(c.state, State::EStopped, "from {before}");
     }
-    assert_eq!(c.state, State::EStopped);
+    let mut c = Console::new(profile());
+    cmd(&mut c, "estop").unwrap();
     assert!(refused(&mut c, "optimise").contains("e-stopped"));
     cmd(&mut c, "reset").unwrap();
     assert_eq!(c.state, State::Idle);
