@@ -1,1 +1,23 @@
-//! record
+//! record: the session log. Every session that plans or moves the rig leaves an MCAP
+//! file (JSON messages with JSON Schemas, Foxglove conventions) written by a recorder on
+//! its own thread, and `pkmctl log FILE` reads it back, also when the writer was killed.
+//!
+//! - [`messages`]: one struct per topic and its schema.
+//! - [`recorder`]: [`Recorder`] / [`RecorderHandle`], flushing, panic hook.
+//! - [`reader`]: [`read_log`] of complete and truncated files.
+//! - [`report`]: the text report, Table 5-style per execution, and [`log_command`].
+
+pub mod messages;
+pub mod naming;
+pub mod reader;
+pub mod recorder;
+pub mod report;
+
+pub use messages::*;
+pub use reader::{LogSummary, LoggedMessage, ReadError, TopicSummary, read_log, read_log_bytes};
+pub use recorder::{
+    ChunkCompression, FlushPolicy, ManualClock, MonotonicClock, RecordError, Recorder,
+    RecorderHandle, RecorderOptions, RecorderState, RecorderStatus, SystemClock, WriteError,
+    install_panic_flush,
+};
+pub use report::{ExecutionReport, JointPeak, log_command, report};

@@ -1,0 +1,803 @@
+//! The messages pkmctl records, one struct per topic, each with a hand-written JSON
+//! Schema (schema encoding `jsonschema`, message encoding `json`, Foxglove conventions:
+//! times are `{sec, nsec}` objects titled `time`, arrays of numbers plot directly).
+//!
+//! The structs are the wire format: field names are the JSON keys. Units are in the
+//! field names where they are not obvious.
+
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Schema encoding of every schema we write.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// Message encoding of every channel we write.
+pub const MESSAGE_ENCODING: &str = "json";
+
+/// A Foxglove `time`: seconds and nanoseconds since the Unix epoch.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Time {
+    pub sec: u32,
+    pub nsec: u32,
+}
+
+impl Time {
+    /// From nanoseconds since the epoch (saturates at the u32 seconds limit, year 2106).
+    pub fn from_ns(ns: u64) -> Time {
+        let sec = (ns / 1_000_000_000).min(u64::from(u32::MAX)) as u32;
+        Time {
+            sec,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+
+    pub fn as_ns(self) -> u64 {
+        u64::from(self.sec) * 1_000_000_000 + u64::from(self.nsec)
+    }
+}
+
+/// Serde helper: a number that may have been written as `null` (serde_json writes
+/// non-finite floats as `null`) reads back as NaN instead of failing.
+fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// One named term of a cost, e.g. `torque` = max |tau| / tau_max.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CostTerm {
+    pub name: String,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub value: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub weight: f64,
+}
+
+/// `/plan`: a plan as optimised, with its predicted trajectories.
+///
+/// Trajectory arrays are indexed `[row][sample]`, samples at `t_s`. `theta_rad` and
+/// `delta_m` have one row per chain; `tau_nm` has one row per actuated joint, named by
+/// `joint_names` (for a prismatic joint the generalised force is in N).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanMsg {
+    pub timestamp: Time,
+    /// Identifies the plan; `/execution` markers refer to it.
+    pub plan_id: String,
+    pub machine: String,
+    /// Chains whose prismatic joint is actuated, 1-based (Table 4 numbering).
+    pub unlocked: Vec<u8>,
+    pub scheme: String,
+    /// The objective, e.g. `w1*tau/tau_max + w2*kappa/kappa_max`.
+    pub objective: String,
+    pub decision_variables: Vec<f64>,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub cost: f64,
+    pub cost_terms: Vec<CostTerm>,
+    pub joint_names: Vec<String>,
+    pub t_s: Vec<f64>,
+    pub theta_rad: Vec<Vec<f64>>,
+    pub delta_m: Vec<Vec<f64>>,
+    pub tau_nm: Vec<Vec<f64>>,
+    pub kappa: Vec<f64>,
+}
+
+/// `/setpoints`: commanded position and velocity per axis at plan time `t_s`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SetpointsMsg {
+    pub timestamp: Time,
+    pub plan_id: String,
+    pub t_s: f64,
+    pub name: Vec<String>,
+    /// rad for revolute axes, m for prismatic axes.
+    pub position: Vec<f64>,
+    /// rad/s or m/s.
+    pub velocity: Vec<f64>,
+}
+
+/// `/joint_state`: measured per axis, shaped like `sensor_msgs/JointState` plus `current`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointStateMsg {
+    pub timestamp: Time,
+    pub name: Vec<String>,
+    /// rad or m.
+    pub position: Vec<f64>,
+    /// rad/s or m/s.
+    pub velocity: Vec<f64>,
+    /// Joint torque in N.m (force in N for prismatic axes).
+    pub effort: Vec<f64>,
+    /// Motor current in A.
+    pub current: Vec<f64>,
+}
+
+/// Kind of a recorded CAN frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CanFrameKind {
+    Data,
+    Remote,
+    Error,
+}
+
+/// Direction of a recorded CAN frame, as seen from pkmctl.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    Tx,
+    Rx,
+}
+
+/// `/can/frames`: one raw CAN frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CanFrameMsg {
+    pub timestamp: Time,
+    /// 11-bit identifier.
+    pub id: u32,
+    /// Data length code (bytes requested for a remote frame).
+    pub dlc: u8,
+    /// Payload bytes (empty for remote and error frames).
+    pub data: Vec<u8>,
+    /// The payload as upper-case hex, for reading in a table.
+    pub data_hex: String,
+    pub kind: CanFrameKind,
+    pub direction: Direction,
+    /// The bus error of an error frame, e.g. `bus-off`; empty otherwise.
+    pub error: String,
+}
+
+impl CanFrameMsg {
+    /// A data or remote frame; `data` is truncated to 8 bytes.
+    pub fn new(
+        time_ns: u64,
+        id: u32,
+        dlc: u8,
+        data: &[u8],
+        kind: CanFrameKind,
+        direction: Direction,
+    ) -> CanFrameMsg {
+        let data = &data[..data.len().min(8)];
+        CanFrameMsg {
+            timestamp: Time::from_ns(time_ns),
+            id,
+            dlc,
+            data: data.to_vec(),
+            data_hex: hex(data),
+            kind,
+            direction,
+            error: String::new(),
+        }
+    }
+}
+
+fn hex(data: &[u8]) -> String {
+    use std::fmt::Write;
+    let mut s = String::with_capacity(data.len() * 2);
+    for b in data {
+        let _ = write!(s, "{b:02X}");
+    }
+    s
+}
+
+/// `/console/state`: a transition of the operator state machine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StateTransitionMsg {
+    pub timestamp: Time,
+    pub from: String,
+    pub to: String,
+    pub reason: String,
+}
+
+/// Levels of `foxglove.Log`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum LogLevel {
+    Unknown = 0,
+    Debug = 1,
+    Info = 2,
+    Warning = 3,
+    Error = 4,
+    Fatal = 5,
+}
+
+/// `/console/log`: exactly `foxglove.Log`. `level` is 0 (unknown) to 5 (fatal), see [`LogLevel`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LogMsg {
+    pub timestamp: Time,
+    pub level: u8,
+    pub message: String,
+    pub name: String,
+    pub file: String,
+    pub line: u32,
+}
+
+impl LogMsg {
+    /// A console log line with no source location.
+    pub fn new(time_ns: u64, level: LogLevel, name: &str, message: impl Into<String>) -> LogMsg {
+        LogMsg {
+            timestamp: Time::from_ns(time_ns),
+            level: level as u8,
+            message: message.into(),
+            name: name.to_string(),
+            file: String::new(),
+            line: 0,
+        }
+    }
+}
+
+/// `/faults`: a fault from a drive, the bus, a watchdog or the console.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FaultMsg {
+    pub timestamp: Time,
+    /// Drive node or axis name, or the cause (`heartbeat`, `following-error`, ...).
+    pub source: String,
+    /// Device error code (e.g. the EMCY error code), 0 if none.
+    pub code: u32,
+    pub text: String,
+}
+
+/// `/optimiser/progress`: the best point so far of a running optimisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimiserProgressMsg {
+    pub timestamp: Time,
+    /// `global` or `local`.
+    pub phase: String,
+    pub iteration: u64,
+    pub evaluations: u64,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub best_cost: f64,
+    pub best_terms: Vec<CostTerm>,
+    pub best_x: Vec<f64>,
+    pub elapsed_s: f64,
+}
+
+/// Whether an `/execution` marker opens or closes an execution.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExecutionEvent {
+    Start,
+    End,
+}
+
+/// `/execution`: start and end markers of the execution of a plan. Samples logged between
+/// a start and the matching end belong to that execution.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExecutionMsg {
+    pub timestamp: Time,
+    pub plan_id: String,
+    pub event: ExecutionEvent,
+    /// When motion started.
+    pub start: Time,
+    /// When motion ended (equal to `start` in a start marker).
+    pub end: Time,
+    /// Empty in a start marker; `completed`, `stopped`, `faulted`, `e-stopped` in an end marker.
+    pub outcome: String,
+}
+
+/// A message of any topic, as sent to the recorder and read back from a log.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "type", content = "message", rename_all = "snake_case")]
+pub enum LogMessage {
+    Plan(PlanMsg),
+    Setpoints(SetpointsMsg),
+    JointState(JointStateMsg),
+    CanFrame(CanFrameMsg),
+    ConsoleState(StateTransitionMsg),
+    ConsoleLog(LogMsg),
+    Fault(FaultMsg),
+    OptimiserProgress(OptimiserProgressMsg),
+    Execution(ExecutionMsg),
+}
+
+macro_rules! from_msg {
+    ($($ty:ident => $var:ident),* $(,)?) => {$(
+        impl From<$ty> for LogMessage {
+            fn from(m: $ty) -> LogMessage {
+                LogMessage::$var(m)
+            }
+        }
+    )*};
+}
+from_msg!(
+    PlanMsg => Plan,
+    SetpointsMsg => Setpoints,
+    JointStateMsg => JointState,
+    CanFrameMsg => CanFrame,
+    StateTransitionMsg => ConsoleState,
+    LogMsg => ConsoleLog,
+    FaultMsg => Fault,
+    OptimiserProgressMsg => OptimiserProgress,
+    ExecutionMsg => Execution,
+);
+
+/// The topics of a pkmctl log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Topic {
+    Plan,
+    Setpoints,
+    JointState,
+    CanFrames,
+    ConsoleState,
+    ConsoleLog,
+    Faults,
+    OptimiserProgress,
+    Execution,
+}
+
+impl Topic {
+    pub const ALL: [Topic; 9] = [
+        Topic::Plan,
+        Topic::Setpoints,
+        Topic::JointState,
+        Topic::CanFrames,
+        Topic::ConsoleState,
+        Topic::ConsoleLog,
+        Topic::Faults,
+        Topic::OptimiserProgress,
+        Topic::Execution,
+    ];
+
+    /// The MCAP channel topic.
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::Plan => "/plan",
+            Topic::Setpoints => "/setpoints",
+            Topic::JointState => "/joint_state",
+            Topic::CanFrames => "/can/frames",
+            Topic::ConsoleState => "/console/state",
+            Topic::ConsoleLog => "/console/log",
+            Topic::Faults => "/faults",
+            Topic::OptimiserProgress => "/optimiser/progress",
+            Topic::Execution => "/execution",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Topic> {
+        Topic::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// The schema name (`foxglove.Log` for the console log, `pkmctl.*` otherwise).
+    pub fn schema_name(self) -> &'static str {
+        match self {
+            Topic::Plan => "pkmctl.Plan",
+            Topic::Setpoints => "pkmctl.Setpoints",
+            Topic::JointState => "pkmctl.JointState",
+            Topic::CanFrames => "pkmctl.CanFrame",
+            Topic::ConsoleState => "pkmctl.StateTransition",
+            Topic::ConsoleLog => "foxglove.Log",
+            Topic::Faults => "pkmctl.Fault",
+            Topic::OptimiserProgress => "pkmctl.OptimiserProgress",
+            Topic::Execution => "pkmctl.Execution",
+        }
+    }
+
+    /// The JSON Schema of the topic's messages.
+    pub fn schema(self) -> &'static str {
+        match self {
+            Topic::Plan => PLAN_SCHEMA,
+            Topic::Setpoints => SETPOINTS_SCHEMA,
+            Topic::JointState => JOINT_STATE_SCHEMA,
+            Topic::CanFrames => CAN_FRAME_SCHEMA,
+            Topic::ConsoleState => STATE_TRANSITION_SCHEMA,
+            Topic::ConsoleLog => LOG_SCHEMA,
+            Topic::Faults => FAULT_SCHEMA,
+            Topic::OptimiserProgress => OPTIMISER_PROGRESS_SCHEMA,
+            Topic::Execution => EXECUTION_SCHEMA,
+        }
+    }
+}
+
+impl LogMessage {
+    pub fn topic(&self) -> Topic {
+        match self {
+            LogMessage::Plan(_) => Topic::Plan,
+            LogMessage::Setpoints(_) => Topic::Setpoints,
+            LogMessage::JointState(_) => Topic::JointState,
+            LogMessage::CanFrame(_) => Topic::CanFrames,
+            LogMessage::ConsoleState(_) => Topic::ConsoleState,
+            LogMessage::ConsoleLog(_) => Topic::ConsoleLog,
+            LogMessage::Fault(_) => Topic::Faults,
+            LogMessage::OptimiserProgress(_) => Topic::OptimiserProgress,
+            LogMessage::Execution(_) => Topic::Execution,
+        }
+    }
+
+    /// The message body as written to the log.
+    pub fn to_json(&self) -> serde_json::Result<Vec<u8>> {
+        match self {
+            LogMessage::Plan(m) => serde_json::to_vec(m),
+            LogMessage::Setpoints(m) => serde_json::to_vec(m),
+            LogMessage::JointState(m) => serde_json::to_vec(m),
+            LogMessage::CanFrame(m) => serde_json::to_vec(m),
+            LogMessage::ConsoleState(m) => serde_json::to_vec(m),
+            LogMessage::ConsoleLog(m) => serde_json::to_vec(m),
+            LogMessage::Fault(m) => serde_json::to_vec(m),
+            LogMessage::OptimiserProgress(m) => serde_json::to_vec(m),
+            LogMessage::Execution(m) => serde_json::to_vec(m),
+        }
+    }
+
+    /// Decodes a message body of `topic`.
+    pub fn decode(topic: Topic, data: &[u8]) -> serde_json::Result<LogMessage> {
+        Ok(match topic {
+            Topic::Plan => LogMessage::Plan(serde_json::from_slice(data)?),
+            Topic::Setpoints => LogMessage::Setpoints(serde_json::from_slice(data)?),
+            Topic::JointState => LogMessage::JointState(serde_json::from_slice(data)?),
+            Topic::CanFrames => LogMessage::CanFrame(serde_json::from_slice(data)?),
+            Topic::ConsoleState => LogMessage::ConsoleState(serde_json::from_slice(data)?),
+            Topic::ConsoleLog => LogMessage::ConsoleLog(serde_json::from_slice(data)?),
+            Topic::Faults => LogMessage::Fault(serde_json::from_slice(data)?),
+            Topic::OptimiserProgress => {
+                LogMessage::OptimiserProgress(serde_json::from_slice(data)?)
+            }
+            Topic::Execution => LogMessage::Execution(serde_json::from_slice(data)?),
+        })
+    }
+}
+
+// ---- JSON Schemas (hand-written; kept in step with the structs by tests) ----
+
+macro_rules! time_schema {
+    ($desc:literal) => {
+        concat!(
+            r#"{"type":"object","title":"time","description":""#,
+            $desc,
+            r#"","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}},"required":["sec","nsec"]}"#
+        )
+    };
+}
+
+macro_rules! cost_terms_schema {
+    ($desc:literal) => {
+        concat!(
+            r#"{"type":"array","description":""#,
+            $desc,
+            r#"","items":{"type":"object","properties":{"name":{"type":"string"},"value":{"type":["number","null"]},"weight":{"type":["number","null"]}},"required":["name","value","weight"]}}"#
+        )
+    };
+}
+
+macro_rules! numbers {
+    ($desc:literal) => {
+        concat!(
+            r#"{"type":"array","description":""#,
+            $desc,
+            r#"","items":{"type":"number"}}"#
+        )
+    };
+}
+macro_rules! rows {
+    ($desc:literal) => {
+        concat!(
+            r#"{"type":"array","description":""#,
+            $desc,
+            r#"","items":{"type":"array","items":{"type":"number"}}}"#
+        )
+    };
+}
+macro_rules! strings {
+    ($desc:literal) => {
+        concat!(
+            r#"{"type":"array","description":""#,
+            $desc,
+            r#"","items":{"type":"string"}}"#
+        )
+    };
+}
+
+pub const PLAN_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.Plan","description":"A plan as optimised, with its predicted joint trajectories (arrays indexed [row][sample])","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the plan was made"),
+    r#","plan_id":{"type":"string","description":"Plan identifier, referenced by /execution"}"#,
+    r#","machine":{"type":"string","description":"Machine name, e.g. PRRR+2RRR"}"#,
+    r#","unlocked":{"type":"array","description":"Chains (1-based) whose prismatic joint is actuated","items":{"type":"integer","minimum":0}}"#,
+    r#","scheme":{"type":"string","description":"Redundancy resolution scheme"}"#,
+    r#","objective":{"type":"string","description":"Objective function"}"#,
+    r#","decision_variables":"#,
+    numbers!("Optimal decision variables"),
+    r#","cost":{"type":["number","null"],"description":"Cost at the optimum"}"#,
+    r#","cost_terms":"#,
+    cost_terms_schema!("Terms of the cost"),
+    r#","joint_names":"#,
+    strings!("Names of the actuated joints, rows of tau_nm"),
+    r#","t_s":"#,
+    numbers!("Sample times (s)"),
+    r#","theta_rad":"#,
+    rows!("Actuated revolute joint angles per chain (rad)"),
+    r#","delta_m":"#,
+    rows!("Prismatic joint positions per chain (m)"),
+    r#","tau_nm":"#,
+    rows!("Predicted generalised force per actuated joint (N.m; N for prismatic joints)"),
+    r#","kappa":"#,
+    numbers!("Condition number of the homogenised Jacobian per sample"),
+    r#"},"required":["timestamp","plan_id","machine","unlocked","scheme","objective","decision_variables","cost","cost_terms","joint_names","t_s","theta_rad","delta_m","tau_nm","kappa"]}"#
+);
+
+pub const SETPOINTS_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.Setpoints","description":"Commanded position and velocity per axis","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the setpoint was commanded"),
+    r#","plan_id":{"type":"string","description":"Plan being executed"}"#,
+    r#","t_s":{"type":"number","description":"Plan time (s)"}"#,
+    r#","name":"#,
+    strings!("Axis names"),
+    r#","position":"#,
+    numbers!("Commanded position (rad or m)"),
+    r#","velocity":"#,
+    numbers!("Commanded velocity (rad/s or m/s)"),
+    r#"},"required":["timestamp","plan_id","t_s","name","position","velocity"]}"#
+);
+
+pub const JOINT_STATE_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.JointState","description":"Measured joint state per axis (sensor_msgs/JointState fields plus current)","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the state was measured"),
+    r#","name":"#,
+    strings!("Axis names"),
+    r#","position":"#,
+    numbers!("Position (rad or m)"),
+    r#","velocity":"#,
+    numbers!("Velocity (rad/s or m/s)"),
+    r#","effort":"#,
+    numbers!("Torque (N.m; N for prismatic axes)"),
+    r#","current":"#,
+    numbers!("Motor current (A)"),
+    r#"},"required":["timestamp","name","position","velocity","effort","current"]}"#
+);
+
+pub const CAN_FRAME_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.CanFrame","description":"A raw CAN 2.0A frame","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the frame was sent or received"),
+    r#","id":{"type":"integer","minimum":0,"maximum":2047,"description":"11-bit identifier"}"#,
+    r#","dlc":{"type":"integer","minimum":0,"maximum":15,"description":"Data length code"}"#,
+    r#","data":{"type":"array","description":"Payload bytes","items":{"type":"integer","minimum":0,"maximum":255},"maxItems":8}"#,
+    r#","data_hex":{"type":"string","description":"Payload as hex"}"#,
+    r#","kind":{"type":"string","enum":["data","remote","error"],"description":"Frame kind"}"#,
+    r#","direction":{"type":"string","enum":["tx","rx"],"description":"Sent (tx) or received (rx)"}"#,
+    r#","error":{"type":"string","description":"Bus error of an error frame"}"#,
+    r#"},"required":["timestamp","id","dlc","data","data_hex","kind","direction","error"]}"#
+);
+
+pub const STATE_TRANSITION_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.StateTransition","description":"A transition of the operator console state machine","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the transition happened"),
+    r#","from":{"type":"string","description":"State left"}"#,
+    r#","to":{"type":"string","description":"State entered"}"#,
+    r#","reason":{"type":"string","description":"Command or event that caused it"}"#,
+    r#"},"required":["timestamp","from","to","reason"]}"#
+);
+
+pub const LOG_SCHEMA: &str = concat!(
+    r#"{"title":"foxglove.Log","description":"A log message","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("Timestamp of log message"),
+    r#","level":{"title":"foxglove.LogLevel","description":"Log level","oneOf":[{"title":"UNKNOWN","const":0},{"title":"DEBUG","const":1},{"title":"INFO","const":2},{"title":"WARNING","const":3},{"title":"ERROR","const":4},{"title":"FATAL","const":5}]}"#,
+    r#","message":{"type":"string","description":"Log message"}"#,
+    r#","name":{"type":"string","description":"Process or node name"}"#,
+    r#","file":{"type":"string","description":"Filename"}"#,
+    r#","line":{"type":"integer","minimum":0,"description":"Line number in the file"}"#,
+    r#"}}"#
+);
+
+pub const FAULT_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.Fault","description":"A fault of a drive, the bus, a watchdog or the console","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the fault was detected"),
+    r#","source":{"type":"string","description":"Drive node or axis name, or the cause"}"#,
+    r#","code":{"type":"integer","minimum":0,"description":"Device error code, 0 if none"}"#,
+    r#","text":{"type":"string","description":"Description"}"#,
+    r#"},"required":["timestamp","source","code","text"]}"#
+);
+
+pub const OPTIMISER_PROGRESS_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.OptimiserProgress","description":"Best point so far of a running optimisation","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When progress was reported"),
+    r#","phase":{"type":"string","description":"global or local"}"#,
+    r#","iteration":{"type":"integer","minimum":0}"#,
+    r#","evaluations":{"type":"integer","minimum":0,"description":"Cost evaluations so far"}"#,
+    r#","best_cost":{"type":["number","null"],"description":"Best cost so far"}"#,
+    r#","best_terms":"#,
+    cost_terms_schema!("Terms of the best cost"),
+    r#","best_x":"#,
+    numbers!("Best decision variables so far"),
+    r#","elapsed_s":{"type":"number","description":"Time since the optimisation started (s)"}"#,
+    r#"},"required":["timestamp","phase","iteration","evaluations","best_cost","best_terms","best_x","elapsed_s"]}"#
+);
+
+pub const EXECUTION_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.Execution","description":"Start or end marker of the execution of a plan","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("When the marker was logged"),
+    r#","plan_id":{"type":"string","description":"Plan executed"}"#,
+    r#","event":{"type":"string","enum":["start","end"]}"#,
+    r#","start":"#,
+    time_schema!("When motion started"),
+    r#","end":"#,
+    time_schema!("When motion ended (equal to start in a start marker)"),
+    r#","outcome":{"type":"string","description":"completed, stopped, faulted or e-stopped; empty at start"}"#,
+    r#"},"required":["timestamp","plan_id","event","start","end","outcome"]}"#
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::Value;
+
+    pub(crate) fn sample(topic: Topic) -> LogMessage {
+        let t = Time::from_ns(1_700_000_000_123_456_789);
+        match topic {
+            Topic::Plan => PlanMsg {
+                timestamp: t,
+                plan_id: "p1".into(),
+                machine: "PRRR+2RRR".into(),
+                unlocked: vec![1],
+                scheme: "prepositioning".into(),
+                objective: "tau/tau_max + kappa/kappa_max".into(),
+                decision_variables: vec![0.01],
+                cost: 1.203,
+                cost_terms: vec![CostTerm {
+                    name: "torque".into(),
+                    value: 0.44,
+                    weight: 1.0,
+                }],
+                joint_names: vec!["theta1".into(), "delta1".into()],
+                t_s: vec![0.0, 1.0],
+                theta_rad: vec![vec![0.1, 0.2]],
+                delta_m: vec![vec![0.0, 0.01]],
+                tau_nm: vec![vec![0.1, -0.176], vec![1.0, 2.0]],
+                kappa: vec![2.0, 2.286],
+            }
+            .into(),
+            Topic::Setpoints => SetpointsMsg {
+                timestamp: t,
+                plan_id: "p1".into(),
+                t_s: 0.5,
+                name: vec!["theta1".into()],
+                position: vec![0.1],
+                velocity: vec![0.2],
+            }
+            .into(),
+            Topic::JointState => JointStateMsg {
+                timestamp: t,
+                name: vec!["theta1".into()],
+                position: vec![0.1],
+                velocity: vec![0.2],
+                effort: vec![0.3],
+                current: vec![0.4],
+            }
+            .into(),
+            Topic::CanFrames => CanFrameMsg::new(
+                1,
+                0x181,
+                2,
+                &[0xde, 0xad],
+                CanFrameKind::Data,
+                Direction::Rx,
+            )
+            .into(),
+            Topic::ConsoleState => StateTransitionMsg {
+                timestamp: t,
+                from: "idle".into(),
+                to: "planning".into(),
+                reason: "optimise".into(),
+            }
+            .into(),
+            Topic::ConsoleLog => LogMsg::new(1, LogLevel::Info, "console", "hello").into(),
+            Topic::Faults => FaultMsg {
+                timestamp: t,
+                source: "node 2".into(),
+                code: 0x8611,
+                text: "following error".into(),
+            }
+            .into(),
+            Topic::OptimiserProgress => OptimiserProgressMsg {
+                timestamp: t,
+                phase: "global".into(),
+                iteration: 3,
+                evaluations: 120,
+                best_cost: 1.2,
+                best_terms: vec![],
+                best_x: vec![0.1, 0.2],
+                elapsed_s: 0.3,
+            }
+            .into(),
+            Topic::Execution => ExecutionMsg {
+                timestamp: t,
+                plan_id: "p1".into(),
+                event: ExecutionEvent::Start,
+                start: t,
+                end: t,
+                outcome: String::new(),
+            }
+            .into(),
+        }
+    }
+
+    /// Every key of `value` is a property of `schema`, recursively through objects and arrays.
+    fn keys_in_schema(value: &Value, schema: &Value, path: &str) {
+        match value {
+            Value::Object(map) => {
+                let props = schema["properties"]
+                    .as_object()
+                    .unwrap_or_else(|| panic!("{path}: schema has no properties"));
+                for (k, v) in map {
+                    let sub = props
+                        .get(k)
+                        .unwrap_or_else(|| panic!("{path}.{k}: not in the schema"));
+                    keys_in_schema(v, sub, &format!("{path}.{k}"));
+                }
+                if let Some(req) = schema["required"].as_array() {
+                    for r in req {
+                        let r = r.as_str().unwrap();
+                        assert!(map.contains_key(r), "{path}.{r}: required but not written");
+                    }
+                }
+            }
+            Value::Array(items) => {
+                for v in items {
+                    keys_in_schema(v, &schema["items"], &format!("{path}[]"));
+                }
+            }
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn every_schema_is_json_titled_with_its_schema_name_and_matches_its_struct() {
+        for topic in Topic::ALL {
+            let schema: Value = serde_json::from_str(topic.schema())
+                .unwrap_or_else(|e| panic!("{}: {e}", topic.name()));
+            assert_eq!(schema["title"], topic.schema_name());
+            let msg = sample(topic);
+            assert_eq!(msg.topic(), topic);
+            let json: Value = serde_json::from_slice(&msg.to_json().unwrap()).unwrap();
+            keys_in_schema(&json, &schema, topic.name());
+            let back = LogMessage::decode(topic, &msg.to_json().unwrap()).unwrap();
+            assert_eq!(back, msg);
+        }
+    }
+
+    #[test]
+    fn foxglove_log_schema_has_exactly_the_foxglove_fields() {
+        let schema: Value = serde_json::from_str(LOG_SCHEMA).unwrap();
+        let mut keys: Vec<_> = schema["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        keys.sort();
+        assert_eq!(
+            keys,
+            ["file", "level", "line", "message", "name", "timestamp"]
+        );
+        assert_eq!(Topic::ConsoleLog.schema_name(), "foxglove.Log");
+    }
+
+    #[test]
+    fn non_finite_cost_is_written_as_null_and_reads_back_as_nan() {
+        let LogMessage::Plan(mut plan) = sample(Topic::Plan) else {
+            unreachable!()
+        };
+        plan.cost = f64::INFINITY;
+        let json = LogMessage::Plan(plan).to_json().unwrap();
+        let LogMessage::Plan(back) = LogMessage::decode(Topic::Plan, &json).unwrap() else {
+            unreachable!()
+        };
+        assert!(back.cost.is_nan());
+    }
+
+    #[test]
+    fn time_splits_nanoseconds() {
+        let t = Time::from_ns(1_700_000_000_123_456_789);
+        assert_eq!((t.sec, t.nsec), (1_700_000_000, 123_456_789));
+        assert_eq!(t.as_ns(), 1_700_000_000_123_456_789);
+    }
+
+    #[test]
+    fn topic_names_round_trip() {
+        for t in Topic::ALL {
+            assert_eq!(Topic::from_name(t.name()), Some(t));
+        }
+        assert_eq!(Topic::from_name("/nope"), None);
+    }
+}
