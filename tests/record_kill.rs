@@ -82,7 +82,7 @@ fn writer_child() {
             loop {
                 let _ = h.log(WALL + i, line(i, "unflushed"));
                 i += 1;
-                if i % 64 == 0 {
+                if i.is_multiple_of(64) {
                     std::thread::sleep(Duration::from_millis(1));
                 }
             }

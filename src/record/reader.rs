@@ -147,27 +147,38 @@ impl State {
     }
 }
 
-/// Largest chunk we are willing to decompress: a guard against a corrupt size field.
-const MAX_CHUNK_UNCOMPRESSED: u64 = 1 << 30;
+/// Largest record we are willing to buffer: a guard against a corrupt length field.
+/// Our chunks close at 1 MiB; a single plan message is far smaller than this.
+const RECORD_LENGTH_LIMIT: usize = 64 << 20;
 
-/// The records of a complete chunk, or why it is unusable.
-fn chunk_records(body: &[u8]) -> Result<Vec<Record<'static>>, String> {
-    let Record::Chunk { header, data } =
-        mcap::parse_record(op::CHUNK, body).map_err(|e| format!("bad chunk: {e}"))?
-    else {
-        return Err("bad chunk".into());
-    };
-    if header.uncompressed_size > MAX_CHUNK_UNCOMPRESSED {
-        return Err(format!(
-            "chunk claims {} uncompressed bytes",
-            header.uncompressed_size
-        ));
-    }
-    let reader =
-        mcap::read::ChunkReader::new(header, &data).map_err(|e| format!("bad chunk: {e}"))?;
+/// The records of one complete chunk record (`opcode`, length and body), or why it is
+/// unusable. The chunk is decompressed and its CRC checked before any record of it is
+/// parsed, so a damaged chunk yields nothing rather than garbage (or a huge allocation).
+fn chunk_records(record: &[u8]) -> Result<Vec<Record<'static>>, String> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LENGTH_LIMIT),
+    );
+    let mut input = record;
     let mut out = Vec::new();
-    for r in reader {
-        out.push(r.map_err(|e| format!("bad chunk: {e}"))?.into_owned());
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| format!("bad chunk: {e}"))? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                let r = mcap::parse_record(opcode, data).map_err(|e| format!("bad chunk: {e}"))?;
+                out.push(r.into_owned());
+            }
+        }
     }
     Ok(out)
 }
@@ -217,7 +228,7 @@ pub fn read_log_bytes(path: &Path, bytes: &[u8]) -> Result<LogSummary, ReadError
             continue;
         }
         match opcode {
-            op::CHUNK => match chunk_records(body) {
+            op::CHUNK => match chunk_records(&rest[..9 + len as usize]) {
                 Ok(records) => records.into_iter().for_each(|r| state.apply(r)),
                 Err(e) => {
                     truncated = Some(format!("{e} at byte {record_at}"));

@@ -367,6 +367,18 @@ fn start_on_file(
     })
 }
 
+/// An MCAP error with its causes (the I/O error itself, e.g. "No space left on device").
+fn mcap_message(e: &mcap::McapError) -> String {
+    let mut message = e.to_string();
+    let mut source = std::error::Error::source(e);
+    while let Some(s) = source {
+        message.push_str(": ");
+        message.push_str(&s.to_string());
+        source = s.source();
+    }
+    message
+}
+
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
 struct Session {
@@ -386,10 +398,17 @@ impl Session {
         }
     }
 
+    fn fail_mcap(&self, e: mcap::McapError) -> WriteError {
+        WriteError {
+            path: self.path.clone(),
+            message: mcap_message(&e),
+        }
+    }
+
     fn open(path: PathBuf, file: File, options: &RecorderOptions) -> Result<Session, WriteError> {
-        let fail = |e: &dyn std::fmt::Display| WriteError {
+        let fail = |e: &mcap::McapError| WriteError {
             path: path.clone(),
-            message: e.to_string(),
+            message: mcap_message(e),
         };
         let sync = file.try_clone().ok();
         let compression = match options.compression {
@@ -454,7 +473,7 @@ impl Session {
                 self.written += 1;
                 Ok(())
             }
-            Err(e) => Err(self.fail(e)),
+            Err(e) => Err(self.fail_mcap(e)),
         }
     }
 
@@ -463,7 +482,7 @@ impl Session {
             return Ok(());
         };
         if let Err(e) = w.flush() {
-            return Err(self.fail(e));
+            return Err(self.fail_mcap(e));
         }
         if let Some(f) = &self.sync {
             f.sync_data().map_err(|e| self.fail(e))?;
@@ -475,7 +494,7 @@ impl Session {
         let Some(mut w) = self.writer.take() else {
             return Ok(());
         };
-        w.finish().map_err(|e| self.fail(e))?;
+        w.finish().map_err(|e| self.fail_mcap(e))?;
         let mut buf = w.into_inner();
         io::Write::flush(&mut buf).map_err(|e| self.fail(e))?;
         if let Some(f) = &self.sync {

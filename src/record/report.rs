@@ -188,8 +188,7 @@ fn plan_for<'a>(
         })
     };
     plans()
-        .filter(|(t, _)| *t <= start)
-        .last()
+        .rfind(|(t, _)| *t <= start)
         .or_else(|| plans().next())
         .map(|(_, p)| p)
 }
