@@ -2,6 +2,7 @@
 
 mod bench;
 mod compute;
+mod run;
 
 use clap::{Args, Parser, Subcommand};
 use pkmctl::profile::{Profile, TaskFile};
@@ -30,6 +31,10 @@ enum Command {
     Pareto(compute::ParetoArgs),
     /// Benchmarks: model, study, bus, tui, faults.
     Bench(bench::BenchArgs),
+    /// Run a headless script of console commands on the rig (simulated by default).
+    Run(run::RunArgs),
+    /// Summarise an MCAP log: topics, counts, faults, predicted against measured torques.
+    Log(run::LogArgs),
 }
 
 /// Options every command that loads a profile shares.
@@ -79,6 +84,8 @@ pub fn main() -> i32 {
         Some(Command::Study(a)) => compute::study(a),
         Some(Command::Pareto(a)) => compute::pareto(a),
         Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Run(a)) => run::run(a),
+        Some(Command::Log(a)) => run::log(a),
         None => {
             eprintln!("pkmctl: the console is not built yet; try `pkmctl --help`");
             Ok(1)

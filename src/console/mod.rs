@@ -5,7 +5,8 @@
 //! (`session`) feeds the outcomes back as events. A command the state forbids is refused with the
 //! reason. e-stop is accepted in every state.
 
-mod command;
+pub mod command;
+pub mod recording;
 pub mod session;
 
 pub use command::{Command, ParseError, PlatformDof, parse_command};

@@ -2,10 +2,15 @@
 //! optimiser on a std thread, the rig, the recorder) and feeding their outcomes back as events.
 //! The TUI and the script mode both talk to it through a `SessionHandle`.
 
+use super::recording::{self, wall_ns};
 use super::{Command, Console, Effect, Event, Refusal, Selection, State};
 use crate::model::Task;
 use crate::plan::{PLAN_SAMPLES, Plan};
 use crate::profile::{Profile, TaskFile};
+use crate::record::{
+    ExecutionEvent, FaultMsg, LogLevel, LogMsg, Recorder, RecorderHandle, RecorderState,
+    StateTransitionMsg, Time,
+};
 use crate::resolve::{OptimiseOptions, Phase, Problem, optimise};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -141,6 +146,11 @@ pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()
         version: 0,
         last_refusal: None,
         log_lines: Vec::new(),
+        recorder: None,
+        recorder_error: None,
+        plan_seq: 0,
+        plan_id: String::new(),
+        exec_start_ns: 0,
     };
     let handle = SessionHandle {
         tx,
@@ -160,9 +170,111 @@ struct Driver {
     version: u64,
     last_refusal: Option<Refusal>,
     log_lines: Vec<String>,
+    recorder: Option<RecorderHandle>,
+    recorder_error: Option<String>,
+    plan_seq: u64,
+    plan_id: String,
+    exec_start_ns: u64,
 }
 
 impl Driver {
+    /// Start the session log at the first plan or connection.
+    fn ensure_recorder(&mut self) {
+        if self.recorder.is_some() || self.recorder_error.is_some() {
+            return;
+        }
+        let Some(dir) = self.opts.log_dir.clone() else {
+            return;
+        };
+        let machine = self.console.selection.unlocked.machine_name();
+        match Recorder::new(dir, &machine).start(wall_ns()) {
+            Ok(h) => {
+                crate::record::install_panic_flush(&h);
+                self.log(format!("recording to {}", h.path().display()));
+                self.recorder = Some(h);
+            }
+            Err(e) => {
+                let msg = format!("not recording: {e}");
+                self.log(msg.clone());
+                self.recorder_error = Some(msg);
+            }
+        }
+    }
+
+    fn record(&self, msg: impl Into<crate::record::LogMessage>) {
+        if let Some(r) = &self.recorder {
+            // A full queue drops and counts; the status reports it.
+            let _ = r.log(wall_ns(), msg);
+        }
+    }
+
+    fn record_log(&self, level: LogLevel, text: &str) {
+        self.record(LogMsg::new(wall_ns(), level, "console", text));
+    }
+
+    fn record_fault(&self, source: &str, code: u32, text: &str) {
+        self.record(FaultMsg {
+            timestamp: Time::from_ns(wall_ns()),
+            source: source.to_string(),
+            code,
+            text: text.to_string(),
+        });
+        if let Some(r) = &self.recorder {
+            r.flush();
+        }
+    }
+
+    fn record_event(&mut self, ev: &Event) {
+        match ev {
+            Event::Progress(p) => self.record(recording::progress_msg(p, wall_ns())),
+            Event::Planned(Ok(plan)) => {
+                self.plan_seq += 1;
+                self.plan_id = format!("plan-{}", self.plan_seq);
+                self.record(recording::plan_msg(plan, &self.plan_id, wall_ns()));
+            }
+            Event::Joints(j) => {
+                self.record(recording::joint_state_msg(j, wall_ns()));
+                if self.console.state == State::Executing {
+                    self.record(recording::setpoints_msg(j, &self.plan_id, wall_ns()));
+                }
+            }
+            Event::Fault(reason) => self.record_fault("rig", 0, reason),
+            Event::Executed(r) => {
+                let outcome = match r {
+                    Ok(_) => "completed".to_string(),
+                    Err(_) => "faulted".to_string(),
+                };
+                self.record(recording::execution_msg(
+                    &self.plan_id,
+                    ExecutionEvent::End,
+                    self.exec_start_ns,
+                    wall_ns(),
+                    &outcome,
+                ));
+            }
+            _ => {}
+        }
+    }
+
+    fn log_status(&self) -> (Option<PathBuf>, String) {
+        match (&self.recorder, &self.recorder_error) {
+            (Some(r), _) => {
+                let st = r.status();
+                let text = match &st.state {
+                    RecorderState::Recording => format!(
+                        "recording ({} messages, {} dropped)",
+                        st.written, st.dropped
+                    ),
+                    RecorderState::Finished => "finished".to_string(),
+                    RecorderState::Failed(e) => format!("log failed: {e}"),
+                };
+                (Some(r.path().to_path_buf()), text)
+            }
+            (None, Some(e)) => (None, e.clone()),
+            (None, None) => (None, "not recording".into()),
+        }
+    }
+
     async fn run(
         mut self,
         mut rx: mpsc::UnboundedReceiver<Input>,
@@ -190,6 +302,7 @@ impl Driver {
                     }
                 },
                 Some(ev) = ev_rx.recv() => {
+                    self.record_event(&ev);
                     let line = event_line(&ev);
                     let fx = self.console.event(ev);
                     if let Some(l) = line {
@@ -203,9 +316,21 @@ impl Driver {
                 break;
             }
         }
+        if let Some(r) = self.recorder.take() {
+            let _ = r.finish();
+        }
+        self.publish();
     }
 
     fn log(&mut self, line: String) {
+        let level = if line.starts_with("FAULT") || line.starts_with("E-STOP") {
+            LogLevel::Error
+        } else if line.starts_with("refused") {
+            LogLevel::Warning
+        } else {
+            LogLevel::Info
+        };
+        self.record_log(level, &line);
         self.log_lines.push(line);
         if self.log_lines.len() > 200 {
             self.log_lines.drain(..self.log_lines.len() - 200);
@@ -214,13 +339,14 @@ impl Driver {
 
     fn publish(&mut self) {
         self.version += 1;
+        let (log_path, log_status) = self.log_status();
         let snap = Snapshot {
             console: self.console.clone(),
             version: self.version,
             last_refusal: self.last_refusal.clone(),
             bus_uri: self.opts.bus_uri.clone(),
-            log_path: None,
-            log_status: "not recording".into(),
+            log_path,
+            log_status,
             log_lines: self.log_lines.clone(),
         };
         let _ = self.state_tx.send(Arc::new(snap));
@@ -248,14 +374,27 @@ impl Driver {
     fn carry_out(&mut self, fx: Vec<Effect>) {
         for e in fx {
             match e {
-                Effect::StartOptimiser(sel) => self.start_optimiser(sel),
+                Effect::StartOptimiser(sel) => {
+                    self.ensure_recorder();
+                    self.start_optimiser(sel)
+                }
                 Effect::CancelOptimiser => self.cancel.store(true, Ordering::SeqCst),
                 Effect::Transition { from, to, reason } => {
                     self.log(format!("{from} -> {to}: {reason}"));
+                    self.record(StateTransitionMsg {
+                        timestamp: Time::from_ns(wall_ns()),
+                        from: from.to_string(),
+                        to: to.to_string(),
+                        reason,
+                    });
+                    if let Some(r) = &self.recorder {
+                        r.flush();
+                    }
                 }
                 Effect::Quit => {}
                 Effect::EStop(reason) => {
                     self.log(format!("E-STOP: {reason}"));
+                    self.record_fault("e-stop", 0, &reason);
                 }
                 Effect::Connect
                 | Effect::Home

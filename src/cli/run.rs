@@ -1,0 +1,80 @@
+//! `pkmctl run FILE`: the headless script mode. `pkmctl log FILE`: a log's summary.
+
+use super::ProfileArg;
+use clap::Args;
+use pkmctl::console::session::{self, SessionOptions};
+use pkmctl::script::{JsonReporter, Reporter, TextReporter, parse_script, run_script};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The script.
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub profile: ProfileArg,
+    /// Bus URI: sim (default), socketcan:IFACE, slcan:/dev/tty..., slcan+tcp:HOST:PORT.
+    #[arg(long)]
+    pub bus: Option<String>,
+    /// Where logs are written.
+    #[arg(long, default_value = "logs")]
+    pub log_dir: PathBuf,
+    /// JSON lines instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<i32> {
+    let src = std::fs::read_to_string(&a.file)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read script: {e}", a.file.display()))?;
+    let lines = match parse_script(&src, &a.file) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("pkmctl: {e}");
+            return Ok(2);
+        }
+    };
+    let profile = super::load_profile(&a.profile.profile)?;
+    let bus_uri = a.bus.clone().unwrap_or_else(|| profile.bus.uri.clone());
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async move {
+        let (handle, join) = session::spawn(SessionOptions {
+            profile,
+            profile_path: a.profile.profile.clone(),
+            bus_uri,
+            log_dir: Some(a.log_dir.clone()),
+        });
+        let mut text = TextReporter {
+            tty: std::io::stderr().is_terminal(),
+        };
+        let mut json = JsonReporter;
+        let rep: &mut dyn Reporter = if a.json { &mut json } else { &mut text };
+        let result = run_script(&lines, &a.file, &handle, rep).await;
+        // Leave safely whatever happened: quit stops motion and closes the log.
+        let _ = handle.submit(pkmctl::console::Command::Quit).await;
+        let _ = join.await;
+        if let Some(p) = &handle.snapshot().log_path {
+            eprintln!("log: {}", p.display());
+        }
+        match result {
+            Ok(()) => Ok(0),
+            Err(e) => {
+                eprintln!("pkmctl: {e}");
+                Ok(1)
+            }
+        }
+    })
+}
+
+#[derive(Args, Debug)]
+pub struct LogArgs {
+    /// An MCAP log written by pkmctl (complete or cut short).
+    pub file: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn log(a: LogArgs) -> anyhow::Result<i32> {
+    print!("{}", pkmctl::record::log_command(&a.file, a.json)?);
+    Ok(0)
+}
