@@ -97,7 +97,9 @@ fn duration(text: &str) -> Option<Duration> {
         (text, 1.0)
     };
     let v: f64 = num.parse().ok()?;
-    (v.is_finite() && v >= 0.0 && v < 3600.0).then(|| Duration::from_secs_f64(v * scale))
+    (0.0..3600.0)
+        .contains(&v)
+        .then(|| Duration::from_secs_f64(v * scale))
 }
 
 /// Parse a script.
@@ -393,16 +395,18 @@ pub async fn run_script(
                         s.console.state
                     ))
                 })?;
-                if matches!(cmds.last(), Some(Command::Optimise)) {
-                    if let Some(p) = &snap.console.plan {
+                if let (Some(Command::Optimise), Some(p)) = (cmds.last(), &snap.console.plan) {
+                    {
                         detail = format!(
                             "cost {:.4}, max |tau| {:.4} N.m, max kappa {:.4}",
                             p.cost.cost, p.evaluation.max_torque_nm, p.evaluation.max_kappa
                         );
                     }
                 }
-                if matches!(cmds.last(), Some(Command::Execute)) {
-                    if let Some(m) = snap.console.measured_peak_nm() {
+                if let (Some(Command::Execute), Some(m)) =
+                    (cmds.last(), snap.console.measured_peak_nm())
+                {
+                    {
                         detail = format!("measured peak {m:.4} N.m");
                     }
                 }
