@@ -7,6 +7,7 @@
 mod conditioning;
 mod dynamics;
 mod evaluate;
+mod forward;
 mod kinematics;
 pub mod task;
 mod unlock;
@@ -19,6 +20,7 @@ pub use dynamics::{
 pub use evaluate::{
     Evaluation, Trace, TrajectoryInput, TrajectoryUnreachable, evaluate_trajectory,
 };
+pub use forward::{FORWARD_MAX_ITERATIONS, FORWARD_TOLERANCE, ForwardError, forward_kinematics};
 pub use kinematics::{ChainState, inverse_kinematics};
 pub use task::{Task, TaskPoint, TaskSamples, TimeLaw};
 pub use unlock::{UnlockSet, UnlockSetError};
