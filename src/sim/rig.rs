@@ -1,0 +1,333 @@
+//! The simulated rig: the profile's six drives on a simulated bus, ticked with the
+//! manipulator by one tokio task.
+
+use super::drive::{DriveConfig, InjectedFault, SimDrive};
+use super::od::DriveFamily;
+use super::plant::{AxisScale, Plant};
+use crate::can::{SimBus, SimPort};
+use crate::canopen::NodeId;
+use crate::canopen::cia402::State;
+use crate::canopen::nmt::NmtState;
+use crate::model::{DeltaRates, Manipulator, PoseRates, UnlockSet, Workspace, inverse_kinematics};
+use crate::profile::{AxisKind, DriveModel, Profile};
+use std::f64::consts::PI;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+use tokio::task::JoinHandle;
+use tokio::time::{Instant, MissedTickBehavior};
+
+/// How the simulated rig starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Prismatic axes that move the manipulator; the others stand at the profile's
+    /// locked delta whatever their drive does.
+    pub unlocked: UnlockSet,
+    /// Platform pose at power-on; the revolute joints start at its inverse kinematics.
+    pub start_pose: [f64; 3],
+    /// Prismatic axes at power-on, m.
+    pub start_delta_m: [f64; 3],
+    /// The tick of drives and plant.
+    pub tick: Duration,
+    /// Position-loop bandwidth, Hz.
+    pub bandwidth_hz: f64,
+}
+
+impl SimOptions {
+    /// All prismatic axes unlocked, at the profile's locked delta; the platform at the
+    /// start of the paper's line (-0.0208, 0.1182, 0); 1 ms tick; 60 Hz loops.
+    pub fn from_profile(profile: &Profile) -> SimOptions {
+        SimOptions {
+            unlocked: UnlockSet::from_chains(&[1, 2, 3]).expect("chains 1-3"),
+            start_pose: [-0.0208, 0.1182, 0.0],
+            start_delta_m: profile.geometry.locked_delta_m,
+            tick: Duration::from_millis(1),
+            bandwidth_hz: 60.0,
+        }
+    }
+}
+
+/// One joint as the simulated rig sees it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct JointSample {
+    /// rad or m (model sense).
+    pub pos: f64,
+    pub vel: f64,
+    pub acc: f64,
+    /// The model's torque at the actual motion (N.m; at the screw for prismatic axes).
+    pub torque_nm: f64,
+    /// The current the drive reports (A, motor sense), noise included.
+    pub current_a: f64,
+}
+
+struct Slot {
+    drive: SimDrive,
+    port: SimPort,
+    /// Joint index: theta1..3 = 0..2, delta1..3 = 3..5.
+    joint: usize,
+    scale: AxisScale,
+}
+
+struct Inner {
+    slots: Vec<Slot>,
+    plant: Plant,
+    start: Instant,
+    /// Motor torque per A of motor current, times the gear ratio: N.m of joint per A.
+    torque_per_a: f64,
+    noise: f64,
+    rng: u64,
+    joints: [JointSample; 6],
+}
+
+/// The simulated rig. Dropping it (or [`shutdown`](Self::shutdown)) stops its task.
+pub struct SimRig {
+    inner: Arc<Mutex<Inner>>,
+    task: Option<JoinHandle<()>>,
+    nodes: Vec<NodeId>,
+}
+
+/// A handle on one simulated drive, for fault injection and inspection.
+#[derive(Clone)]
+pub struct DriveHandle {
+    inner: Arc<Mutex<Inner>>,
+    slot: usize,
+}
+
+fn lock(inner: &Mutex<Inner>) -> MutexGuard<'_, Inner> {
+    // A panic in a tick leaves nothing half-done that matters to a simulation.
+    inner.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl SimRig {
+    /// Spawns the rig of `profile` on `bus` with [`SimOptions::from_profile`].
+    pub fn spawn(profile: &Profile, bus: &SimBus) -> SimRig {
+        SimRig::spawn_with(profile, bus, SimOptions::from_profile(profile))
+    }
+
+    /// Spawns the drives (node ids and EPOS2/EPOS4 from the profile's axes) and the tick
+    /// task on the current tokio runtime. The drives send their boot-up messages on the
+    /// first tick.
+    pub fn spawn_with(profile: &Profile, bus: &SimBus, opts: SimOptions) -> SimRig {
+        let m = Manipulator::new(profile, opts.unlocked);
+        let mut ws = Workspace::new();
+        let pose = PoseRates {
+            x: opts.start_pose,
+            ..PoseRates::default()
+        };
+        let d = DeltaRates {
+            delta_m: opts.start_delta_m,
+            ..DeltaRates::default()
+        };
+        // An unreachable start pose leaves the arms at 0; the plant then reports no pose.
+        let theta0: [f64; 3] = match inverse_kinematics(&m, &pose, &d, &mut ws) {
+            Ok(()) => std::array::from_fn(|i| ws.chains[i].theta_rad()),
+            Err(_) => [0.0; 3],
+        };
+        let mut slots = Vec::new();
+        let mut nodes = Vec::new();
+        for axis in &profile.axis {
+            let Ok(node) = NodeId::new(axis.node_id) else {
+                continue;
+            };
+            let chain = usize::from(axis.chain.clamp(1, 3)) - 1;
+            let scale = AxisScale::new(profile, axis.kind, axis.direction);
+            let (joint, start, ends, window, hard) = match axis.kind {
+                AxisKind::Revolute => (
+                    chain,
+                    theta0[chain],
+                    [-PI, PI],
+                    profile.limits.following_error_rad,
+                    false,
+                ),
+                AxisKind::Prismatic => (
+                    3 + chain,
+                    opts.start_delta_m[chain],
+                    profile.geometry.stroke_m,
+                    profile.limits.following_error_m,
+                    true,
+                ),
+            };
+            let (a, b) = (scale.to_qc(ends[0]), scale.to_qc(ends[1]));
+            let family = match axis.drive {
+                DriveModel::Epos2 => DriveFamily::Epos2,
+                DriveModel::Epos4 => DriveFamily::Epos4,
+            };
+            let mut cfg = DriveConfig::new(node, family);
+            cfg.qc_per_rev = f64::from(profile.motor.encoder_qc_per_rev);
+            cfg.ends_qc = [a.min(b), a.max(b)];
+            cfg.hard_stops = hard;
+            cfg.following_error_window_qc = scale.to_qc(window).abs().round().max(1.0) as u32;
+            cfg.bandwidth_hz = opts.bandwidth_hz;
+            cfg.initial_qc = scale.to_qc(start);
+            cfg.sync_period_ms = profile.bus.sync_period_ms.clamp(1, 255) as u8;
+            cfg.rated_torque_mnm =
+                (profile.motor.nominal_torque_nm / profile.motor.gear_ratio * 1000.0).round() as u32;
+            cfg.torque_constant_nm_per_a = profile.motor.torque_constant_nm_per_a;
+            let port = bus.connect(&format!("drive{}", axis.node_id));
+            nodes.push(node);
+            slots.push(Slot {
+                drive: SimDrive::new(cfg),
+                port,
+                joint,
+                scale,
+            });
+        }
+        let inner = Arc::new(Mutex::new(Inner {
+            slots,
+            plant: Plant::new(profile, opts.unlocked, opts.start_pose),
+            start: Instant::now(),
+            torque_per_a: profile.motor.torque_constant_nm_per_a * profile.motor.gear_ratio,
+            noise: profile.sim.current_noise,
+            rng: profile.sim.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+            joints: [JointSample::default(); 6],
+        }));
+        let tick = opts.tick.max(Duration::from_micros(100));
+        let task_inner = inner.clone();
+        let task = tokio::spawn(async move {
+            let mut interval = tokio::time::interval(tick);
+            interval.set_missed_tick_behavior(MissedTickBehavior::Burst);
+            loop {
+                interval.tick().await;
+                lock(&task_inner).tick(tick);
+            }
+        });
+        SimRig {
+            inner,
+            task: Some(task),
+            nodes,
+        }
+    }
+
+    /// Node ids of the drives, in profile order.
+    pub fn nodes(&self) -> &[NodeId] {
+        &self.nodes
+    }
+
+    /// The drive of `node`, if there is one.
+    pub fn drive(&self, node: u8) -> Option<DriveHandle> {
+        let slot = lock(&self.inner)
+            .slots
+            .iter()
+            .position(|s| s.drive.node().get() == node)?;
+        Some(DriveHandle {
+            inner: self.inner.clone(),
+            slot,
+        })
+    }
+
+    /// theta1..3, delta1..3 (a joint without a drive reads zero).
+    pub fn joint_state(&self) -> [JointSample; 6] {
+        lock(&self.inner).joints
+    }
+
+    /// The platform pose [x, y, alpha], `None` where the joints do not assemble.
+    pub fn platform_pose(&self) -> Option<[f64; 3]> {
+        lock(&self.inner).plant.pose()
+    }
+
+    /// Stops the tick task; the drives fall silent.
+    pub fn shutdown(&mut self) {
+        if let Some(t) = self.task.take() {
+            t.abort();
+        }
+    }
+}
+
+impl Drop for SimRig {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+impl Inner {
+    fn tick(&mut self, dt: Duration) {
+        let now = self.start.elapsed();
+        for s in &mut self.slots {
+            while let Some(f) = s.port.try_recv() {
+                s.drive.on_frame(&f, now);
+            }
+            flush(s);
+            s.drive.step(now, dt);
+        }
+        let mut q = [[0.0; 3]; 6];
+        for s in &self.slots {
+            let (p, v, a) = s.drive.motor_state();
+            q[s.joint] = [s.scale.to_joint(p), s.scale.to_joint(v), s.scale.to_joint(a)];
+        }
+        let torque = self.plant.update(&q);
+        for s in &mut self.slots {
+            let tau = torque[s.joint];
+            let sense = s.scale.qc_per_unit.signum();
+            // Relative noise, uniform in +-noise.
+            self.rng ^= self.rng << 13;
+            self.rng ^= self.rng >> 7;
+            self.rng ^= self.rng << 17;
+            let u = (self.rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+            let amps = tau / self.torque_per_a * sense * (1.0 + self.noise * u);
+            s.drive.set_current_ma(amps * 1000.0);
+            s.drive.publish(now);
+            flush(s);
+            let reported = s.drive.od().get_i16(0x6078, 0).unwrap_or(0);
+            self.joints[s.joint] = JointSample {
+                pos: q[s.joint][0],
+                vel: q[s.joint][1],
+                acc: q[s.joint][2],
+                torque_nm: tau,
+                current_a: f64::from(reported) / 1000.0,
+            };
+        }
+    }
+}
+
+fn flush(s: &mut Slot) {
+    for f in s.drive.drain_outbox() {
+        // A bus-off or unplugged port loses the frame, as on a real bus.
+        let _ = s.port.send_now(f);
+    }
+}
+
+impl DriveHandle {
+    fn with<R>(&self, f: impl FnOnce(&mut SimDrive) -> R) -> R {
+        let mut g = lock(&self.inner);
+        let s = &mut g.slots[self.slot];
+        let r = f(&mut s.drive);
+        flush(s);
+        r
+    }
+
+    pub fn node(&self) -> NodeId {
+        self.with(|d| d.node())
+    }
+    pub fn state(&self) -> State {
+        self.with(|d| d.state())
+    }
+    pub fn nmt_state(&self) -> NmtState {
+        self.with(|d| d.nmt_state())
+    }
+    pub fn statusword(&self) -> u16 {
+        self.with(|d| d.statusword())
+    }
+    /// Reported position 0x6064, qc.
+    pub fn position_qc(&self) -> f64 {
+        self.with(|d| d.position_qc())
+    }
+    /// Forces a fault (EMCY now, fault reaction, fault).
+    pub fn inject_fault(&self, fault: InjectedFault) {
+        self.with(|d| d.inject_fault(fault));
+    }
+    /// Stops (or resumes) the drive's heartbeat: the master sees the drive lost.
+    pub fn set_heartbeat_muted(&self, muted: bool) {
+        self.with(|d| d.set_heartbeat_muted(muted));
+    }
+    /// Power-cycles the drive: boot-up frame now, pre-operational, defaults restored.
+    pub fn reboot(&self) {
+        self.with(|d| d.reboot());
+    }
+    /// Blocks (or frees) the axis: the position loop stops moving it.
+    pub fn set_stalled(&self, stalled: bool) {
+        self.with(|d| d.set_stalled(stalled));
+    }
+    /// Any other inspection or manipulation of the drive.
+    pub fn with_drive<R>(&self, f: impl FnOnce(&mut SimDrive) -> R) -> R {
+        self.with(f)
+    }
+}
