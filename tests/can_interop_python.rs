@@ -1,64 +1,55 @@
 //! pkmctl and python-can talking through the slcan hub. Needs a Python with
-//! python-can and pyserial, so it is ignored by default; run it with
-//! `PKMCTL_PYTHON=/path/to/python cargo test --test can_interop_python -- --ignored`.
+//! python-can and pyserial (`.ci/interop-deps.sh`; `PKMCTL_PYTHON` picks the
+//! interpreter, default `python3`). Without them the test fails and says so.
 
-use std::process::{Command, Stdio};
+#[path = "interop/python.rs"]
+mod python;
+
 use std::time::Duration;
 
 use pkmctl::can::slcan::SlcanHub;
 use pkmctl::can::{self, Frame};
 
+use python::Peer;
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "needs python-can; set PKMCTL_PYTHON and run with --ignored"]
 async fn pkmctl_and_python_can_exchange_frames_through_the_hub() {
-    let python = std::env::var("PKMCTL_PYTHON").unwrap_or_else(|_| "python3".into());
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/interop/python_can_peer.py"
-    );
+    let python = python::python();
+    python::require_modules(&python, &["can", "serial"]);
     let hub = SlcanHub::start().await.unwrap();
     let console = can::open(&hub.uri()).await.unwrap();
 
-    let peer = Command::new(&python)
-        .arg(script)
-        .arg(hub.addr().port().to_string())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot run {python}: {e}"));
-    let peer = tokio::task::spawn_blocking(move || peer.wait_with_output());
+    let peer = Peer::spawn(
+        &python,
+        &python::script("python_can_peer.py"),
+        &[hub.addr().port().to_string()],
+    );
 
     let within = |d| Duration::from_secs(d);
-    let bootup = tokio::time::timeout(within(20), console.recv())
-        .await
-        .expect("no boot-up from python-can")
-        .unwrap();
+    let recv = |what: &'static str, secs| {
+        let console = &console;
+        let peer = &peer;
+        async move {
+            match tokio::time::timeout(within(secs), console.recv()).await {
+                Ok(Ok(frame)) => frame,
+                Ok(Err(e)) => panic!("{what}: transport failed: {e}\n{}", peer.log()),
+                Err(_) => panic!("{what}: nothing within {secs} s\n{}", peer.log()),
+            }
+        }
+    };
+    let bootup = recv("boot-up from python-can", 20).await;
     assert_eq!(bootup, Frame::data(0x701, &[0x00]));
     let request = Frame::data(0x601, &[0x40, 0x41, 0x60, 0x00, 0, 0, 0, 0]);
     console.send(request).await.unwrap();
-    let reply = tokio::time::timeout(within(10), console.recv())
-        .await
-        .unwrap()
-        .unwrap();
+    let reply = recv("SDO reply from python-can", 10).await;
     assert_eq!(
         reply,
         Frame::data(0x581, &[0x4B, 0x41, 0x60, 0x00, 0x37, 0x02])
     );
-    let rtr = tokio::time::timeout(within(10), console.recv())
-        .await
-        .unwrap()
-        .unwrap();
+    let rtr = recv("remote frame from python-can", 10).await;
     assert_eq!(rtr, Frame::remote(0x701, 1).unwrap());
 
-    let out = tokio::time::timeout(within(20), peer)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "python-can peer failed: {}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (status, log) = peer.finish(within(20)).await;
+    assert!(status.success(), "python-can peer failed\n{log}");
+    assert!(log.contains("out|python-can peer: done"), "{log}");
 }

@@ -1,0 +1,17 @@
+#!/bin/sh
+# Python packages the interop tests need (tests/can_interop_python.rs,
+# tests/canopen_interop.rs): python-can with its slcan interface, pyserial for
+# socket:// URLs, python canopen as the independent CANopen node, and mcap for
+# reading the console's recordings. Pinned; idempotent (pip skips what is
+# already installed at that version).
+#
+# Usage: .ci/interop-deps.sh            (uses $PKMCTL_PYTHON, else python3)
+set -eu
+export PIP_ROOT_USER_ACTION=ignore  # CI runs as root in a throwaway container
+PYTHON="${PKMCTL_PYTHON:-python3}"
+"$PYTHON" -m pip install --quiet --disable-pip-version-check \
+    python-can==4.6.1 \
+    canopen==2.4.1 \
+    pyserial==3.5 \
+    mcap==1.6.0
+"$PYTHON" -c 'import can, canopen, serial, mcap; print("interop deps:", "python-can", can.__version__, "canopen", canopen.__version__, "pyserial", serial.__version__)'

@@ -1,0 +1,149 @@
+//! Shared by the tests that run a Python peer on the slcan hub
+//! (`tests/can_interop_python.rs`, `tests/canopen_interop.rs`): which Python, the
+//! check that it has the packages (a missing package fails the test with the fix,
+//! never skips it), and a child-process guard that keeps the peer's output for
+//! failure messages and kills it if the test fails.
+#![allow(dead_code)] // each test crate uses its own part of this module
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::Path;
+use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The interpreter: `$PKMCTL_PYTHON`, else `python3` from `PATH`.
+pub fn python() -> String {
+    std::env::var("PKMCTL_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// A script in `tests/interop/`.
+pub fn script(name: &str) -> String {
+    format!("{}/tests/interop/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Panics, naming the fix, unless `python` runs and can import every module in
+/// `modules` (import names: `can`, `canopen`, `serial`).
+pub fn require_modules(python: &str, modules: &[&str]) {
+    const FIX: &str = "the interop tests need python-can, canopen and pyserial: run \
+        `.ci/interop-deps.sh` (it installs the pinned versions with pip), or point \
+        PKMCTL_PYTHON at a Python that has them";
+    let probe = "import importlib.util, sys\n\
+        print(' '.join(m for m in sys.argv[1:] if importlib.util.find_spec(m) is None))";
+    let out = Command::new(python)
+        .arg("-c")
+        .arg(probe)
+        .args(modules)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run Python `{python}` ({e}); {FIX}"));
+    let missing = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(", ");
+    assert!(
+        out.status.success(),
+        "Python `{python}` failed to check its modules: {}\n{FIX}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        missing.is_empty(),
+        "Python `{python}` cannot import {missing}; {FIX}"
+    );
+}
+
+/// A running Python peer. Its stdout and stderr are collected for failure messages;
+/// dropping it (a failed assertion) kills the process.
+pub struct Peer {
+    name: String,
+    child: Child,
+    stdin: Option<ChildStdin>,
+    log: Arc<Mutex<String>>,
+}
+
+impl Peer {
+    /// Runs `python script args..` with piped stdin, stdout and stderr.
+    pub fn spawn(python: &str, script: &str, args: &[String]) -> Peer {
+        let name = Path::new(script)
+            .file_name()
+            .map_or_else(|| script.to_owned(), |n| n.to_string_lossy().into_owned());
+        let mut child = Command::new(python)
+            .arg("-u")
+            .arg(script)
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot run `{python} {script}`: {e}"));
+        let log = Arc::new(Mutex::new(String::new()));
+        collect(child.stdout.take().expect("piped stdout"), "out", &log);
+        collect(child.stderr.take().expect("piped stderr"), "err", &log);
+        Peer {
+            name,
+            stdin: child.stdin.take(),
+            child,
+            log,
+        }
+    }
+
+    /// What the peer printed so far, each line tagged `out|` or `err|`.
+    pub fn log(&self) -> String {
+        let log = self.log.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        format!("--- {} output ---\n{log}--- end ---", self.name)
+    }
+
+    /// Whether the peer printed `line` on stdout.
+    pub fn printed(&self, line: &str) -> bool {
+        let log = self.log.lock().unwrap_or_else(|e| e.into_inner());
+        log.lines().any(|l| l.strip_prefix("out|") == Some(line))
+    }
+
+    /// Closes the peer's stdin (the python scripts exit on EOF) and waits up to
+    /// `timeout` for it to exit; panics with its output if it does not. Returns the
+    /// exit status and the [`log`](Self::log).
+    pub async fn finish(mut self, timeout: Duration) -> (ExitStatus, String) {
+        drop(self.stdin.take());
+        let start = Instant::now();
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(status)) => {
+                    // Let the reader threads drain the pipes for the log.
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                    return (status, self.log());
+                }
+                Ok(None) if start.elapsed() < timeout => {
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+                Ok(None) => panic!(
+                    "{} did not exit within {timeout:?} of its stdin closing\n{}",
+                    self.name,
+                    self.log()
+                ),
+                Err(e) => panic!("cannot wait for {}: {e}", self.name),
+            }
+        }
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn collect(pipe: impl Read + Send + 'static, tag: &'static str, log: &Arc<Mutex<String>>) {
+    let log = log.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(pipe).lines() {
+            let Ok(line) = line else { break };
+            let mut log = log.lock().unwrap_or_else(|e| e.into_inner());
+            log.push_str(tag);
+            log.push('|');
+            log.push_str(&line);
+            log.push('\n');
+        }
+    });
+}
