@@ -60,6 +60,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
             Ok(()) => Ok(0),
             Err(e) => {
                 eprintln!("pkmctl: {e}");
+                let snap = handle.snapshot();
+                let n = snap.log_lines.len();
+                eprintln!("last session events:");
+                for l in &snap.log_lines[n.saturating_sub(8)..] {
+                    eprintln!("  {l}");
+                }
                 Ok(1)
             }
         }
