@@ -1,1 +1,447 @@
-//! rig
+//! The rig as the console sees it: six EPOS drives on one CAN bus behind a cheap,
+//! cloneable [`Rig`] handle. One task owns the transport and the sans-I/O state
+//! machines (SDO clients, heartbeat producer/consumer, SYNC, CiA 402, trajectory
+//! streamers); the handle talks to it over channels. Watchdogs run in that task, so a
+//! lost heartbeat, an EMCY, a following error, an IPM buffer error, bus-off or a lost
+//! transport quick-stops every axis without waiting for the console.
+//!
+//! PDO layout (EPOS2 default COB-IDs, installed in pre-operational at connect):
+//! - RPDO1 `0x200+id`: controlword 0x6040 (16) + mode of operation 0x6060 (8), event.
+//! - RPDO2 `0x300+id`: EPOS2 0x20C1 PVT record (64), event; EPOS4 0x607A target (32), SYNC.
+//! - RPDO3 `0x400+id`: target velocity 0x60FF (32), event (jog).
+//! - TPDO1 `0x180+id`: statusword 0x6041 (16) + EPOS2 0x20C4 sub1 buffer status (16),
+//!   event with 1 ms inhibit time.
+//! - TPDO2 `0x280+id`: position actual 0x6064 (32) + current actual 0x6078 (16), every SYNC.
+//! - RPDO4, TPDO3, TPDO4 disabled.
+
+mod axis;
+pub mod bench;
+mod core;
+pub mod fake;
+mod layout;
+mod trajectory;
+
+use std::sync::Arc;
+
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+
+use crate::can::{CanTransport, Frame};
+use crate::canopen::cia402::State as DriveState;
+use crate::canopen::sdo::AbortCode;
+use crate::model::UnlockSet;
+use crate::plan::Plan;
+use crate::profile::Profile;
+
+pub use axis::{AxisConfig, AxisUnits};
+pub use layout::{PdoLayout, configuration_writes};
+pub use trajectory::{TrajectoryError, plan_trajectories, rest_to_rest_trajectory};
+
+/// A jog that is not repeated within this time is stopped (dead-man).
+pub const JOG_TIMEOUT_MS: u64 = 300;
+/// How long connect waits for the boot-up message of every drive.
+pub const BOOT_TIMEOUT_MS: u64 = 3000;
+/// Longest homing run before it is declared failed.
+pub const HOMING_TIMEOUT_MS: u64 = 120_000;
+/// Quick stop deceleration written to 0x6085 (rpm/s at the motor, EPOS2 default).
+pub const QUICK_STOP_DECELERATION_RPM_S: u32 = 10_000;
+/// Profile acceleration and deceleration for jogs and halts (0x6083/0x6084, rpm/s).
+pub const PROFILE_ACCELERATION_RPM_S: u32 = 10_000;
+/// Capacity of the event broadcast: a console that lags further loses events (`Lagged`).
+pub const EVENT_CAPACITY: usize = 8192;
+
+/// What the rig is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RigState {
+    Connecting,
+    /// Configured and operational, not homed.
+    Connected,
+    Homing,
+    /// Homed and standing still.
+    Ready,
+    Jogging,
+    /// A rest-to-rest move (`move_to`).
+    Moving,
+    Executing,
+    /// Halted by `stop` (homing still valid).
+    Stopped,
+    /// A watchdog quick-stopped every axis; `fault_reset` to go on.
+    Faulted,
+    EStopped,
+    Disconnected,
+}
+
+impl std::fmt::Display for RigState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self {
+            RigState::Connecting => "connecting",
+            RigState::Connected => "connected",
+            RigState::Homing => "homing",
+            RigState::Ready => "ready",
+            RigState::Jogging => "jogging",
+            RigState::Moving => "moving",
+            RigState::Executing => "executing",
+            RigState::Stopped => "stopped",
+            RigState::Faulted => "faulted",
+            RigState::EStopped => "e-stopped",
+            RigState::Disconnected => "disconnected",
+        };
+        f.write_str(s)
+    }
+}
+
+/// Measured and commanded joint values at one SYNC. Joint units: rad for theta1..3,
+/// m for delta1..3; torques in N.m at the joint (screw torque for a prismatic axis).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointSample {
+    /// Rig clock (s since connect began) of the SYNC these values answer.
+    pub t_s: f64,
+    pub position: [f64; 6],
+    pub velocity: [f64; 6],
+    pub current_a: [f64; 6],
+    pub torque_nm: [f64; 6],
+    /// Where the rig wants each axis at `t_s` (the hold position outside motion).
+    pub setpoint: [f64; 6],
+}
+
+/// Why the rig stopped every axis. `reason` names the drive:
+/// `delta1 (node 4): EMCY 0x8611 following error`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RigFault {
+    /// 0 for faults of the bus or the transport.
+    pub node: u8,
+    /// Axis name, or `bus`.
+    pub axis: String,
+    pub reason: String,
+    /// EMCY error code, where there was one.
+    pub code: Option<u16>,
+}
+
+impl std::fmt::Display for RigFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.reason)
+    }
+}
+
+/// One axis as the status shows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisStatus {
+    pub name: String,
+    pub node: u8,
+    /// Moves in this lock pattern (revolute, or an unlocked prismatic axis).
+    pub active: bool,
+    /// A locked prismatic axis.
+    pub locked: bool,
+    /// CiA 402 state from the last statusword; `None` before the first.
+    pub drive_state: Option<DriveState>,
+    pub statusword: u16,
+    pub position: f64,
+    pub velocity: f64,
+    pub current_a: f64,
+    pub torque_nm: f64,
+    /// Setpoint minus measured position, joint units.
+    pub following_error: f64,
+}
+
+/// The latest snapshot of the rig.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigStatus {
+    pub state: RigState,
+    pub homed: bool,
+    pub axes: [AxisStatus; 6],
+    /// Faults since the last fault reset, oldest first.
+    pub faults: Vec<RigFault>,
+}
+
+/// The outcome of a completed execution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExecutionReport {
+    pub duration_s: f64,
+    /// Largest |measured torque| per axis (N.m).
+    pub peak_measured_torque_nm: [f64; 6],
+    /// Largest |setpoint - measured| per axis (joint units).
+    pub peak_following_error: [f64; 6],
+    /// Sample events emitted during the run.
+    pub samples: usize,
+}
+
+/// What the rig reports as it goes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RigEvent {
+    State(RigState),
+    Sample(JointSample),
+    Progress {
+        t_s: f64,
+        total_s: f64,
+    },
+    Fault(RigFault),
+    Stopped {
+        reason: String,
+    },
+    /// Every frame sent (`tx`) and received, with the rig clock.
+    Frame {
+        tx: bool,
+        frame: Frame,
+        at_s: f64,
+    },
+    Log(String),
+}
+
+/// Why a rig command failed. Every variant names the drive or object involved.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RigError {
+    #[error("{axis} (node {node}): SDO {op} 0x{index:04X}:{sub} aborted: {abort}")]
+    Sdo {
+        axis: String,
+        node: u8,
+        op: &'static str,
+        index: u16,
+        sub: u8,
+        abort: AbortCode,
+    },
+    #[error("timeout: {what} (after {timeout_ms} ms)")]
+    Timeout { what: String, timeout_ms: u64 },
+    #[error("refused: {0}")]
+    Refused(String),
+    #[error("faulted: {0}")]
+    Faulted(RigFault),
+    #[error("{axis} (node {node}): identity 0x1018: {reason}")]
+    Identity {
+        axis: String,
+        node: u8,
+        reason: String,
+    },
+    #[error("{axis} (node {node}): homing failed: {reason}")]
+    Homing {
+        axis: String,
+        node: u8,
+        reason: String,
+    },
+    #[error("{axis}: trajectory: {reason}")]
+    Trajectory { axis: String, reason: String },
+    #[error("stopped: {reason}")]
+    Stopped { reason: String },
+    #[error("transport {uri}: {reason}")]
+    Transport { uri: String, reason: String },
+    #[error("the rig task has ended (disconnected)")]
+    Gone,
+}
+
+type Reply<T> = oneshot::Sender<Result<T, RigError>>;
+
+/// Per-axis drive trajectories ready to stream (see [`plan_trajectories`]).
+#[derive(Clone, Debug)]
+pub struct MotionSpec {
+    /// `None` for axes that do not move (locked prismatic axes).
+    pub axes: [Option<crate::canopen::epos::DriveTrajectory>; 6],
+    pub duration_s: f64,
+    pub what: String,
+}
+
+enum Cmd {
+    Home(Reply<()>),
+    Jog {
+        axis: usize,
+        velocity: f64,
+        reply: Reply<()>,
+    },
+    JogStop(Reply<()>),
+    MoveTo {
+        target: [f64; 6],
+        duration_s: f64,
+        reply: Reply<()>,
+    },
+    Execute {
+        spec: Box<MotionSpec>,
+        start: [f64; 6],
+        reply: Reply<ExecutionReport>,
+    },
+    Stop(Reply<()>),
+    FaultReset(Reply<()>),
+    Disconnect(oneshot::Sender<()>),
+}
+
+/// The handle on a connected rig. Cheap to clone; the rig task ends when
+/// [`disconnect`](Rig::disconnect) is called or the last handle is dropped (both
+/// disable every drive first).
+#[derive(Clone)]
+pub struct Rig {
+    cmd: mpsc::Sender<Cmd>,
+    estop: mpsc::UnboundedSender<String>,
+    events: broadcast::Sender<RigEvent>,
+    status: watch::Receiver<RigStatus>,
+    config: Arc<RigConfig>,
+}
+
+/// What the rig knows from the profile: axes, units, bus settings.
+#[derive(Clone, Debug)]
+pub struct RigConfig {
+    pub axes: [AxisConfig; 6],
+    pub unlocked: UnlockSet,
+    pub master_node_id: u8,
+    pub heartbeat_period_ms: u16,
+    pub heartbeat_timeout_ms: u16,
+    pub sdo_timeout_ms: u16,
+    pub sync_period_ms: u16,
+    pub ipm_record_ms: u8,
+    pub reaction_time_s: f64,
+    pub start_tolerance: [f64; 6],
+}
+
+impl RigConfig {
+    /// The rig configuration of `profile` for the lock pattern `unlocked`.
+    pub fn new(profile: &Profile, unlocked: UnlockSet) -> Result<RigConfig, RigError> {
+        let axes = axis::axes_from_profile(profile, unlocked)?;
+        let b = &profile.bus;
+        let l = &profile.limits;
+        let mut start_tolerance = [l.start_tolerance_rad; 6];
+        for t in &mut start_tolerance[3..] {
+            *t = l.start_tolerance_m;
+        }
+        Ok(RigConfig {
+            axes,
+            unlocked,
+            master_node_id: b.master_node_id,
+            heartbeat_period_ms: b.heartbeat_period_ms,
+            heartbeat_timeout_ms: b.heartbeat_timeout_ms,
+            sdo_timeout_ms: b.sdo_timeout_ms,
+            sync_period_ms: b.sync_period_ms.max(1),
+            ipm_record_ms: b.ipm_record_ms.max(1),
+            reaction_time_s: l.reaction_time_s,
+            start_tolerance,
+        })
+    }
+}
+
+/// Boot, identify and configure every drive of `profile` on `transport`, start them
+/// (NMT operational), then start the console's heartbeat, SYNC and the heartbeat
+/// watch of every drive. Fails naming the drive and object that went wrong.
+pub async fn connect(
+    profile: &Profile,
+    unlocked: UnlockSet,
+    transport: Box<dyn CanTransport>,
+) -> Result<Rig, RigError> {
+    let config = Arc::new(RigConfig::new(profile, unlocked)?);
+    let (cmd_tx, cmd_rx) = mpsc::channel(64);
+    let (estop_tx, estop_rx) = mpsc::unbounded_channel();
+    let (events, _) = broadcast::channel(EVENT_CAPACITY);
+    let (status_tx, status_rx) = watch::channel(core::initial_status(&config));
+    let (ready_tx, ready_rx) = oneshot::channel();
+    let core = core::Core::new(
+        config.clone(),
+        transport,
+        cmd_rx,
+        estop_rx,
+        events.clone(),
+        status_tx,
+    );
+    tokio::spawn(core.run(ready_tx));
+    ready_rx.await.map_err(|_| RigError::Gone)??;
+    Ok(Rig {
+        cmd: cmd_tx,
+        estop: estop_tx,
+        events,
+        status: status_rx,
+        config,
+    })
+}
+
+impl Rig {
+    pub fn subscribe(&self) -> broadcast::Receiver<RigEvent> {
+        self.events.subscribe()
+    }
+
+    /// The latest snapshot (never waits).
+    pub fn status(&self) -> RigStatus {
+        self.status.borrow().clone()
+    }
+
+    /// A watch on the status, for consoles that redraw on change.
+    pub fn watch_status(&self) -> watch::Receiver<RigStatus> {
+        self.status.clone()
+    }
+
+    pub fn config(&self) -> &RigConfig {
+        &self.config
+    }
+
+    async fn call<T>(&self, make: impl FnOnce(Reply<T>) -> Cmd) -> Result<T, RigError> {
+        let (tx, rx) = oneshot::channel();
+        self.cmd.send(make(tx)).await.map_err(|_| RigError::Gone)?;
+        rx.await.map_err(|_| RigError::Gone)?
+    }
+
+    /// Home every axis that moves in this lock pattern (method from the profile).
+    pub async fn home(&self) -> Result<(), RigError> {
+        self.call(Cmd::Home).await
+    }
+
+    /// Jog `axis` (0..6: theta1..3, delta1..3) at `velocity` joint units/s. Repeat
+    /// within [`JOG_TIMEOUT_MS`] or the axis stops (dead-man).
+    pub async fn jog(&self, axis: usize, velocity: f64) -> Result<(), RigError> {
+        self.call(|reply| Cmd::Jog {
+            axis,
+            velocity,
+            reply,
+        })
+        .await
+    }
+
+    pub async fn jog_stop(&self) -> Result<(), RigError> {
+        self.call(Cmd::JogStop).await
+    }
+
+    /// Rest-to-rest move of the active axes to `target` (joint units) in `duration_s`.
+    pub async fn move_to(&self, target: [f64; 6], duration_s: f64) -> Result<(), RigError> {
+        self.call(|reply| Cmd::MoveTo {
+            target,
+            duration_s,
+            reply,
+        })
+        .await
+    }
+
+    /// Stream `plan` to the active axes with a synchronous start; resolves when the
+    /// motion is done or failed. Refused if the plan's lock pattern is not the rig's.
+    pub async fn execute(&self, plan: &Plan) -> Result<ExecutionReport, RigError> {
+        if plan.unlocked != self.config.unlocked {
+            return Err(RigError::Refused(format!(
+                "the plan is for {} ({}) but the rig has {} ({}) unlocked",
+                plan.machine_name(),
+                plan.unlocked,
+                self.config.unlocked.machine_name(),
+                self.config.unlocked
+            )));
+        }
+        let spec = plan_trajectories(&self.config, plan).map_err(RigError::from)?;
+        let start = plan.start_position();
+        self.call(|reply| Cmd::Execute {
+            spec: Box::new(spec),
+            start,
+            reply,
+        })
+        .await
+    }
+
+    /// Controlled halt of whatever moves; resolves when the axes stand still.
+    pub async fn stop(&self) -> Result<(), RigError> {
+        self.call(Cmd::Stop).await
+    }
+
+    /// Quick stop on every axis, then disable: handled before anything queued, never
+    /// blocks. Nothing but heartbeat and SYNC is sent afterwards until `fault_reset`.
+    pub fn estop(&self, reason: &str) {
+        let _ = self.estop.send(reason.to_owned());
+    }
+
+    pub async fn fault_reset(&self) -> Result<(), RigError> {
+        self.call(Cmd::FaultReset).await
+    }
+
+    /// Disable every drive, stop the bus services and end the rig task.
+    pub async fn disconnect(self) {
+        let (tx, rx) = oneshot::channel();
+        if self.cmd.send(Cmd::Disconnect(tx)).await.is_ok() {
+            let _ = rx.await;
+        }
+    }
+}

@@ -1,0 +1,125 @@
+//! Figures for `pkmctl bench`: e-stop latency on the simulated bus and the bus load of
+//! streaming a plan.
+
+use std::time::{Duration, Instant};
+
+use super::fake::{FakeOptions, spawn_fake_drives};
+use super::{RigConfig, RigError, connect};
+use crate::can::{Frame, FrameKind, SimBus};
+use crate::model::UnlockSet;
+use crate::plan::Plan;
+use crate::profile::{DriveModel, Profile};
+
+/// Bits on the wire of one CAN 2.0A frame, with the worst-case stuff-bit estimate:
+/// 47 fixed bits + 8 per data byte, plus one stuff bit per 4 bits of the 34 + 8n bits
+/// from SOF to the CRC that stuffing applies to.
+pub fn frame_bits(frame: &Frame) -> u32 {
+    let n = match frame.kind() {
+        FrameKind::Data => frame.len() as u32,
+        _ => 0,
+    };
+    let stuffed = 34 + 8 * n;
+    47 + 8 * n + (stuffed - 1) / 4
+}
+
+fn bits_of_len(n: u32) -> u32 {
+    47 + 8 * n + (34 + 8 * n - 1) / 4
+}
+
+/// Bus load while `plan` streams: (frames/s, bits/s, fraction of 1 Mbit/s). Counts
+/// SYNC, TPDO2 from every drive each SYNC, heartbeats of the six drives and the
+/// console, and per moving axis the PVT records (EPOS2, one per `ipm_record_ms`) or CSP
+/// targets (EPOS4, one per SYNC) plus the TPDO1 buffer-status events of the refills
+/// (four per refill of 56 records: warnings set and cleared).
+pub fn streaming_bus_load(profile: &Profile, plan: &Plan) -> (f64, f64, f64) {
+    let sync_hz = 1000.0 / f64::from(profile.bus.sync_period_ms.max(1));
+    let hb_hz = 1000.0 / f64::from(profile.bus.heartbeat_period_ms.max(1));
+    let record_hz = 1000.0 / f64::from(profile.bus.ipm_record_ms.max(1));
+    let mut frames = 0.0;
+    let mut bits = 0.0;
+    let mut add = |hz: f64, len: u32| {
+        frames += hz;
+        bits += hz * f64::from(bits_of_len(len));
+    };
+    add(sync_hz, 0);
+    add(6.0 * sync_hz, 6);
+    add(7.0 * hb_hz, 1);
+    let unlocked: UnlockSet = plan.unlocked;
+    let cfg = RigConfig::new(profile, unlocked).ok();
+    for j in 0..6 {
+        let (active, drive) = match &cfg {
+            Some(c) => (c.axes[j].active, c.axes[j].drive),
+            None => (j < 3 || unlocked.contains(j - 2), DriveModel::Epos2),
+        };
+        if !active {
+            continue;
+        }
+        match drive {
+            DriveModel::Epos2 => {
+                add(record_hz, 8);
+                add(record_hz * 4.0 / 56.0, 4);
+            }
+            DriveModel::Epos4 => add(sync_hz, 4),
+        }
+    }
+    (frames, bits, bits / 1e6)
+}
+
+/// E-stop latencies measured in wall-clock time on a simulated bus with fake drives.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EstopLatency {
+    pub runs: usize,
+    pub min: Duration,
+    pub median: Duration,
+    pub max: Duration,
+}
+
+/// From `Rig::estop` to the sixth quick-stop controlword on the bus, `runs` times
+/// (with a fault reset between runs). Needs a tokio runtime with time enabled.
+pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatency, RigError> {
+    let bus = SimBus::new();
+    let nodes: Vec<u8> = profile.axis.iter().map(|a| a.node_id).collect();
+    let opts = FakeOptions {
+        qc_per_motor_rev: f64::from(profile.motor.encoder_qc_per_rev),
+        ..FakeOptions::default()
+    };
+    let _drives = spawn_fake_drives(&bus, &nodes, &opts);
+    let rig = connect(profile, UnlockSet::NONE, Box::new(bus.connect("console"))).await?;
+    let rpdo1: Vec<u16> = nodes.iter().map(|&n| 0x200 + u16::from(n)).collect();
+    let mut lat = Vec::with_capacity(runs);
+    for k in 0..runs.max(1) {
+        let mut tap = bus.tap();
+        let t0 = Instant::now();
+        rig.estop(&format!("bench run {k}"));
+        let mut seen = 0;
+        while seen < rpdo1.len() {
+            let Ok(t) = tap.recv().await else { break };
+            let f = t.frame;
+            if rpdo1.contains(&f.id()) && f.payload().first() == Some(&0x02) {
+                seen += 1;
+            }
+        }
+        lat.push(t0.elapsed());
+        rig.fault_reset().await?;
+    }
+    rig.disconnect().await;
+    lat.sort();
+    Ok(EstopLatency {
+        runs: lat.len(),
+        min: lat[0],
+        median: lat[lat.len() / 2],
+        max: lat[lat.len() - 1],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_bits_match_the_can_2a_formula() {
+        // 8-byte frame: 47 + 64 = 111 bits, + (98 - 1) / 4 = 24 stuff bits worst case.
+        assert_eq!(frame_bits(&Frame::data(0x301, &[0; 8])), 135);
+        assert_eq!(frame_bits(&Frame::data(0x080, &[])), 47 + 8);
+    }
+}

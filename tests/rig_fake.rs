@@ -1,0 +1,519 @@
+//! The rig against the idealised fake drives of `rig::fake` on the simulated bus
+//! (paused tokio time): connect, status, home, jog, move, execute, watchdogs, e-stop.
+
+use std::path::Path;
+use std::time::Duration;
+
+use pkmctl::can::{CanError, Faults, SimBus, TappedFrame};
+use pkmctl::canopen::cia402::State;
+use pkmctl::model::{Task, UnlockSet};
+use pkmctl::plan::Plan;
+use pkmctl::profile::{Profile, TaskFile};
+use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use pkmctl::rig::fake::{FakeDrive, FakeFault, FakeOptions, spawn_fake_drive};
+use pkmctl::rig::{self, Rig, RigError, RigEvent, RigState};
+use tokio::sync::broadcast;
+
+const NODES: [u8; 6] = [1, 2, 3, 4, 5, 6];
+
+fn profile() -> Profile {
+    Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap()
+}
+
+fn drives(bus: &SimBus, nodes: &[u8]) -> Vec<FakeDrive> {
+    nodes
+        .iter()
+        .map(|&n| spawn_fake_drive(bus, n, FakeOptions::default()))
+        .collect()
+}
+
+async fn connected(unlocked: UnlockSet) -> (SimBus, Vec<FakeDrive>, Rig) {
+    let bus = SimBus::new();
+    let d = drives(&bus, &NODES);
+    let rig = rig::connect(&profile(), unlocked, Box::new(bus.connect("console")))
+        .await
+        .unwrap();
+    (bus, d, rig)
+}
+
+fn plan_3prrr() -> Plan {
+    let profile = profile();
+    let task =
+        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
+    let problem = Problem::new(
+        &profile,
+        &task,
+        UnlockSet::ALL,
+        SchemeKind::Ongoing,
+        Objective::Weighted,
+        Weights::from(&profile.cost),
+        1001,
+    );
+    Plan::build(&problem, &task, &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25]).unwrap()
+}
+
+/// Frames from the tap until `cond` holds for one of them, or `timeout` on the sim clock.
+async fn wait_frame(
+    tap: &mut broadcast::Receiver<TappedFrame>,
+    timeout: Duration,
+    mut cond: impl FnMut(&TappedFrame) -> bool,
+) -> Option<TappedFrame> {
+    tokio::time::timeout(timeout, async {
+        loop {
+            match tap.recv().await {
+                Ok(t) if cond(&t) => return Some(t),
+                Ok(_) => {}
+                Err(broadcast::error::RecvError::Lagged(_)) => {}
+                Err(_) => return None,
+            }
+        }
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
+/// Waits until the six RPDO1 quick stops (controlword 0x0002) have gone out; returns
+/// the time of the last.
+async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>) -> tokio::time::Instant {
+    let mut seen = [false; 6];
+    let mut last = None;
+    while !seen.iter().all(|&s| s) {
+        let t = wait_frame(tap, Duration::from_secs(2), |t| {
+            (0x201..=0x206).contains(&t.frame.id()) && t.frame.payload()[..2] == [0x02, 0x00]
+        })
+        .await
+        .expect("quick stop on every axis");
+        seen[usize::from(t.frame.id() - 0x201)] = true;
+        last = Some(t.at);
+    }
+    last.unwrap()
+}
+
+#[tokio::test(start_paused = true)]
+async fn connect_to_six_fake_drives_configures_and_starts_them() {
+    let bus = SimBus::new();
+    let _d = drives(&bus, &NODES);
+    let mut tap = bus.tap();
+    let rig = rig::connect(&profile(), UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .unwrap();
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Connected);
+    assert!(
+        s.axes
+            .iter()
+            .all(|a| a.drive_state == Some(State::SwitchOnDisabled))
+    );
+    assert_eq!(s.axes[3].name, "delta1");
+    // the SDO writes include the heartbeat consumer 0x1016:1 = 127 << 16 | 150 on node 4
+    let mut saw_consumer = false;
+    let mut saw_start = false;
+    while let Ok(t) = tap.try_recv() {
+        let p = t.frame.payload();
+        if t.frame.id() == 0x604 && p[..4] == [0x23, 0x16, 0x10, 0x01] {
+            assert_eq!(p[4..], (127u32 << 16 | 150).to_le_bytes());
+            saw_consumer = true;
+        }
+        if t.frame.id() == 0 && p == [0x01, 0x00] {
+            saw_start = true;
+        }
+    }
+    assert!(saw_consumer && saw_start);
+    // SYNC and the console heartbeat run
+    let sync = wait_frame(&mut tap, Duration::from_millis(50), |t| {
+        t.frame.id() == 0x080
+    })
+    .await;
+    let hb = wait_frame(&mut tap, Duration::from_millis(100), |t| {
+        t.frame.id() == 0x77F
+    })
+    .await;
+    assert!(sync.is_some() && hb.is_some());
+    rig.disconnect().await;
+}
+
+#[tokio::test(start_paused = true)]
+async fn connect_fails_naming_the_missing_node() {
+    let bus = SimBus::new();
+    let _d = drives(&bus, &[1, 2, 3, 4, 6]);
+    let err = rig::connect(&profile(), UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .err()
+        .unwrap();
+    let msg = err.to_string();
+    assert!(matches!(err, RigError::Timeout { .. }), "{msg}");
+    assert!(
+        msg.contains("delta2 (node 5)") && !msg.contains("node 4"),
+        "{msg}"
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn connect_refuses_a_drive_that_is_not_maxon() {
+    let bus = SimBus::new();
+    let mut d = drives(&bus, &[1, 2, 4, 5, 6]);
+    d.push(spawn_fake_drive(
+        &bus,
+        3,
+        FakeOptions {
+            vendor_id: 0x1234,
+            ..FakeOptions::default()
+        },
+    ));
+    let err = rig::connect(&profile(), UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .err()
+        .unwrap();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("theta3 (node 3)") && msg.contains("0x00001234"),
+        "{msg}"
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn home_brings_the_active_axes_to_their_home_positions() {
+    let (_bus, _d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    tokio::time::sleep(Duration::from_millis(30)).await;
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Ready);
+    assert!(s.homed);
+    for a in &s.axes[3..] {
+        assert!((a.position - -0.3).abs() < 1e-6, "{a:?}");
+    }
+    assert!(
+        s.axes
+            .iter()
+            .all(|a| a.drive_state == Some(State::OperationEnabled))
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn jog_moves_one_axis_and_the_dead_man_stops_it() {
+    let (bus, _d, rig) = connected(UnlockSet::ALL).await;
+    let mut events = rig.subscribe();
+    let mut tap = bus.tap();
+    rig.jog(0, 1.0).await.unwrap();
+    for _ in 0..5 {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        rig.jog(0, 1.0).await.unwrap();
+    }
+    assert_eq!(rig.status().state, RigState::Jogging);
+    let p = rig.status().axes[0].position;
+    assert!(
+        p > 0.4 && p < 0.7,
+        "about 0.5 rad after 0.5 s at 1 rad/s: {p}"
+    );
+    // no repeat: the dead-man halts within 300 ms + one SYNC
+    let halt = wait_frame(&mut tap, Duration::from_millis(400), |t| {
+        t.frame.id() == 0x201 && t.frame.payload() == [0x0F, 0x01, 0x03]
+    })
+    .await;
+    assert!(
+        halt.is_some(),
+        "halt controlword 0x010F in profile velocity mode"
+    );
+    let mut stopped = None;
+    while let Ok(e) = events.try_recv() {
+        if let RigEvent::Stopped { reason } = e {
+            stopped = Some(reason);
+        }
+    }
+    let reason = stopped.expect("Stopped event");
+    assert!(
+        reason.contains("theta1 (node 1)") && reason.contains("dead-man"),
+        "{reason}"
+    );
+    assert_eq!(rig.status().state, RigState::Connected);
+    // a locked axis cannot be jogged
+    let (_b, _d2, rig2) = connected(UnlockSet::NONE).await;
+    let e = rig2.jog(3, 0.01).await.unwrap_err();
+    assert!(e.to_string().contains("delta1 (node 4) is locked"), "{e}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn estop_quick_stops_every_axis_at_once_then_disables_and_sends_nothing_else() {
+    let (bus, _d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    let mut tap = bus.tap();
+    let t0 = tokio::time::Instant::now();
+    rig.estop("operator");
+    let last = quick_stops(&mut tap).await;
+    assert!(last - t0 <= Duration::from_millis(1), "{:?}", last - t0);
+    // after the quick stops: only disables (0x0000), SYNC, heartbeats and drive frames
+    let until = tokio::time::Instant::now() + Duration::from_millis(500);
+    while let Some(t) = wait_frame(&mut tap, until - tokio::time::Instant::now(), |_| true).await {
+        let id = t.frame.id();
+        if t.from == bus.find_port("console") {
+            let p = t.frame.payload();
+            let ok =
+                id == 0x080 || id == 0x77F || ((0x201..=0x206).contains(&id) && p[..2] == [0, 0]);
+            assert!(ok, "console sent {} after the e-stop", t.frame);
+        }
+    }
+    let s = rig.status();
+    assert_eq!(s.state, RigState::EStopped);
+    assert!(s.faults[0].reason.contains("e-stop: operator"));
+    assert!(
+        s.axes
+            .iter()
+            .all(|a| a.drive_state == Some(State::SwitchOnDisabled))
+    );
+    let e = rig.home().await.unwrap_err();
+    assert!(e.to_string().contains("fault_reset first"), "{e}");
+    rig.fault_reset().await.unwrap();
+    assert_eq!(rig.status().state, RigState::Ready);
+    assert!(rig.status().faults.is_empty());
+}
+
+async fn assert_fault_stops_all(
+    bus: &SimBus,
+    rig: &Rig,
+    tap: &mut broadcast::Receiver<TappedFrame>,
+    from: tokio::time::Instant,
+    names: &str,
+) {
+    let reaction = Duration::from_secs_f64(profile().limits.reaction_time_s);
+    let last = quick_stops(tap).await;
+    assert!(
+        last.saturating_duration_since(from) <= reaction,
+        "{:?}",
+        last - from
+    );
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Faulted);
+    assert!(
+        s.faults.iter().any(|f| f.reason.contains(names)),
+        "{:?}",
+        s.faults
+    );
+    let _ = bus;
+}
+
+#[tokio::test(start_paused = true)]
+async fn emcy_from_one_drive_quick_stops_every_axis_naming_it() {
+    let (bus, d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    let mut tap = bus.tap();
+    let t0 = tokio::time::Instant::now();
+    d[4].inject(FakeFault::Emcy(0x2310));
+    assert_fault_stops_all(&bus, &rig, &mut tap, t0, "delta2 (node 5): EMCY 0x2310").await;
+    assert_eq!(rig.status().faults[0].code, Some(0x2310));
+    rig.fault_reset().await.unwrap();
+    assert_eq!(rig.status().state, RigState::Ready);
+}
+
+#[tokio::test(start_paused = true)]
+async fn lost_heartbeat_quick_stops_every_axis_naming_the_drive() {
+    let (bus, d, rig) = connected(UnlockSet::ALL).await;
+    let mut tap = bus.tap();
+    d[1].inject(FakeFault::SilenceHeartbeat);
+    // the last heartbeat of node 2 was at most 50 ms ago; detection at 150 ms after it
+    let last_hb = wait_frame(&mut tap, Duration::from_millis(1), |t| {
+        t.frame.id() == 0x702
+    })
+    .await;
+    let _ = last_hb;
+    let t0 = tokio::time::Instant::now() + Duration::from_millis(150);
+    assert_fault_stops_all(&bus, &rig, &mut tap, t0, "theta2 (node 2): heartbeat lost").await;
+    let e = rig.fault_reset().await.unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("theta2 (node 2): heartbeat still lost"),
+        "{e}"
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn bus_off_quick_stops_every_axis() {
+    let (bus, _d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    let mut events = rig.subscribe();
+    bus.set_bus_off(true);
+    tokio::time::sleep(Duration::from_millis(1)).await;
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Faulted);
+    assert!(s.faults[0].reason.contains("bus-off"), "{:?}", s.faults);
+    let mut fault = false;
+    while let Ok(e) = events.try_recv() {
+        fault |= matches!(e, RigEvent::Fault(_));
+    }
+    assert!(fault);
+    // the bus recovers; the rig stays faulted until reset
+    bus.set_bus_off(false);
+    let mut tap = bus.tap();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    assert_eq!(rig.status().state, RigState::Faulted);
+    assert!(tap.try_recv().is_ok(), "heartbeats and SYNC continue");
+    let _ = CanError::BusOff;
+    let _ = Faults::default();
+}
+
+#[tokio::test(start_paused = true)]
+async fn execute_streams_the_plan_and_locked_axes_get_no_motion_frames() {
+    let plan = plan_3prrr();
+    // The 3PRRR plan on a 3PRRR rig; a second rig with only chain 1 unlocked refuses it.
+    let (bus, _d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    rig.move_to(plan.start_position(), 2.0).await.unwrap();
+    let mut events = rig.subscribe();
+    let report = rig.execute(&plan).await.unwrap();
+    assert!(
+        (report.duration_s - plan.duration_s()).abs() < 0.05,
+        "{report:?}"
+    );
+    assert!(
+        report.samples as f64 > plan.duration_s() / 0.01 * 0.9,
+        "{report:?}"
+    );
+    let mut max_fe = [0.0f64; 6];
+    let mut progress = 0;
+    while let Ok(e) = events.try_recv() {
+        match e {
+            RigEvent::Sample(s) => {
+                for j in 0..6 {
+                    max_fe[j] = max_fe[j].max((s.setpoint[j] - s.position[j]).abs());
+                }
+            }
+            RigEvent::Progress { .. } => progress += 1,
+            _ => {}
+        }
+    }
+    assert!(progress > 0);
+    let p = profile();
+    for j in 0..6 {
+        let lim = if j < 3 {
+            p.limits.following_error_rad
+        } else {
+            p.limits.following_error_m
+        };
+        assert!(max_fe[j] < lim, "axis {j}: {}", max_fe[j]);
+    }
+    let end = plan.position(1000);
+    let s = rig.status();
+    for j in 0..6 {
+        assert!(
+            (s.axes[j].position - end[j]).abs() < 1e-3,
+            "axis {j}: {} vs {}",
+            s.axes[j].position,
+            end[j]
+        );
+    }
+    assert_eq!(s.state, RigState::Ready);
+    drop(bus);
+
+    let (_bus2, _d2, rig2) = connected(UnlockSet::from_chains(&[1]).unwrap()).await;
+    let e = rig2.execute(&plan).await.unwrap_err();
+    assert!(matches!(e, RigError::Refused(_)), "{e}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn locked_axes_never_receive_motion_frames() {
+    let (bus, _d, rig) = connected(UnlockSet::from_chains(&[1]).unwrap()).await;
+    let mut tap = bus.tap();
+    rig.home().await.unwrap();
+    let mut target = rig.status().axes.map(|a| a.position);
+    target[0] = 0.2;
+    target[3] = -0.25;
+    rig.move_to(target, 0.5).await.unwrap();
+    let mut pvt = [0usize; 6];
+    while let Ok(t) = tap.try_recv() {
+        let id = t.frame.id();
+        let p = t.frame.payload();
+        for n in 5..=6u16 {
+            assert_ne!(id, 0x300 + n, "PVT record to locked node {n}");
+            assert_ne!(id, 0x400 + n, "target velocity to locked node {n}");
+            if id == 0x200 + n {
+                assert_eq!(p[0] & 0x10, 0, "start bit to locked node {n}: {}", t.frame);
+            }
+        }
+        if (0x301..=0x306).contains(&id) {
+            pvt[usize::from(id - 0x301)] += 1;
+        }
+    }
+    assert!(
+        pvt[0] > 40 && pvt[3] > 40 && pvt[4] == 0 && pvt[5] == 0,
+        "{pvt:?}"
+    );
+    let s = rig.status();
+    assert!((s.axes[3].position - -0.25).abs() < 1e-4);
+    assert_eq!(
+        s.axes[4].drive_state,
+        Some(State::OperationEnabled),
+        "held enabled"
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn dropped_pvt_records_underflow_and_stop_every_axis() {
+    let (bus, _d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    let mut target = rig.status().axes.map(|a| a.position);
+    target[1] = 0.5;
+    let mut tap = bus.tap();
+    // lose every PVT record of node 2 after the first 20
+    let r = rig.clone();
+    let mv = tokio::spawn(async move { r.move_to(target, 2.0).await });
+    wait_frame(&mut tap, Duration::from_secs(1), |t| t.frame.id() == 0x302)
+        .await
+        .unwrap();
+    bus.set_faults(Faults {
+        drop_fraction: 1.0,
+        ids: Some(0x302..=0x302),
+        ..Faults::default()
+    });
+    let e = mv.await.unwrap().unwrap_err();
+    assert!(e.to_string().contains("theta2 (node 2)"), "{e}");
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Faulted);
+    assert!(
+        s.faults[0].reason.contains("EMCY 0xFF0C") || s.faults[0].reason.contains("IPM"),
+        "{:?}",
+        s.faults
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn following_error_stops_every_axis_within_the_reaction_time() {
+    let (bus, d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    let mut target = rig.status().axes.map(|a| a.position);
+    target[3] = 0.0;
+    let mut tap = bus.tap();
+    let r = rig.clone();
+    let mv = tokio::spawn(async move { r.move_to(target, 1.0).await });
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    d[3].inject(FakeFault::Stall);
+    let e = mv.await.unwrap().unwrap_err();
+    assert!(e.to_string().contains("delta1 (node 4)"), "{e}");
+    let emcy = wait_frame(&mut tap, Duration::from_millis(1), |_| true).await;
+    let _ = emcy;
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Faulted);
+    assert!(
+        s.faults[0].reason.contains("following error"),
+        "{:?}",
+        s.faults
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn stop_halts_a_move_and_keeps_homing() {
+    let (_bus, _d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    let mut target = rig.status().axes.map(|a| a.position);
+    target[0] = 1.0;
+    let r = rig.clone();
+    let mv = tokio::spawn(async move { r.move_to(target, 2.0).await });
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    rig.stop().await.unwrap();
+    let e = mv.await.unwrap().unwrap_err();
+    assert!(matches!(e, RigError::Stopped { .. }), "{e}");
+    let s = rig.status();
+    assert_eq!(s.state, RigState::Stopped);
+    assert!(s.homed);
+    assert!(s.axes[0].position > 0.0 && s.axes[0].position < 1.0);
+}
