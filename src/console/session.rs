@@ -4,7 +4,8 @@
 
 use super::recording::{self, wall_ns};
 use super::{Command, Console, Effect, Event, Refusal, Selection, State};
-use crate::model::Task;
+use crate::can::SimBus;
+use crate::model::{Manipulator, Task};
 use crate::plan::{PLAN_SAMPLES, Plan};
 use crate::profile::{Profile, TaskFile};
 use crate::record::{
@@ -12,6 +13,8 @@ use crate::record::{
     StateTransitionMsg, Time,
 };
 use crate::resolve::{OptimiseOptions, Phase, Problem, optimise};
+use crate::rig::{Rig, RigEvent};
+use crate::sim::SimRig;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -49,6 +52,17 @@ enum Input {
     Command(Command, Option<oneshot::Sender<Result<(), Refusal>>>),
 }
 
+/// Results of rig work that the driver itself must hold (not console events).
+enum Link {
+    Connected(Result<(Rig, Option<SimRig>), String>),
+    RigEvent(RigEvent),
+}
+
+/// A jog ends when no jog command arrives within this (the dead-man), as the rig's own.
+const JOG_DEADMAN: Duration = Duration::from_millis(crate::rig::JOG_TIMEOUT_MS);
+/// Platform jog: each command moves the pose by its velocity over this step.
+const PLATFORM_STEP_S: f64 = 0.1;
+
 /// The handle the TUI and the script mode hold. Cheap to clone.
 #[derive(Clone)]
 pub struct SessionHandle {
@@ -72,6 +86,12 @@ impl SessionHandle {
     pub async fn submit(&self, cmd: Command) -> Result<(), Refusal> {
         if cmd == Command::EStop {
             self.send(cmd);
+            // The verdict of an e-stop is always yes; wait until the driver has applied it.
+            let _ = self
+                .wait_until(Duration::from_secs(5), |s| {
+                    s.console.state == State::EStopped
+                })
+                .await;
             return Ok(());
         }
         let (tx, rx) = oneshot::channel();
@@ -137,7 +157,14 @@ pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()
     });
     let (state_tx, state_rx) = watch::channel(snapshot);
     let estop = Arc::new((AtomicBool::new(false), Notify::new()));
+    let (link_tx, link_rx) = mpsc::unbounded_channel();
     let driver = Driver {
+        link_tx,
+        rig: None,
+        sim: None,
+        jog_deadline: None,
+        platform_jog: false,
+        platform_busy: Arc::new(AtomicBool::new(false)),
         opts,
         console,
         state_tx,
@@ -157,11 +184,18 @@ pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()
         estop: estop.clone(),
         state: state_rx,
     };
-    let join = tokio::spawn(driver.run(rx, ev_rx, estop));
+    let join = tokio::spawn(driver.run(rx, ev_rx, link_rx, estop));
     (handle, join)
 }
 
 struct Driver {
+    link_tx: mpsc::UnboundedSender<Link>,
+    rig: Option<Rig>,
+    /// The simulated rig behind the `sim` bus, alive while connected.
+    sim: Option<SimRig>,
+    jog_deadline: Option<tokio::time::Instant>,
+    platform_jog: bool,
+    platform_busy: Arc<AtomicBool>,
     opts: SessionOptions,
     console: Console,
     state_tx: watch::Sender<Arc<Snapshot>>,
@@ -279,6 +313,7 @@ impl Driver {
         mut self,
         mut rx: mpsc::UnboundedReceiver<Input>,
         mut ev_rx: mpsc::UnboundedReceiver<Event>,
+        mut link_rx: mpsc::UnboundedReceiver<Link>,
         estop: Arc<(AtomicBool, Notify)>,
     ) {
         loop {
@@ -288,9 +323,15 @@ impl Driver {
                 self.publish();
                 continue;
             }
+            let jog_deadline = self.jog_deadline;
             tokio::select! {
                 biased;
                 _ = estop.1.notified() => continue,
+                Some(link) = link_rx.recv() => self.on_link(link),
+                _ = async { tokio::time::sleep_until(jog_deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if jog_deadline.is_some() => {
+                    self.jog_deadline = None;
+                    self.end_jog("dead-man: no jog command within the timeout");
+                }
                 input = rx.recv() => match input {
                     Some(Input::Command(cmd, reply)) => self.apply_command(cmd, reply),
                     None => {
@@ -316,10 +357,183 @@ impl Driver {
                 break;
             }
         }
+        if let Some(rig) = self.rig.take() {
+            rig.disconnect().await;
+        }
+        self.sim = None;
         if let Some(r) = self.recorder.take() {
             let _ = r.finish();
         }
         self.publish();
+    }
+
+    fn on_link(&mut self, link: Link) {
+        match link {
+            Link::Connected(Ok((rig, sim))) => {
+                // Forward the rig's events for as long as it lives.
+                let mut events = rig.subscribe();
+                let tx = self.link_tx.clone();
+                tokio::spawn(async move {
+                    loop {
+                        match events.recv().await {
+                            Ok(ev) => {
+                                if tx.send(Link::RigEvent(ev)).is_err() {
+                                    break;
+                                }
+                            }
+                            Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
+                            Err(_) => break,
+                        }
+                    }
+                });
+                self.rig = Some(rig);
+                self.sim = sim;
+                self.feed(Event::Connected(Ok(())));
+            }
+            Link::Connected(Err(e)) => self.feed(Event::Connected(Err(e))),
+            Link::RigEvent(ev) => match ev {
+                RigEvent::Sample(j) => self.feed(Event::Joints(super::JointView {
+                    t_s: j.t_s,
+                    position: j.position,
+                    velocity: j.velocity,
+                    current_a: j.current_a,
+                    torque_nm: j.torque_nm,
+                    setpoint: j.setpoint,
+                })),
+                RigEvent::Fault(f) => self.feed(Event::Fault(f.reason.clone())),
+                RigEvent::Frame { tx, frame, at_s: _ } => self.record_frame(tx, &frame),
+                RigEvent::State(crate::rig::RigState::Disconnected) => {
+                    if self.rig.take().is_some() {
+                        self.sim = None;
+                        self.feed(Event::Disconnected("the rig disconnected".into()));
+                    }
+                }
+                RigEvent::Log(line) => self.log(line),
+                RigEvent::State(_) | RigEvent::Progress { .. } | RigEvent::Stopped { .. } => {}
+            },
+        }
+    }
+
+    /// An event produced by the driver itself.
+    fn feed(&mut self, ev: Event) {
+        self.record_event(&ev);
+        if let Some(l) = event_line(&ev) {
+            self.log(l);
+        }
+        let fx = self.console.event(ev);
+        self.carry_out(fx);
+    }
+
+    fn record_frame(&self, tx: bool, frame: &crate::can::Frame) {
+        use crate::record::{CanFrameKind, CanFrameMsg, Direction};
+        if self.recorder.is_none() {
+            return;
+        }
+        let (kind, err) = match frame.kind() {
+            crate::can::FrameKind::Data => (CanFrameKind::Data, None),
+            crate::can::FrameKind::Remote => (CanFrameKind::Remote, None),
+            crate::can::FrameKind::Error(e) => (CanFrameKind::Error, Some(e.to_string())),
+        };
+        let mut msg = CanFrameMsg::new(
+            wall_ns(),
+            u32::from(frame.id()),
+            frame.len() as u8,
+            frame.payload(),
+            kind,
+            if tx { Direction::Tx } else { Direction::Rx },
+        );
+        if let Some(e) = err {
+            msg.error = e;
+        }
+        self.record(msg);
+    }
+
+    fn end_jog(&mut self, why: &str) {
+        if self.platform_jog {
+            // A platform jog is a series of short moves: the last one ends by itself.
+            self.platform_jog = false;
+            let busy = self.platform_busy.clone();
+            let ev = self.ev_tx.clone();
+            tokio::spawn(async move {
+                while busy.load(Ordering::SeqCst) {
+                    tokio::time::sleep(Duration::from_millis(5)).await;
+                }
+                let _ = ev.send(Event::JogEnded(Ok(())));
+            });
+            return;
+        }
+        if let Some(rig) = self.rig.clone() {
+            let ev = self.ev_tx.clone();
+            let why = why.to_string();
+            tokio::spawn(async move {
+                let r = rig.jog_stop().await.map_err(|e| e.to_string());
+                let _ = ev.send(Event::JogEnded(
+                    r.map(|_| ()).map_err(|e| format!("{why}: {e}")),
+                ));
+            });
+        }
+    }
+
+    /// Run a rig call in its own task and post its outcome as an event.
+    fn with_rig<F, Fut>(&mut self, f: F)
+    where
+        F: FnOnce(Rig) -> Fut + Send + 'static,
+        Fut: std::future::Future<Output = Event> + Send + 'static,
+    {
+        match self.rig.clone() {
+            Some(rig) => {
+                let ev = self.ev_tx.clone();
+                tokio::spawn(async move {
+                    let e = f(rig).await;
+                    let _ = ev.send(e);
+                });
+            }
+            None => {
+                let _ = self.ev_tx.send(Event::Fault("no rig connected".into()));
+            }
+        }
+    }
+
+    fn connect(&mut self) {
+        self.ensure_recorder();
+        let uri = self.opts.bus_uri.clone();
+        let profile = self.opts.profile.clone();
+        let unlocked = self.console.selection.unlocked;
+        let tx = self.link_tx.clone();
+        tokio::spawn(async move {
+            let r = open_rig(&uri, &profile, unlocked).await;
+            let _ = tx.send(Link::Connected(r));
+        });
+    }
+
+    fn jog_platform(&mut self, dof: super::PlatformDof, velocity: f64) {
+        self.platform_jog = true;
+        self.jog_deadline = Some(tokio::time::Instant::now() + JOG_DEADMAN);
+        if self.platform_busy.swap(true, Ordering::SeqCst) {
+            return; // the previous step is still moving; the held key keeps the dead-man alive
+        }
+        let m = Manipulator::new(&self.opts.profile, self.console.selection.unlocked);
+        let position = self.console.joints.position;
+        let busy = self.platform_busy.clone();
+        let ev = self.ev_tx.clone();
+        let Some(rig) = self.rig.clone() else {
+            busy.store(false, Ordering::SeqCst);
+            return;
+        };
+        tokio::spawn(async move {
+            let r = platform_step(&m, position, dof, velocity);
+            let result = match r {
+                Ok(target) => rig
+                    .move_to(target, PLATFORM_STEP_S)
+                    .await
+                    .map_err(|e| e.to_string()),
+                Err(e) => Err(e),
+            };
+            busy.store(false, Ordering::SeqCst);
+            if let Err(e) = result {
+                let _ = ev.send(Event::JogEnded(Err(format!("platform jog: {e}"))));
+            }
+        });
     }
 
     fn log(&mut self, line: String) {
@@ -367,6 +581,8 @@ impl Driver {
             }
         }
         if let Some(reply) = reply {
+            // Publish first: whoever waits on the verdict then sees the state it led to.
+            self.publish();
             let _ = reply.send(result.map(|_| ()));
         }
     }
@@ -393,22 +609,85 @@ impl Driver {
                 }
                 Effect::Quit => {}
                 Effect::EStop(reason) => {
+                    // First: the rig quick-stops every axis before anything else is done.
+                    if let Some(rig) = &self.rig {
+                        rig.estop(&reason);
+                    }
+                    self.jog_deadline = None;
                     self.log(format!("E-STOP: {reason}"));
                     self.record_fault("e-stop", 0, &reason);
                 }
-                Effect::Connect
-                | Effect::Home
-                | Effect::Jog { .. }
-                | Effect::JogPlatform { .. }
-                | Effect::JogStop
-                | Effect::MoveToStart(_)
-                | Effect::Execute(_)
-                | Effect::Stop
-                | Effect::FaultReset
-                | Effect::Disconnect => {
-                    let _ = self.ev_tx.send(Event::Connected(Err(
-                        "the rig layer is not available in this build".into(),
-                    )));
+                Effect::Connect => self.connect(),
+                Effect::Home => self.with_rig(|rig| async move {
+                    Event::Homed(rig.home().await.map_err(|e| e.to_string()))
+                }),
+                Effect::Jog { axis, velocity } => {
+                    self.jog_deadline = Some(tokio::time::Instant::now() + JOG_DEADMAN);
+                    if let Some(rig) = self.rig.clone() {
+                        let ev = self.ev_tx.clone();
+                        tokio::spawn(async move {
+                            if let Err(e) = rig.jog(axis, velocity).await {
+                                let _ = ev.send(Event::JogEnded(Err(e.to_string())));
+                            }
+                        });
+                    }
+                }
+                Effect::JogPlatform { dof, velocity } => self.jog_platform(dof, velocity),
+                Effect::JogStop => {
+                    self.jog_deadline = None;
+                    self.end_jog("jog stop");
+                }
+                Effect::MoveToStart(plan) => {
+                    let target = plan.start_position();
+                    let from = self.console.joints.position;
+                    let profile = self.opts.profile.clone();
+                    self.with_rig(move |rig| async move {
+                        let d = move_duration_s(&profile, &from, &target);
+                        Event::MovedToStart(rig.move_to(target, d).await.map_err(|e| e.to_string()))
+                    })
+                }
+                Effect::Execute(plan) => {
+                    self.exec_start_ns = wall_ns();
+                    self.record(recording::execution_msg(
+                        &self.plan_id,
+                        ExecutionEvent::Start,
+                        self.exec_start_ns,
+                        self.exec_start_ns,
+                        "",
+                    ));
+                    let m = Manipulator::new(&self.opts.profile, plan.unlocked);
+                    self.with_rig(move |rig| async move {
+                        let r = rig.execute(&plan).await;
+                        Event::Executed(
+                            r.map(|rep| super::Execution {
+                                duration_s: rep.duration_s,
+                                measured_peak_nm: rep.peak_measured_torque_nm,
+                                predicted_peak_nm: predicted_peaks(&plan, &m),
+                                peak_following_error: rep.peak_following_error,
+                            })
+                            .map_err(|e| e.to_string()),
+                        )
+                    })
+                }
+                Effect::Stop => self.with_rig(|rig| async move {
+                    match rig.stop().await {
+                        Ok(()) => Event::Stopped("operator stop".into()),
+                        Err(e) => Event::Fault(format!("stop: {e}")),
+                    }
+                }),
+                Effect::FaultReset => self.with_rig(|rig| async move {
+                    Event::ResetDone(rig.fault_reset().await.map_err(|e| e.to_string()))
+                }),
+                Effect::Disconnect => {
+                    if let Some(rig) = self.rig.take() {
+                        let ev = self.ev_tx.clone();
+                        let sim = self.sim.take();
+                        tokio::spawn(async move {
+                            rig.disconnect().await;
+                            drop(sim);
+                            let _ = ev.send(Event::Disconnected("operator".into()));
+                        });
+                    }
                 }
             }
         }
@@ -515,4 +794,107 @@ pub fn state_names() -> String {
         .map(State::name)
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// Open the bus (and, for `sim`, the simulated rig behind it) and connect.
+async fn open_rig(
+    uri: &str,
+    profile: &Profile,
+    unlocked: crate::model::UnlockSet,
+) -> Result<(Rig, Option<SimRig>), String> {
+    let (transport, sim) = if uri == "sim" || uri.starts_with("sim:") {
+        let bus = SimBus::new();
+        let mut opts = crate::sim::SimOptions::from_profile(profile);
+        opts.unlocked = unlocked;
+        let sim = SimRig::spawn_with(profile, &bus, opts);
+        let t = crate::can::open_with_sim(uri, &bus)
+            .await
+            .map_err(|e| e.to_string())?;
+        (t, Some(sim))
+    } else {
+        (
+            crate::can::open(uri).await.map_err(|e| e.to_string())?,
+            None,
+        )
+    };
+    let rig = crate::rig::connect(profile, unlocked, transport)
+        .await
+        .map_err(|e| e.to_string())?;
+    Ok((rig, sim))
+}
+
+/// A rest-to-rest move's duration: the farthest axis peaks at half its speed limit, at least 0.5 s.
+fn move_duration_s(profile: &Profile, from: &[f64; 6], to: &[f64; 6]) -> f64 {
+    let l = &profile.limits;
+    let mut t: f64 = 0.5;
+    for j in 0..6 {
+        let v = if j < 3 {
+            l.revolute_speed_limit_rad_s
+        } else {
+            l.prismatic_speed_limit_m_s
+        };
+        t = t.max((to[j] - from[j]).abs() / (0.5 * v) * 1.875);
+    }
+    t.min(30.0)
+}
+
+/// Peak predicted |tau| per axis (theta1..3, delta1..3) of a plan.
+fn predicted_peaks(plan: &Plan, m: &Manipulator) -> [f64; 6] {
+    let mut out = [0.0; 6];
+    for k in 0..plan.trace.t_s.len() {
+        let t = plan.torque_nm(k, m);
+        for j in 0..6 {
+            out[j] = f64::max(out[j], t[j].abs());
+        }
+    }
+    out
+}
+
+/// Joint targets one platform-jog step away: the pose from forward kinematics of the measured
+/// joints, moved along one degree of freedom, then inverse kinematics with the deltas held.
+fn platform_step(
+    m: &Manipulator,
+    position: [f64; 6],
+    dof: super::PlatformDof,
+    velocity: f64,
+) -> Result<[f64; 6], String> {
+    use crate::model::{DeltaRates, PoseRates, Workspace, forward_kinematics, inverse_kinematics};
+    let theta = [position[0], position[1], position[2]];
+    let mut delta = [position[3], position[4], position[5]];
+    for c in 1..=3 {
+        if !m.unlocked().contains(c) {
+            delta[c - 1] = m.locked_delta_m()[c - 1];
+        }
+    }
+    let pose = forward_kinematics(m, theta, delta, [0.0, 0.0, 0.0]).map_err(|e| e.to_string())?;
+    let mut target = pose;
+    let k = match dof {
+        super::PlatformDof::X => 0,
+        super::PlatformDof::Y => 1,
+        super::PlatformDof::Alpha => 2,
+    };
+    target[k] += velocity * PLATFORM_STEP_S;
+    let mut ws = Workspace::new();
+    let d = DeltaRates {
+        delta_m: delta,
+        ..DeltaRates::default()
+    };
+    inverse_kinematics(
+        m,
+        &PoseRates {
+            x: target,
+            ..PoseRates::default()
+        },
+        &d,
+        &mut ws,
+    )
+    .map_err(|e| e.to_string())?;
+    let mut out = position;
+    for i in 0..3 {
+        // Continuous with the measured angle (atan2 wraps at +-pi).
+        let d = ws.chains[i].theta_rad() - position[i];
+        out[i] = position[i] + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+    }
+    Ok(out)
 }

@@ -16,6 +16,7 @@ pub struct KappaParts {
 }
 
 /// kappa of the configuration in `ws`; +inf at a singularity of either type, never NaN.
+#[inline]
 pub fn kappa(m: &Manipulator, ws: &Workspace) -> f64 {
     if ws.chains[..CHAINS].iter().any(|c| c.is_type_i_singular()) {
         return f64::INFINITY;
@@ -24,6 +25,7 @@ pub fn kappa(m: &Manipulator, ws: &Workspace) -> f64 {
 }
 
 /// kappa of A' for a given A and characteristic length.
+#[inline]
 pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
     let mut h = *a;
     for row in h.iter_mut() {

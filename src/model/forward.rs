@@ -184,7 +184,10 @@ mod tests {
         let m = machine();
         // Elbows pointing straight away from each other on the guide ends.
         let far = forward_kinematics(&m, [1.5708, -0.5236, 3.6652], [0.3, 0.3, 0.3], [0.0; 3]);
-        assert!(matches!(far, Err(ForwardError::Unreachable { .. })), "{far:?}");
+        assert!(
+            matches!(far, Err(ForwardError::Unreachable { .. })),
+            "{far:?}"
+        );
         assert_eq!(
             forward_kinematics(&m, [f64::NAN, 0.0, 0.0], [0.0; 3], [0.0; 3]),
             Err(ForwardError::NonFinite)

@@ -52,6 +52,7 @@ impl ChainState {
 /// Solve eq. 1 for every chain at pose `x` with the prismatic axes at `d`, and fill the chain
 /// states (positions, rates, accelerations) and A of eq. 2 in `ws`. No allocation, no trigonometry
 /// but one sin_cos: link directions are built from unit vectors.
+#[inline]
 pub fn inverse_kinematics(
     m: &Manipulator,
     x: &PoseRates,

@@ -1,0 +1,120 @@
+//! Every example script in profiles/scripts/ runs on the simulated rig (paused tokio time) and
+//! holds every expectation; the logs it leaves are read back.
+
+use pkmctl::console::Command;
+use pkmctl::console::session::{self, SessionOptions};
+use pkmctl::profile::Profile;
+use pkmctl::script::{Reporter, ScriptLine, parse_script, run_script};
+use std::path::{Path, PathBuf};
+
+struct Collect(Vec<String>);
+
+impl Reporter for Collect {
+    fn step(
+        &mut self,
+        line: &ScriptLine,
+        ok: bool,
+        detail: &str,
+        snap: &pkmctl::console::session::Snapshot,
+    ) {
+        self.0.push(format!(
+            "{} {} {} [{}] {}",
+            line.line, line.text, ok, snap.console.state, detail
+        ));
+    }
+    fn text(&mut self, text: &str) {
+        self.0.push(text.to_string());
+    }
+}
+
+async fn run(
+    script: &str,
+    log_dir: &Path,
+) -> (
+    Result<(), pkmctl::script::ScriptError>,
+    Vec<String>,
+    Option<PathBuf>,
+) {
+    let path = Path::new(script);
+    let src = std::fs::read_to_string(path).unwrap();
+    let lines = parse_script(&src, path).unwrap();
+    let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
+    let profile = Profile::load(&profile_path).unwrap();
+    let (handle, join) = session::spawn(SessionOptions {
+        profile,
+        profile_path,
+        bus_uri: "sim".into(),
+        log_dir: Some(log_dir.to_path_buf()),
+    });
+    let mut rep = Collect(Vec::new());
+    let r = run_script(&lines, path, &handle, &mut rep).await;
+    let _ = handle.submit(Command::Quit).await;
+    join.await.unwrap();
+    let log = handle.snapshot().log_path.clone();
+    (r, rep.0, log)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pkmctl-scripts-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[tokio::test(start_paused = true)]
+async fn quickstart_script_passes_on_the_simulated_rig() {
+    let dir = tmp("quickstart");
+    let (r, out, log) = run("profiles/scripts/quickstart.pkm", &dir).await;
+    assert!(r.is_ok(), "{r:?}\n{}", out.join("\n"));
+    let summary = pkmctl::record::read_log(&log.unwrap()).unwrap();
+    for topic in [
+        "/plan",
+        "/joint_state",
+        "/can/frames",
+        "/console/state",
+        "/console/log",
+        "/execution",
+    ] {
+        assert!(
+            summary
+                .topics
+                .iter()
+                .any(|t| t.topic == topic && t.count > 0),
+            "{topic} in {:?}",
+            summary.topics
+        );
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn refusals_script_passes() {
+    let dir = tmp("refusals");
+    let (r, out, _) = run("profiles/scripts/refusals.pkm", &dir).await;
+    assert!(r.is_ok(), "{r:?}\n{}", out.join("\n"));
+}
+
+#[tokio::test(start_paused = true)]
+async fn paper_experiment_prints_seven_rows_with_predicted_and_measured_torque() {
+    let dir = tmp("paper");
+    let (r, out, _) = run("profiles/scripts/paper-experiment.pkm", &dir).await;
+    assert!(r.is_ok(), "{r:?}\n{}", out.join("\n"));
+    let rows: Vec<&String> = out
+        .iter()
+        .filter(|l| l.contains("predicted") && l.contains("measured"))
+        .collect();
+    assert_eq!(rows.len(), 7, "{}", out.join("\n"));
+    for row in rows {
+        assert!(row.contains("ratio"), "{row}");
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_failed_expectation_names_file_and_line() {
+    let dir = tmp("fail");
+    let script = dir.join("bad.pkm");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(&script, "optimise\nexpect cost < 0.1\n").unwrap();
+    let (r, _, _) = run(script.to_str().unwrap(), &dir).await;
+    let e = r.unwrap_err();
+    assert_eq!(e.line, 2);
+    assert!(e.message.contains("expected cost < 0.1"), "{e}");
+}
