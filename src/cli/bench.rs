@@ -49,7 +49,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
     match a.what {
         BenchKind::Model => bench_model(&a),
         BenchKind::Study => bench_study(&a),
-        BenchKind::Bus => bench_bus(),
+        BenchKind::Bus => bench_bus(&a),
     }
 }
 
@@ -129,11 +129,48 @@ fn bench_study(a: &BenchArgs) -> anyhow::Result<i32> {
     Ok(0)
 }
 
-fn bench_bus() -> anyhow::Result<i32> {
+fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
     let r = pkmctl::can::bench::run(200_000);
     println!(
-        "slcan codec (encode + decode): {:.0} frames/s; sim bus (send -> receive): {:.0} frames/s",
-        r.slcan_codec_frames_per_s, r.sim_bus_frames_per_s
+        "slcan codec (encode + decode): {:>12.0} frames/s",
+        r.slcan_codec_frames_per_s
+    );
+    println!(
+        "sim bus (send -> receive):     {:>12.0} frames/s",
+        r.sim_bus_frames_per_s
+    );
+    let profile = load_profile(&a.profile.profile)?;
+    let rt = tokio::runtime::Runtime::new()?;
+    let lat = rt.block_on(pkmctl::rig::bench::estop_latency(&profile, 50))?;
+    println!(
+        "e-stop latency (Rig::estop -> last quick-stop frame handed to the transport, {} runs): min {:.1} us, median {:.1} us, max {:.1} us",
+        lat.runs,
+        lat.min.as_secs_f64() * 1e6,
+        lat.median.as_secs_f64() * 1e6,
+        lat.max.as_secs_f64() * 1e6
+    );
+    let task = load_task("paper-line", &a.profile.profile)?;
+    let p = Problem::new(
+        &profile,
+        &task,
+        UnlockSet::ALL,
+        SchemeKind::Ongoing,
+        Objective::Weighted,
+        Weights::from(&profile.cost),
+        1001,
+    );
+    let plan = pkmctl::plan::Plan::build(&p, &task, &[0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29])
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (fps, bps, frac) = pkmctl::rig::bench::streaming_bus_load(&profile, &plan);
+    println!(
+        "bus load streaming the 3PRRR ongoing plan ({} ms PVT records, {} ms SYNC): {:.0} frames/s, {:.1} kbit/s = {:.1} % of {} kbit/s ({:.1} % of the 1 Mbit/s physical limit)",
+        profile.bus.ipm_record_ms,
+        profile.bus.sync_period_ms,
+        fps,
+        bps / 1e3,
+        100.0 * bps / f64::from(profile.bus.bitrate_bps),
+        profile.bus.bitrate_bps / 1000,
+        100.0 * frac
     );
     Ok(0)
 }
