@@ -1,0 +1,174 @@
+//! Execution: the rig's axes (positions, setpoints, following errors), the jog target, the
+//! rig status (bus, log), faults, the last execution and the session log.
+
+use super::{block, num};
+use crate::console::session::Snapshot;
+use crate::tui::app::{App, JOG_TARGETS, JogTarget};
+use crate::tui::theme::Theme;
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Cell, Paragraph, Row, Table, Wrap};
+
+pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
+    let c = &snap.console;
+    let [top, bottom] =
+        Layout::vertical([Constraint::Length(12.min(area.height)), Constraint::Min(0)]).areas(area);
+    let [axes_area, status_area] =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(top);
+
+    let j = &c.joints;
+    // The velocity column only where there is room for it.
+    let wide = axes_area.width >= 62;
+    let mut head = vec!["", "axis", "mode", "pos", "set", "f.err", "tau"];
+    if wide {
+        head.insert(6, "vel");
+    }
+    let header = Row::new(head).style(theme.title());
+    let mut rows = Vec::new();
+    for (ti, target) in JOG_TARGETS.iter().enumerate() {
+        let mark = if ti == app.jog_target % JOG_TARGETS.len() {
+            match app.jog {
+                Some(h) if h.sign > 0.0 => ">+",
+                Some(_) => ">-",
+                None => "> ",
+            }
+        } else {
+            "  "
+        };
+        let cells: Vec<Cell> = match *target {
+            JogTarget::Joint(i) => {
+                let active = i < 3 || c.selection.unlocked.contains(i - 2);
+                let (p, prec) = (j.position[i], if i < 3 { 3 } else { 4 });
+                let live = c.connected;
+                let show = |v: f64| if live { num(v, prec) } else { "—".into() };
+                let mut cells = vec![
+                    Cell::from(mark),
+                    Cell::from(target.name()),
+                    Cell::from(if active { "on" } else { "lock" }).style(if active {
+                        theme.good()
+                    } else {
+                        theme.dim()
+                    }),
+                    Cell::from(show(p)),
+                    Cell::from(show(j.setpoint[i])),
+                    Cell::from(show(j.setpoint[i] - p)),
+                    Cell::from(if live {
+                        num(j.torque_nm[i], 3)
+                    } else {
+                        "—".into()
+                    }),
+                ];
+                if wide {
+                    cells.insert(6, Cell::from(show(j.velocity[i])));
+                }
+                cells
+            }
+            JogTarget::Platform(_) => vec![
+                Cell::from(mark),
+                Cell::from(target.name()),
+                Cell::from("pose").style(theme.dim()),
+                Cell::from(num(target.speed(), 3)),
+                Cell::from(target.unit()),
+            ],
+        };
+        let style = if ti == app.jog_target % JOG_TARGETS.len() {
+            theme.highlight()
+        } else {
+            ratatui::style::Style::default()
+        };
+        rows.push(Row::new(cells).style(style));
+    }
+    let mut widths = vec![
+        Constraint::Length(2),
+        Constraint::Length(6),
+        Constraint::Length(4),
+        Constraint::Length(7),
+        Constraint::Length(7),
+        Constraint::Length(7),
+        Constraint::Length(6),
+    ];
+    if wide {
+        widths.insert(6, Constraint::Length(7));
+    }
+    let table = Table::new(rows, widths)
+        .header(header)
+        .column_spacing(1)
+        .block(block("axes (Up Down select, +/- jog held)", theme));
+    frame.render_widget(table, axes_area);
+
+    let yes = |b: bool| if b { "yes" } else { "no" };
+    let mut st = vec![
+        Line::from(vec![
+            Span::raw("state     "),
+            Span::styled(c.state.name(), theme.title()),
+        ]),
+        Line::from(format!(
+            "connected {}  homed {}",
+            yes(c.connected),
+            yes(c.homed)
+        )),
+        Line::from(format!("bus       {}", snap.bus_uri)),
+        Line::from(format!("log       {}", snap.log_status)),
+    ];
+    if let Some(p) = &snap.log_path {
+        st.push(Line::from(format!("          {}", p.display())));
+    }
+    st.push(Line::from(format!(
+        "plan      {}",
+        c.plan.as_ref().map_or("none".to_string(), |p| format!(
+            "{} {} {} s",
+            p.machine_name(),
+            p.scheme,
+            num(p.duration_s(), 2)
+        ))
+    )));
+    if let Some(e) = &c.last_execution {
+        let worst = |a: &[f64; 6]| a.iter().copied().fold(0.0, f64::max);
+        st.push(Line::from(format!(
+            "last run  {} s, peak {} N.m (pred {})",
+            num(e.duration_s, 2),
+            num(worst(&e.measured_peak_nm), 3),
+            num(worst(&e.predicted_peak_nm), 3)
+        )));
+    }
+    st.push(Line::styled(
+        "c connect  h home  g start  e execute  s stop  d disconnect",
+        theme.dim(),
+    ));
+    frame.render_widget(
+        Paragraph::new(st)
+            .wrap(Wrap { trim: true })
+            .block(block("rig", theme)),
+        status_area,
+    );
+
+    let [faults_area, log_area] =
+        Layout::horizontal([Constraint::Percentage(40), Constraint::Percentage(60)]).areas(bottom);
+    let faults: Vec<Line> = if c.faults.is_empty() {
+        vec![Line::styled("none", theme.good())]
+    } else {
+        c.faults
+            .iter()
+            .rev()
+            .map(|f| Line::styled(f.clone(), theme.bad()))
+            .collect()
+    };
+    frame.render_widget(
+        Paragraph::new(faults)
+            .wrap(Wrap { trim: true })
+            .block(block("faults (newest first)", theme)),
+        faults_area,
+    );
+    let h = log_area.height.saturating_sub(2) as usize;
+    let log: Vec<Line> = snap
+        .log_lines
+        .iter()
+        .skip(snap.log_lines.len().saturating_sub(h))
+        .map(|l| Line::from(l.clone()))
+        .collect();
+    frame.render_widget(
+        Paragraph::new(log).block(block("session log", theme)),
+        log_area,
+    );
+}

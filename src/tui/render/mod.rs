@@ -1,0 +1,366 @@
+//! Drawing: reads the `App` and the session's `Snapshot`, changes neither. One module per view,
+//! each a `render(frame, area, app, snap, theme)`; the frame around them (tabs, banner, status,
+//! footer, overlays) is here.
+
+mod execution;
+mod optimisation;
+mod setup;
+mod torque;
+mod workspace;
+
+use super::app::{App, View};
+use super::keymap::{self, KEYMAP, Scope};
+use super::theme::Theme;
+use crate::console::State;
+use crate::console::session::Snapshot;
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Borders, Clear, Paragraph, Tabs, Wrap};
+
+/// Draw the whole screen.
+pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
+    let theme = Theme::new(app.no_color);
+    let area = frame.area();
+    if area.width == 0 || area.height == 0 {
+        return;
+    }
+    let banner = App::banner(snap);
+    let banner_h = if banner.is_some() {
+        if area.height >= 12 { 3 } else { 1 }
+    } else {
+        0
+    };
+    let [header, banner_area, body, status, footer] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Length(banner_h),
+        Constraint::Min(0),
+        Constraint::Length(1),
+        Constraint::Length(1),
+    ])
+    .areas(area);
+    draw_header(frame, header, app, snap, &theme);
+    if let Some((state, reason)) = banner {
+        draw_banner(frame, banner_area, state, &reason, &theme);
+    }
+    if body.height > 0 {
+        match app.view {
+            View::Setup => setup::render(frame, body, app, snap, &theme),
+            View::Optimisation => optimisation::render(frame, body, app, snap, &theme),
+            View::Workspace => workspace::render(frame, body, app, snap, &theme),
+            View::Torque => torque::render(frame, body, app, snap, &theme),
+            View::Execution => execution::render(frame, body, app, snap, &theme),
+        }
+    }
+    draw_status(frame, status, snap, &theme);
+    draw_footer(frame, footer, app, &theme);
+    if app.help {
+        draw_help(frame, area, app, &theme);
+    }
+    if app.confirm_quit {
+        draw_confirm(frame, area, snap, &theme);
+    }
+}
+
+fn draw_header(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
+    let c = &snap.console;
+    let right = format!(
+        " {} | {} ",
+        c.selection.unlocked.machine_name(),
+        c.state.name()
+    );
+    let rw = (right.chars().count() as u16).min(area.width / 2);
+    let [tabs_area, right_area] =
+        Layout::horizontal([Constraint::Min(0), Constraint::Length(rw)]).areas(area);
+    let titles: Vec<Line> = View::ALL.iter().map(|v| Line::from(v.title())).collect();
+    let tabs = Tabs::new(titles)
+        .select(app.view.index())
+        .divider("|")
+        .padding("", "")
+        .style(theme.dim())
+        .highlight_style(theme.title().add_modifier(Modifier::REVERSED));
+    frame.render_widget(tabs, tabs_area);
+    let state_style = match c.state {
+        State::EStopped | State::Faulted => theme.bad(),
+        s if s.is_motion() => theme.warn(),
+        _ => theme.good(),
+    };
+    frame.render_widget(Paragraph::new(Span::styled(right, state_style)), right_area);
+}
+
+fn draw_banner(frame: &mut Frame, area: Rect, state: State, reason: &str, theme: &Theme) {
+    let what = if state == State::EStopped {
+        "E-STOPPED"
+    } else {
+        "FAULTED"
+    };
+    let text = format!("{what}: {reason} | R or :reset to reset");
+    let mut lines = Vec::new();
+    if area.height >= 3 {
+        lines.push(Line::from(""));
+    }
+    lines.push(Line::from(text).centered());
+    frame.render_widget(Clear, area);
+    frame.render_widget(
+        Paragraph::new(lines)
+            .style(theme.banner())
+            .wrap(Wrap { trim: true }),
+        area,
+    );
+}
+
+/// The last refusal, else what the console last said.
+fn draw_status(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
+    let c = &snap.console;
+    let line = if let Some(r) = &snap.last_refusal {
+        Line::from(vec![
+            Span::styled("refused ", theme.bad()),
+            Span::raw(r.to_string()),
+        ])
+    } else {
+        let said = snap
+            .log_lines
+            .last()
+            .cloned()
+            .or_else(|| c.messages.last().cloned())
+            .unwrap_or_else(|| {
+                if c.reason.is_empty() {
+                    "ready; ? for help".into()
+                } else {
+                    c.reason.clone()
+                }
+            });
+        Line::from(vec![
+            Span::styled(format!("{} ", c.state.name()), theme.title()),
+            Span::raw(said),
+        ])
+    };
+    frame.render_widget(Paragraph::new(line), area);
+}
+
+/// The `:` line while open (with the parse error's column marked), else key hints.
+fn draw_footer(frame: &mut Frame, area: Rect, app: &App, theme: &Theme) {
+    if let Some(cl) = &app.command_line {
+        let mut spans = vec![
+            Span::styled(":", theme.title()),
+            Span::raw(cl.buffer.clone()),
+        ];
+        if let Some(e) = &cl.error {
+            spans.push(Span::styled(
+                format!("  ^ column {}: {}", e.column, e.message),
+                theme.bad(),
+            ));
+        }
+        frame.render_widget(Paragraph::new(Line::from(spans)), area);
+        if let Some(e) = &cl.error {
+            // Underline the offending column in place.
+            let x = area.x.saturating_add(e.column as u16);
+            if x < area.right() && area.height > 0 {
+                let cell = &mut frame.buffer_mut()[(x, area.y)];
+                cell.set_style(theme.bad().add_modifier(Modifier::UNDERLINED));
+            }
+        }
+        let cx = area
+            .x
+            .saturating_add(1 + cl.buffer.chars().count() as u16)
+            .min(area.right().saturating_sub(1));
+        frame.set_cursor_position((cx, area.y));
+        return;
+    }
+    let mut spans = vec![
+        Span::styled("Space", theme.bad()),
+        Span::raw(" e-stop  "),
+        Span::styled("?", theme.title()),
+        Span::raw(" help  "),
+        Span::styled(":", theme.title()),
+        Span::raw(" command  "),
+    ];
+    // View keys, those with one hint merged: "1/2/3 axes".
+    let mut hints: Vec<(&str, Vec<String>)> = Vec::new();
+    for b in KEYMAP.iter().filter(|b| {
+        matches!(b.scope, Scope::Views(_)) && b.scope.applies(app.view) && !b.hint.is_empty()
+    }) {
+        let k = b.keys[0].label();
+        match hints.iter_mut().find(|(h, _)| *h == b.hint) {
+            Some((_, ks)) => ks.push(k),
+            None => hints.push((b.hint, vec![k])),
+        }
+    }
+    for (h, ks) in hints {
+        spans.push(Span::styled(ks.join("/"), theme.title()));
+        spans.push(Span::raw(format!(" {h}  ")));
+    }
+    frame.render_widget(Paragraph::new(Line::from(spans)), area);
+}
+
+pub(crate) fn centered(area: Rect, w: u16, h: u16) -> Rect {
+    let w = w.min(area.width);
+    let h = h.min(area.height);
+    Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    )
+}
+
+/// Every binding of the one table, in two columns when narrow.
+fn draw_help(frame: &mut Frame, area: Rect, _app: &App, theme: &Theme) {
+    let rows: Vec<(String, String)> = KEYMAP
+        .iter()
+        .map(|b| {
+            let scope = match b.scope {
+                Scope::Global => String::new(),
+                Scope::Views(vs) => format!(
+                    "[{}] ",
+                    vs.iter().map(|v| &v.title()[..1]).collect::<String>()
+                ),
+            };
+            (keymap::keys_label(b), format!("{scope}{}", b.help))
+        })
+        .collect();
+    let popup = centered(
+        area,
+        area.width.saturating_sub(2),
+        area.height.saturating_sub(2),
+    );
+    frame.render_widget(Clear, popup);
+    let block = Block::default().borders(Borders::ALL).title(Span::styled(
+        " keys: [S]etup [O]ptimisation [W]orkspace [T]orque [E]xecution; ? or Esc closes ",
+        theme.title(),
+    ));
+    let inner = block.inner(popup);
+    frame.render_widget(block, popup);
+    if inner.height == 0 || inner.width == 0 {
+        return;
+    }
+    let cols = if (rows.len() as u16) > inner.height && inner.width >= 60 {
+        2
+    } else {
+        1
+    };
+    let per = rows.len().div_ceil(cols);
+    let areas = Layout::horizontal(vec![Constraint::Ratio(1, cols as u32); cols]).split(inner);
+    for (ci, col_area) in areas.iter().enumerate() {
+        let kw = rows
+            .iter()
+            .skip(ci * per)
+            .take(per)
+            .map(|r| r.0.len())
+            .max()
+            .unwrap_or(0);
+        let lines: Vec<Line> = rows
+            .iter()
+            .skip(ci * per)
+            .take(per)
+            .map(|(k, h)| {
+                Line::from(vec![
+                    Span::styled(format!("{k:>kw$} "), theme.title()),
+                    Span::raw(h.clone()),
+                ])
+            })
+            .collect();
+        frame.render_widget(Paragraph::new(lines), *col_area);
+    }
+}
+
+fn draw_confirm(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
+    let popup = centered(area, 52, 6);
+    frame.render_widget(Clear, popup);
+    let what = if snap.console.state.is_motion() {
+        "The rig is moving: quitting e-stops it and disconnects."
+    } else {
+        "The rig is connected: quitting disconnects it."
+    };
+    let p = Paragraph::new(vec![
+        Line::from(what),
+        Line::from(""),
+        Line::from(vec![
+            Span::styled("y", theme.title()),
+            Span::raw(" quit   "),
+            Span::styled("n", theme.title()),
+            Span::raw(" stay"),
+        ]),
+    ])
+    .wrap(Wrap { trim: true })
+    .block(
+        Block::default()
+            .borders(Borders::ALL)
+            .title(Span::styled(" quit? ", theme.warn())),
+    );
+    frame.render_widget(p, popup);
+}
+
+/// A number for the screen: fixed precision, or what it is when it is not finite.
+pub(crate) fn num(v: f64, prec: usize) -> String {
+    if v.is_nan() {
+        "—".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v:.prec$}")
+    }
+}
+
+/// A bordered block with a styled title.
+pub(crate) fn block<'a>(title: &'a str, theme: &Theme) -> Block<'a> {
+    Block::default()
+        .borders(Borders::ALL)
+        .title(Span::styled(format!(" {title} "), theme.title()))
+}
+
+/// Finite bounds with some room, never empty (Chart needs min < max).
+pub(crate) fn bounds(values: impl Iterator<Item = f64>, pad: f64) -> [f64; 2] {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() || !hi.is_finite() {
+        return [0.0, 1.0];
+    }
+    let span = hi - lo;
+    let p = if span > 0.0 {
+        span * pad
+    } else {
+        lo.abs().max(1.0) * 0.1
+    };
+    [lo - p, hi + p]
+}
+
+/// At most `n` evenly spread finite points of a series (charts do not need 1001).
+pub(crate) fn thin(
+    points: impl Iterator<Item = (f64, f64)>,
+    len: usize,
+    n: usize,
+) -> Vec<(f64, f64)> {
+    let stride = len.div_ceil(n.max(1)).max(1);
+    points
+        .enumerate()
+        .filter(|(i, _)| i % stride == 0 || *i + 1 == len)
+        .map(|(_, p)| p)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .collect()
+}
+
+pub(crate) fn axis_labels(b: [f64; 2], prec: usize) -> Vec<Line<'static>> {
+    vec![
+        Line::from(num(b[0], prec)),
+        Line::from(num((b[0] + b[1]) / 2.0, prec)),
+        Line::from(num(b[1], prec)),
+    ]
+}
+
+/// Colours for up to six joints.
+pub(crate) fn joint_color(theme: &Theme, j: usize) -> Style {
+    const C: [Color; 6] = [
+        Color::Cyan,
+        Color::Yellow,
+        Color::Magenta,
+        Color::Green,
+        Color::LightBlue,
+        Color::LightRed,
+    ];
+    theme.fg(C[j % 6])
+}

@@ -1,0 +1,5 @@
+//! Widgets ratatui does not have.
+
+mod signed_gauge;
+
+pub use signed_gauge::SignedGauge;
