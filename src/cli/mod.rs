@@ -35,6 +35,8 @@ enum Command {
     Run(run::RunArgs),
     /// Summarise an MCAP log: topics, counts, faults, predicted against measured torques.
     Log(run::LogArgs),
+    /// The terminal console (the default with no command).
+    Tui(run::TuiArgs),
 }
 
 /// Options every command that loads a profile shares.
@@ -86,10 +88,11 @@ pub fn main() -> i32 {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Run(a)) => run::run(a),
         Some(Command::Log(a)) => run::log(a),
-        None => {
-            eprintln!("pkmctl: the console is not built yet; try `pkmctl --help`");
-            Ok(1)
-        }
+        Some(Command::Tui(a)) => run::tui(a),
+        None => run::tui(run::TuiArgs {
+            log_dir: PathBuf::from("logs"),
+            ..Default::default()
+        }),
     };
     match result {
         Ok(code) => code,

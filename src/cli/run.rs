@@ -84,3 +84,40 @@ pub fn log(a: LogArgs) -> anyhow::Result<i32> {
     print!("{}", pkmctl::record::log_command(&a.file, a.json)?);
     Ok(0)
 }
+
+#[derive(Args, Debug, Default)]
+pub struct TuiArgs {
+    #[command(flatten)]
+    pub profile: Option<ProfileArg>,
+    /// Bus URI: sim (default), socketcan:IFACE, slcan:/dev/tty..., slcan+tcp:HOST:PORT.
+    #[arg(long)]
+    pub bus: Option<String>,
+    /// Where logs are written.
+    #[arg(long, default_value = "logs")]
+    pub log_dir: PathBuf,
+}
+
+pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
+    let profile_path = a.profile.map_or_else(super::default_profile, |p| p.profile);
+    let profile = super::load_profile(&profile_path)?;
+    let bus_uri = a.bus.clone().unwrap_or_else(|| profile.bus.uri.clone());
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async move {
+        let (handle, join) = session::spawn(SessionOptions {
+            profile,
+            profile_path: profile_path.clone(),
+            bus_uri,
+            log_dir: Some(a.log_dir.clone()),
+        });
+        let mut opts = pkmctl::tui::TuiOptions::for_profile(&profile_path);
+        opts.log_dir = a.log_dir.clone();
+        let r = pkmctl::tui::run(handle.clone(), opts).await;
+        // Whatever ended the TUI, the session stops motion and closes its log before we exit.
+        handle.send(pkmctl::console::Command::Quit);
+        let _ = join.await;
+        if let Some(p) = &handle.snapshot().log_path {
+            eprintln!("log: {}", p.display());
+        }
+        r.map(|_| 0)
+    })
+}
