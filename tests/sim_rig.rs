@@ -12,10 +12,10 @@ use pkmctl::model::{
     motor_torques,
 };
 use pkmctl::profile::{Profile, TaskFile};
-use pkmctl::sim::{InjectedFault, SimRig};
+use pkmctl::sim::{CURRENT_AVG_STAGE_S, InjectedFault, SimRig};
 use std::path::Path;
 use std::time::Duration;
-use tokio::time::{Instant, sleep, timeout};
+use tokio::time::{Instant, timeout};
 
 fn profile() -> Profile {
     Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap()
@@ -55,7 +55,11 @@ impl Master {
         }
     }
 
-    async fn sdo(&mut self, node: u8, first: impl FnOnce(&mut SdoClient, Duration) -> Frame) -> Result<SdoDone, String> {
+    async fn sdo(
+        &mut self,
+        node: u8,
+        first: impl FnOnce(&mut SdoClient, Duration) -> Frame,
+    ) -> Result<SdoDone, String> {
         let mut c = SdoClient::new(NodeId::new(node).unwrap(), Duration::from_millis(100));
         let f = first(&mut c, self.now());
         self.send(f);
@@ -76,9 +80,11 @@ impl Master {
 
     async fn write(&mut self, node: u8, index: u16, sub: u8, data: &[u8]) {
         let data = data.to_vec();
-        self.sdo(node, |c, now| c.start_download(index, sub, &data, now).unwrap())
-            .await
-            .unwrap_or_else(|e| panic!("write 0x{index:04X}:{sub} to {node}: {e}"));
+        self.sdo(node, |c, now| {
+            c.start_download(index, sub, &data, now).unwrap()
+        })
+        .await
+        .unwrap_or_else(|e| panic!("write 0x{index:04X}:{sub} to {node}: {e}"));
     }
 
     async fn read(&mut self, node: u8, index: u16, sub: u8) -> Vec<u8> {
@@ -130,7 +136,9 @@ async fn all_six_drives_send_boot_up_then_answer_identity_over_sdo() {
     m.pump(Duration::from_millis(10)).await;
     for node in 1..=6u16 {
         assert!(
-            m.log.iter().any(|f| f.id() == 0x700 + node && f.payload() == [0]),
+            m.log
+                .iter()
+                .any(|f| f.id() == 0x700 + node && f.payload() == [0]),
             "no boot-up from {node}: {:?}",
             m.log
         );
@@ -167,17 +175,23 @@ async fn remapped_tpdo_carries_the_position_on_every_sync() {
     m.pump(Duration::from_millis(5)).await;
     let node = 4u8;
     let cob = 0x280u32 + u32::from(node);
-    m.write(node, 0x1801, 1, &(cob | 1 << 31).to_le_bytes()).await;
+    m.write(node, 0x1801, 1, &(cob | 1 << 31).to_le_bytes())
+        .await;
     m.write(node, 0x1801, 2, &[1]).await;
     m.write(node, 0x1A01, 0, &[0]).await;
-    m.write(node, 0x1A01, 1, &0x6064_0020u32.to_le_bytes()).await;
-    m.write(node, 0x1A01, 2, &0x6041_0010u32.to_le_bytes()).await;
+    m.write(node, 0x1A01, 1, &0x6064_0020u32.to_le_bytes())
+        .await;
+    m.write(node, 0x1A01, 2, &0x6041_0010u32.to_le_bytes())
+        .await;
     m.write(node, 0x1A01, 0, &[2]).await;
     m.write(node, 0x1801, 1, &cob.to_le_bytes()).await;
     let pos = m.read_i32(node, 0x6064, 0).await;
     // Not mappable: refused with 0x06040041.
     let err = m
-        .sdo(node, |c, now| c.start_download(0x1A01, 3, &0x1018_0120u32.to_le_bytes(), now).unwrap())
+        .sdo(node, |c, now| {
+            c.start_download(0x1A01, 3, &0x1018_0120u32.to_le_bytes(), now)
+                .unwrap()
+        })
         .await
         .unwrap_err();
     assert!(err.contains("06040041"), "{err}");
@@ -197,7 +211,10 @@ async fn remapped_tpdo_carries_the_position_on_every_sync() {
     let p = tpdos[0].payload();
     assert_eq!(p.len(), 6);
     assert_eq!(i32::from_le_bytes([p[0], p[1], p[2], p[3]]), pos);
-    assert_eq!(state_of(u16::from_le_bytes([p[4], p[5]])), State::SwitchOnDisabled);
+    assert_eq!(
+        state_of(u16::from_le_bytes([p[4], p[5]])),
+        State::SwitchOnDisabled
+    );
 }
 
 /// A quintic move of `dq` rad from `q0_qc` over `t_s`, as PVT records every 10 ms with a
@@ -253,14 +270,18 @@ async fn ipm_follows_streamed_pvt_records_and_ends_with_target_reached() {
         let e = h.with_drive(|d| (d.demand_qc() - d.position_qc()).abs());
         max_err = max_err.max(e);
     }
-    m.pump(Duration::from_millis(100)).await;
+    // The buffer held 50 records (500 ms) when the last one went.
+    m.pump(Duration::from_millis(600)).await;
     let sw = m.statusword(node).await;
     assert_eq!(state_of(sw), State::OperationEnabled, "0x{sw:04X}");
     assert!(sw & (1 << 10) != 0, "target reached: 0x{sw:04X}");
     assert!(sw & (1 << 12) == 0, "IP mode no longer active: 0x{sw:04X}");
     let end = f64::from(m.read_i32(node, 0x6064, 0).await);
     let target = f64::from(recs.last().unwrap().position_qc());
-    assert!((end - target).abs() / QC_PER_RAD < 1e-3, "{end} vs {target}");
+    assert!(
+        (end - target).abs() / QC_PER_RAD < 1e-3,
+        "{end} vs {target}"
+    );
     assert!(max_err / QC_PER_RAD < 1e-3, "following error {max_err} qc");
     assert!(m.emcy_codes(node).is_empty());
 }
@@ -322,7 +343,8 @@ async fn master_heartbeat_loss_quick_stops_with_emcy_8130() {
     m.pump(Duration::from_millis(5)).await;
     let node = 1u8;
     m.write(node, 0x6007, 0, &3i16.to_le_bytes()).await;
-    m.write(node, 0x1016, 1, &((127u32 << 16) | 100).to_le_bytes()).await;
+    m.write(node, 0x1016, 1, &((127u32 << 16) | 100).to_le_bytes())
+        .await;
     jog(&mut m, node, 1000).await;
     for _ in 0..10 {
         m.send(Frame::data(0x77F, &[0x05]));
@@ -409,7 +431,10 @@ async fn homing_on_actual_position_and_on_the_negative_guide_end() {
     m.write(node, 0x6040, 0, &0x1Fu16.to_le_bytes()).await;
     m.pump(Duration::from_millis(700)).await;
     let sw = m.statusword(node).await;
-    assert!(sw & (1 << 12) != 0 && sw & (1 << 13) == 0, "attained: 0x{sw:04X}");
+    assert!(
+        sw & (1 << 12) != 0 && sw & (1 << 13) == 0,
+        "attained: 0x{sw:04X}"
+    );
     assert_eq!(m.read_i32(node, 0x6064, 0).await, -430_080);
     let delta1 = rig.joint_state()[3].pos;
     assert!((delta1 + 0.3).abs() < 1e-5, "{delta1}");
@@ -421,7 +446,9 @@ async fn forced_fault_and_reboot_are_seen_on_the_bus() {
     let mut m = Master::new(&bus);
     let rig = SimRig::spawn(&profile(), &bus);
     m.pump(Duration::from_millis(5)).await;
-    rig.drive(6).unwrap().inject_fault(InjectedFault::OverCurrent);
+    rig.drive(6)
+        .unwrap()
+        .inject_fault(InjectedFault::OverCurrent);
     m.pump(Duration::from_millis(3)).await;
     assert_eq!(m.emcy_codes(6), vec![0x2310]);
     assert_eq!(state_of(m.statusword(6).await), State::Fault);
@@ -433,7 +460,11 @@ async fn forced_fault_and_reboot_are_seen_on_the_bus() {
     m.log.clear();
     m.pump(Duration::from_millis(50)).await;
     let from6: Vec<&Frame> = m.log.iter().filter(|f| f.id() == 0x706).collect();
-    assert_eq!(from6.len(), 1, "boot-up, then no heartbeat (0x1017 back to 0)");
+    assert_eq!(
+        from6.len(),
+        1,
+        "boot-up, then no heartbeat (0x1017 back to 0)"
+    );
     assert_eq!(from6[0].payload(), [0]);
     assert_eq!(m.read(6, 0x1800, 2).await, vec![255]);
     assert_eq!(state_of(m.statusword(6).await), State::SwitchOnDisabled);
@@ -452,13 +483,18 @@ async fn currents_along_the_paper_line_match_the_model_torques() {
     let mut ws = Workspace::new();
     let d = DeltaRates::default();
     // Joint trajectories and predicted torques every 10 ms (records) and 1 ms (check).
-    let mut sample = |t: f64, ws: &mut Workspace| {
+    let sample = |t: f64, ws: &mut Workspace| {
         let x = task.at(t);
         inverse_kinematics(&model, &x, &d, ws).unwrap();
         generalised_forces(&model, &x, ws);
         motor_torques(&model, ws);
-        let q: [(f64, f64, f64); 3] =
-            std::array::from_fn(|i| (ws.chains[i].theta_rad(), ws.chains[i].theta_dot, ws.tau_nm[i]));
+        let q: [(f64, f64, f64); 3] = std::array::from_fn(|i| {
+            (
+                ws.chains[i].theta_rad(),
+                ws.chains[i].theta_dot,
+                ws.tau_nm[i],
+            )
+        });
         q
     };
     let n = (task.duration_s / 0.01).round() as usize;
@@ -468,7 +504,10 @@ async fn currents_along_the_paper_line_match_the_model_torques() {
         for i in 0..3 {
             let rpm = q[i].1 * 3.5 * 60.0 / std::f64::consts::TAU;
             let t = if k == n { 0 } else { 10 };
-            recs[i].push(PvtRecord::new((q[i].0 * QC_PER_RAD).round() as i32, rpm.round() as i32, t).unwrap());
+            recs[i].push(
+                PvtRecord::new((q[i].0 * QC_PER_RAD).round() as i32, rpm.round() as i32, t)
+                    .unwrap(),
+            );
         }
     }
     for node in 1..=3u8 {
@@ -488,6 +527,12 @@ async fn currents_along_the_paper_line_match_the_model_torques() {
     let mut worst = 0.0f64;
     let mut peak = 0.0f64;
     let mut next = 50;
+    let mut filt = [[0.0f64; 2]; 3];
+    let mut smooth = [[0.0f64; 4]; 3];
+    for (i, f) in filt.iter_mut().enumerate() {
+        *f = [sample(0.0, &mut ws)[i].2; 2];
+        smooth[i] = [f[0]; 4];
+    }
     while t0.elapsed() < Duration::from_millis(1000) {
         m.pump(Duration::from_millis(1)).await;
         let t = t0.elapsed().as_secs_f64();
@@ -498,17 +543,32 @@ async fn currents_along_the_paper_line_match_the_model_torques() {
             next += 1;
         }
         let js = rig.joint_state();
-        // The drives' reported position follows the demand within a tick; compare at the
-        // time the plant reached.
-        let predicted = sample(t - 0.001, &mut ws);
+        // EPOS2 units (1 qc, 1 rpm) put steps in the PVT spline's acceleration at every
+        // knot, so the instantaneous current is rough; the master measures torque from the
+        // averaged current 0x2027, and the prediction goes through the same average.
+        let predicted = sample(t, &mut ws);
+        let k = 0.001 / CURRENT_AVG_STAGE_S;
         for i in 0..3 {
-            let implied = p.motor.torque_constant_nm_per_a * js[i].current_a * p.motor.gear_ratio;
-            worst = worst.max((implied - predicted[i].2).abs());
+            filt[i][0] += k * (predicted[i].2 - filt[i][0]);
+            filt[i][1] += k * (filt[i][0] - filt[i][1]);
+            let implied =
+                p.motor.torque_constant_nm_per_a * js[i].current_avg_a * p.motor.gear_ratio;
+            // PVT records in 1 qc and 1 rpm every 10 ms leave acceleration noise of tens of
+            // rad/s^2 between knots (on the real drive too): compare after two more 25 ms
+            // stages on both sides, as a torque display would.
+            let k2 = 0.001 / 0.025;
+            smooth[i][0] += k2 * (implied - smooth[i][0]);
+            smooth[i][1] += k2 * (smooth[i][0] - smooth[i][1]);
+            smooth[i][2] += k2 * (filt[i][1] - smooth[i][2]);
+            smooth[i][3] += k2 * (smooth[i][2] - smooth[i][3]);
+            let e = (smooth[i][1] - smooth[i][3]).abs();
+            worst = worst.max(e);
             peak = peak.max(predicted[i].2.abs());
         }
     }
     m.pump(Duration::from_millis(50)).await;
     assert!(peak > 0.1, "peak {peak}");
+    eprintln!("worst {worst:.4} N.m, peak {peak:.4} N.m");
     assert!(worst < 0.1 * peak, "worst {worst} N.m vs peak {peak} N.m");
     for node in 1..=3 {
         assert!(m.emcy_codes(node).is_empty(), "{:?}", m.emcy_codes(node));

@@ -140,6 +140,7 @@ mod tests {
     use super::*;
     use crate::model::{DeltaRates, PoseRates, UnlockSet, Workspace, inverse_kinematics};
     use crate::profile::Profile;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_6};
     use std::path::Path;
 
     fn machine() -> Manipulator {
@@ -183,8 +184,16 @@ mod tests {
     fn forward_kinematics_reports_unreachable_and_non_finite() {
         let m = machine();
         // Elbows pointing straight away from each other on the guide ends.
-        let far = forward_kinematics(&m, [1.5708, -0.5236, 3.6652], [0.3, 0.3, 0.3], [0.0; 3]);
-        assert!(matches!(far, Err(ForwardError::Unreachable { .. })), "{far:?}");
+        let far = forward_kinematics(
+            &m,
+            [FRAC_PI_2, -FRAC_PI_6, 7.0 * FRAC_PI_6],
+            [0.3, 0.3, 0.3],
+            [0.0; 3],
+        );
+        assert!(
+            matches!(far, Err(ForwardError::Unreachable { .. })),
+            "{far:?}"
+        );
         assert_eq!(
             forward_kinematics(&m, [f64::NAN, 0.0, 0.0], [0.0; 3], [0.0; 3]),
             Err(ForwardError::NonFinite)

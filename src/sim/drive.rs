@@ -9,16 +9,18 @@
 
 use super::od::{self, DriveFamily, IPM_BUFFER_SIZE, OdParams};
 use crate::can::Frame;
+use crate::canopen::NodeId;
 use crate::canopen::cia402::{DriveStateMachine, State, controlword};
 use crate::canopen::emcy::{Emergency, codes, error_register as register};
 use crate::canopen::epos::objects as obj;
 use crate::canopen::epos::{BufferStatus, PvtRecord};
-use crate::canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer, parse_consumer_entry};
+use crate::canopen::heartbeat::{
+    HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer, parse_consumer_entry,
+};
 use crate::canopen::nmt::{NmtReaction, NmtSlave, NmtState};
 use crate::canopen::pdo::{MappingEntry, PdoMapping};
 use crate::canopen::sdo::{ObjectDictionary, SdoServer};
 use crate::canopen::sync::SYNC_COB_ID;
-use crate::canopen::NodeId;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -131,8 +133,15 @@ enum Motion {
     Ipm,
     Pvm,
     Homing(HomingPhase),
-    Csp { from: f64, to: f64, t_ms: f64 },
-    Ramp { decel: f64, then: AfterStop },
+    Csp {
+        from: f64,
+        to: f64,
+        t_ms: f64,
+    },
+    Ramp {
+        decel: f64,
+        then: AfterStop,
+    },
 }
 
 #[derive(Debug, Default)]
@@ -171,6 +180,7 @@ pub struct SimDrive {
     offset: f64,
     current_ma: f64,
     current_avg_ma: f64,
+    current_avg1_ma: f64,
     vel_avg: f64,
     target_reached: bool,
     homing_attained: bool,
@@ -196,6 +206,9 @@ impl std::fmt::Debug for SimDrive {
             .finish_non_exhaustive()
     }
 }
+
+/// Time constant of each of the two stages of the averaged current 0x2027.
+pub const CURRENT_AVG_STAGE_S: f64 = 0.005;
 
 const TPDOS: usize = 4;
 const RPDOS: usize = 4;
@@ -230,6 +243,7 @@ impl SimDrive {
             offset: 0.0,
             current_ma: 0.0,
             current_avg_ma: 0.0,
+            current_avg1_ma: 0.0,
             vel_avg: 0.0,
             target_reached: false,
             homing_attained: false,
@@ -288,6 +302,10 @@ impl SimDrive {
     /// The object dictionary (for tests and the console's inspector).
     pub fn od(&self) -> &ObjectDictionary {
         &self.od
+    }
+    /// The averaged current 0x2027 before rounding, mA.
+    pub fn current_averaged_ma(&self) -> f64 {
+        self.current_avg_ma
     }
     pub fn statusword(&self) -> u16 {
         self.compose_statusword()
@@ -411,7 +429,10 @@ impl SimDrive {
                 self.after_boot(bootup);
             }
             NmtReaction::ResetCommunication { bootup } => {
-                let fresh = od::build(&Self::od_params(&self.cfg), Arc::new(AtomicBool::new(false)));
+                let fresh = od::build(
+                    &Self::od_params(&self.cfg),
+                    Arc::new(AtomicBool::new(false)),
+                );
                 od::reset_communication(&mut self.od, &fresh);
                 self.after_boot(bootup);
             }
@@ -526,7 +547,11 @@ impl SimDrive {
                 let k = raw.len().min(8);
                 b[..k].copy_from_slice(&raw[..k]);
                 let v = u64::from_le_bytes(b);
-                if m.bits >= 64 { v } else { v & ((1u64 << m.bits) - 1) }
+                if m.bits >= 64 {
+                    v
+                } else {
+                    v & ((1u64 << m.bits) - 1)
+                }
             })
             .collect();
         map.encode(&values).ok()
@@ -574,12 +599,17 @@ impl SimDrive {
                     if let Some((node, ms)) = parse_consumer_entry(v)
                         && ms > 0
                     {
-                        self.consumer.watch(node, Duration::from_millis(u64::from(ms)), now);
+                        self.consumer
+                            .watch(node, Duration::from_millis(u64::from(ms)), now);
                     }
                 }
             }
             (obj::IPM_DATA_RECORD, 0) => {
-                let raw = self.od.get_raw(index, 0).map(|b| b.to_vec()).unwrap_or_default();
+                let raw = self
+                    .od
+                    .get_raw(index, 0)
+                    .map(|b| b.to_vec())
+                    .unwrap_or_default();
                 if let Ok(r) = PvtRecord::from_bytes(&raw) {
                     self.push_record(r);
                 }
@@ -658,11 +688,7 @@ impl SimDrive {
                 self.start_ramp(AfterStop::Hold);
             }
             6 if bit4_rising => self.homing_start(),
-            3 => {
-                if !matches!(self.motion, Motion::Ramp { .. }) {
-                    self.motion = Motion::Pvm;
-                }
-            }
+            3 if !matches!(self.motion, Motion::Ramp { .. }) => self.motion = Motion::Pvm,
             8 if from != State::OperationEnabled => {
                 let p = self.demand.p;
                 let _ = self.od.set_i32(obj::TARGET_POSITION, 0, p.round() as i32);
@@ -686,7 +712,9 @@ impl SimDrive {
 
     fn start_ramp(&mut self, then: AfterStop) {
         let decel = match then {
-            AfterStop::Hold if self.mode() == 3 => self.rpm_s_to_qc_s2(self.u32_or(obj::PROFILE_DECELERATION, 0, 10_000)),
+            AfterStop::Hold if self.mode() == 3 => {
+                self.rpm_s_to_qc_s2(self.u32_or(obj::PROFILE_DECELERATION, 0, 10_000))
+            }
             _ => self.rpm_s_to_qc_s2(self.u32_or(obj::QUICK_STOP_DECELERATION, 0, 10_000)),
         };
         self.motion = Motion::Ramp { decel, then };
@@ -862,7 +890,11 @@ impl SimDrive {
             HomingPhase::Search { dir } => {
                 let speed = self.rpm_to_qc_s(f64::from(self.u32_or(obj::HOMING_SPEEDS, 1, 100)));
                 self.ramp_velocity(dir * speed, accel, dt);
-                let end = if dir < 0.0 { self.cfg.ends_qc[0] } else { self.cfg.ends_qc[1] };
+                let end = if dir < 0.0 {
+                    self.cfg.ends_qc[0]
+                } else {
+                    self.cfg.ends_qc[1]
+                };
                 // The current threshold (or the switch) is reached at the end.
                 if (self.pos - end) * dir >= -0.5 {
                     let off = f64::from(self.od.get_i32(obj::HOME_OFFSET, 0).unwrap_or(0));
@@ -944,8 +976,15 @@ impl SimDrive {
             self.dsm.fault_reaction_complete();
         }
         if self.dsm.is_power_enabled() {
+            let start = self.demand;
             self.setpoint_step(dt_s);
-            self.loop_step(dt_s);
+            // A jump of the set-point (homing reference, enable) is not interpolated.
+            let start = if (start.p - self.demand.p).abs() > 1e6 {
+                self.demand
+            } else {
+                start
+            };
+            self.loop_step(dt_s, start);
             self.check_following_error();
         } else {
             // Non-backdrivable drivetrain: a disabled axis stays where it is.
@@ -954,9 +993,12 @@ impl SimDrive {
             self.hold_here();
         }
         let vel_rpm = self.vel * 60.0 / self.cfg.qc_per_rev;
-        // First-order averages, about 10 ms like the EPOS2's averaged values.
+        // Averaged values: two first-order stages of 5 ms for the current (it also smooths
+        // the acceleration steps of PVT splines at their knots), one of 10 ms for velocity.
+        let k = (dt_s / CURRENT_AVG_STAGE_S).min(1.0);
+        self.current_avg1_ma += k * (self.current_ma - self.current_avg1_ma);
+        self.current_avg_ma += k * (self.current_avg1_ma - self.current_avg_ma);
         let k = (dt_s / 0.01).min(1.0);
-        self.current_avg_ma += k * (self.current_ma - self.current_avg_ma);
         self.vel_avg += k * (vel_rpm - self.vel_avg);
     }
 
@@ -1023,7 +1065,11 @@ impl SimDrive {
                     self.target_reached = true;
                     match then {
                         AfterStop::Hold => {
-                            self.motion = if self.mode() == 3 { Motion::Pvm } else { Motion::Hold };
+                            self.motion = if self.mode() == 3 {
+                                Motion::Pvm
+                            } else {
+                                Motion::Hold
+                            };
                         }
                         AfterStop::QuickStop => {
                             self.motion = Motion::Hold;
@@ -1041,22 +1087,28 @@ impl SimDrive {
 
     /// Critically damped second-order loop with velocity and acceleration feed-forward,
     /// integrated in 4 sub-steps (semi-implicit Euler).
-    fn loop_step(&mut self, dt: f64) {
+    fn loop_step(&mut self, dt: f64, start: Demand) {
         if self.stalled {
             self.vel = 0.0;
             self.acc = 0.0;
             return;
         }
         let wn = std::f64::consts::TAU * self.cfg.bandwidth_hz;
-        let d = Demand {
-            p: self.demand.p - self.offset,
-            ..self.demand
-        };
+        let end = self.demand;
         let n = 4;
         let h = dt / f64::from(n);
         let mut acc_sum = 0.0;
-        for _ in 0..n {
-            let a = d.a + wn * wn * (d.p - self.pos) + 2.0 * wn * (d.v - self.vel);
+        for k in 1..=n {
+            // The set-point moves within the tick too (linear between tick ends), so the
+            // loop sees no staircase and the acceleration no ripple.
+            let f = f64::from(k) / f64::from(n);
+            let lerp = |a: f64, b: f64| a + (b - a) * f;
+            let (dp, dv, da) = (
+                lerp(start.p, end.p) - self.offset,
+                lerp(start.v, end.v),
+                lerp(start.a, end.a),
+            );
+            let a = da + wn * wn * (dp - self.pos) + 2.0 * wn * (dv - self.vel);
             self.vel += a * h;
             self.pos += self.vel * h;
             acc_sum += a;
@@ -1083,7 +1135,10 @@ impl SimDrive {
     }
 
     fn on_master_lost(&mut self) {
-        let option = self.od.get_i16(obj::ABORT_CONNECTION_OPTION, 0).unwrap_or(1);
+        let option = self
+            .od
+            .get_i16(obj::ABORT_CONNECTION_OPTION, 0)
+            .unwrap_or(1);
         if option == 0 {
             return;
         }
@@ -1128,7 +1183,8 @@ impl SimDrive {
             if cob & (1 << 31) != 0 || ttype < 254 {
                 continue;
             }
-            let inhibit = Duration::from_micros(100 * u64::from(self.od.get_u16(comm, 3).unwrap_or(0)));
+            let inhibit =
+                Duration::from_micros(100 * u64::from(self.od.get_u16(comm, 3).unwrap_or(0)));
             let timer = Duration::from_millis(u64::from(self.od.get_u16(comm, 5).unwrap_or(0)));
             let run = &self.tpdo[n];
             if run.last_sent.is_some_and(|t| now < t + inhibit) {
@@ -1154,11 +1210,7 @@ impl SimDrive {
         }
         let mode = self.mode();
         match mode {
-            7 => {
-                if self.ipm.active {
-                    extra |= 1 << 12;
-                }
-            }
+            7 if self.ipm.active => extra |= 1 << 12,
             6 => {
                 if self.homing_attained {
                     extra |= 1 << 12;
@@ -1167,16 +1219,10 @@ impl SimDrive {
                     extra |= 1 << 13;
                 }
             }
-            3 => {
-                if self.vel.abs() < 1.0 {
-                    extra |= 1 << 12;
-                }
-            }
-            8 => {
-                if self.dsm.state() == State::OperationEnabled {
-                    extra |= 1 << 12;
-                }
-            }
+            // PVM bit 12: speed is zero.
+            3 if self.vel.abs() < 1.0 => extra |= 1 << 12,
+            // CSP bit 12: the drive follows the target.
+            8 if self.dsm.state() == State::OperationEnabled => extra |= 1 << 12,
             _ => {}
         }
         if matches!(mode, 7 | 8) && self.following_error_flag {
@@ -1200,18 +1246,30 @@ impl SimDrive {
         let _ = od.set_i32(obj::VELOCITY_ACTUAL, 0, clamp32(rpm));
         let _ = od.set_i32(obj::VELOCITY_ACTUAL_AVERAGED, 0, clamp32(self.vel_avg));
         let _ = od.set_i16(obj::CURRENT_ACTUAL, 0, clamp16(self.current_ma));
-        let _ = od.set_i16(obj::CURRENT_ACTUAL_AVERAGED, 0, clamp16(self.current_avg_ma));
+        let _ = od.set_i16(
+            obj::CURRENT_ACTUAL_AVERAGED,
+            0,
+            clamp16(self.current_avg_ma),
+        );
         let _ = od.set_i16(obj::FOLLOWING_ERROR_ACTUAL, 0, clamp16(self.demand.p - pos));
         if self.cfg.family == DriveFamily::Epos2 {
             let bs = self.buffer_status();
             let used = self.ipm.buf.len() as u16;
             let od = &mut self.od;
             let _ = od.set_u16(obj::IPM_BUFFER_STATUS, 1, bs);
-            let _ = od.set_u16(obj::INTERPOLATION_DATA_CONFIG, obj::IPM_USED_ENTRIES_SUB, used);
+            let _ = od.set_u16(
+                obj::INTERPOLATION_DATA_CONFIG,
+                obj::IPM_USED_ENTRIES_SUB,
+                used,
+            );
         } else {
             let rated = f64::from(self.od.get_u32(0x6076, 0).unwrap_or(257).max(1));
             let torque_mnm = self.current_ma * self.cfg.torque_constant_nm_per_a;
-            let _ = self.od.set_i16(obj::TORQUE_ACTUAL_EPOS4, 0, clamp16(torque_mnm / rated * 1000.0));
+            let _ = self.od.set_i16(
+                obj::TORQUE_ACTUAL_EPOS4,
+                0,
+                clamp16(torque_mnm / rated * 1000.0),
+            );
         }
     }
 }
@@ -1246,7 +1304,10 @@ fn hermite(r0: PvtRecord, r1: PvtRecord, t_ms: f64, qc_per_rev: f64) -> Demand {
         + (3.0 * s2 - 4.0 * s + 1.0) * m0
         + (-6.0 * s2 + 6.0 * s) * p1
         + (3.0 * s2 - 2.0 * s) * m1;
-    let ddp = (12.0 * s - 6.0) * p0 + (6.0 * s - 4.0) * m0 + (-12.0 * s + 6.0) * p1 + (6.0 * s - 2.0) * m1;
+    let ddp = (12.0 * s - 6.0) * p0
+        + (6.0 * s - 4.0) * m0
+        + (-12.0 * s + 6.0) * p1
+        + (6.0 * s - 2.0) * m1;
     Demand {
         p,
         v: dp / h,

@@ -13,7 +13,9 @@ mod od;
 mod plant;
 mod rig;
 
-pub use drive::{DriveConfig, InjectedFault, SimDrive};
-pub use od::{DEVICE_TYPE_VALUE, DriveFamily, IPM_BUFFER_SIZE, PRODUCT_CODE_EPOS2, PRODUCT_CODE_EPOS4};
+pub use drive::{CURRENT_AVG_STAGE_S, DriveConfig, InjectedFault, SimDrive};
+pub use od::{
+    DEVICE_TYPE_VALUE, DriveFamily, IPM_BUFFER_SIZE, PRODUCT_CODE_EPOS2, PRODUCT_CODE_EPOS4,
+};
 pub use plant::{AxisScale, Plant};
 pub use rig::{DriveHandle, JointSample, SimOptions, SimRig};

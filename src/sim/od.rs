@@ -47,21 +47,49 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     let id16 = u16::from(id);
     let epos2 = p.family == DriveFamily::Epos2;
     let mut od = ObjectDictionary::new();
-    od.insert(obj::DEVICE_TYPE, 0, e(U32, Const, &DEVICE_TYPE_VALUE.to_le_bytes()));
+    od.insert(
+        obj::DEVICE_TYPE,
+        0,
+        e(U32, Const, &DEVICE_TYPE_VALUE.to_le_bytes()),
+    );
     od.insert(obj::ERROR_REGISTER, 0, e(U8, ReadOnly, &[0]).mappable());
-    let name: &[u8] = if epos2 { b"EPOS2 (pkmctl sim)" } else { b"EPOS4 (pkmctl sim)" };
+    let name: &[u8] = if epos2 {
+        b"EPOS2 (pkmctl sim)"
+    } else {
+        b"EPOS4 (pkmctl sim)"
+    };
     od.insert(obj::DEVICE_NAME, 0, e(VisibleString, Const, name));
     od.insert(obj::CONSUMER_HEARTBEAT_TIME, 0, e(U8, ReadOnly, &[4]));
     for sub in 1..=4 {
-        od.insert(obj::CONSUMER_HEARTBEAT_TIME, sub, Entry::zeroed(U32, ReadWrite));
+        od.insert(
+            obj::CONSUMER_HEARTBEAT_TIME,
+            sub,
+            Entry::zeroed(U32, ReadWrite),
+        );
     }
-    od.insert(obj::PRODUCER_HEARTBEAT_TIME, 0, Entry::zeroed(U16, ReadWrite));
-    let product = if epos2 { PRODUCT_CODE_EPOS2 } else { PRODUCT_CODE_EPOS4 };
+    od.insert(
+        obj::PRODUCER_HEARTBEAT_TIME,
+        0,
+        Entry::zeroed(U16, ReadWrite),
+    );
+    let product = if epos2 {
+        PRODUCT_CODE_EPOS2
+    } else {
+        PRODUCT_CODE_EPOS4
+    };
     od.insert(obj::IDENTITY, 0, e(U8, Const, &[4]));
     od.insert(obj::IDENTITY, 1, e(U32, Const, &0xFBu32.to_le_bytes()));
     od.insert(obj::IDENTITY, 2, e(U32, Const, &product.to_le_bytes()));
-    od.insert(obj::IDENTITY, 3, e(U32, Const, &0x0001_0000u32.to_le_bytes()));
-    od.insert(obj::IDENTITY, 4, e(U32, Const, &u32::from(id).to_le_bytes()));
+    od.insert(
+        obj::IDENTITY,
+        3,
+        e(U32, Const, &0x0001_0000u32.to_le_bytes()),
+    );
+    od.insert(
+        obj::IDENTITY,
+        4,
+        e(U32, Const, &u32::from(id).to_le_bytes()),
+    );
 
     // PDOs: EPOS2 defaults (CANOPEN.md): RPDO1-4 at 0x200/0x300/0x400/0x500 + id, TPDO1
     // valid at 0x180 + id, TPDO2-4 disabled.
@@ -120,25 +148,85 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     }
 
     // CiA 402.
-    od.insert(obj::ABORT_CONNECTION_OPTION, 0, e(I16, ReadWrite, &1i16.to_le_bytes()));
-    od.insert(obj::CONTROLWORD, 0, Entry::zeroed(U16, ReadWrite).mappable());
+    od.insert(
+        obj::ABORT_CONNECTION_OPTION,
+        0,
+        e(I16, ReadWrite, &1i16.to_le_bytes()),
+    );
+    od.insert(
+        obj::CONTROLWORD,
+        0,
+        Entry::zeroed(U16, ReadWrite).mappable(),
+    );
     od.insert(obj::STATUSWORD, 0, Entry::zeroed(U16, ReadOnly).mappable());
-    od.insert(obj::MODES_OF_OPERATION, 0, Entry::zeroed(I8, ReadWrite).mappable());
-    od.insert(obj::MODES_OF_OPERATION_DISPLAY, 0, Entry::zeroed(I8, ReadOnly).mappable());
-    od.insert(obj::POSITION_ACTUAL, 0, Entry::zeroed(I32, ReadOnly).mappable());
-    od.insert(obj::VELOCITY_ACTUAL, 0, Entry::zeroed(I32, ReadOnly).mappable());
-    od.insert(obj::CURRENT_ACTUAL, 0, Entry::zeroed(I16, ReadOnly).mappable());
+    od.insert(
+        obj::MODES_OF_OPERATION,
+        0,
+        Entry::zeroed(I8, ReadWrite).mappable(),
+    );
+    od.insert(
+        obj::MODES_OF_OPERATION_DISPLAY,
+        0,
+        Entry::zeroed(I8, ReadOnly).mappable(),
+    );
+    od.insert(
+        obj::POSITION_ACTUAL,
+        0,
+        Entry::zeroed(I32, ReadOnly).mappable(),
+    );
+    od.insert(
+        obj::VELOCITY_ACTUAL,
+        0,
+        Entry::zeroed(I32, ReadOnly).mappable(),
+    );
+    od.insert(
+        obj::CURRENT_ACTUAL,
+        0,
+        Entry::zeroed(I16, ReadOnly).mappable(),
+    );
     let few = p.following_error_window_qc.to_le_bytes();
-    od.insert(obj::FOLLOWING_ERROR_WINDOW, 0, e(U32, ReadWrite, &few).mappable());
+    od.insert(
+        obj::FOLLOWING_ERROR_WINDOW,
+        0,
+        e(U32, ReadWrite, &few).mappable(),
+    );
     od.insert(obj::SOFTWARE_POSITION_LIMIT, 0, e(U8, ReadOnly, &[2]));
-    od.insert(obj::SOFTWARE_POSITION_LIMIT, 1, e(I32, ReadWrite, &i32::MIN.to_le_bytes()));
-    od.insert(obj::SOFTWARE_POSITION_LIMIT, 2, e(I32, ReadWrite, &i32::MAX.to_le_bytes()));
+    od.insert(
+        obj::SOFTWARE_POSITION_LIMIT,
+        1,
+        e(I32, ReadWrite, &i32::MIN.to_le_bytes()),
+    );
+    od.insert(
+        obj::SOFTWARE_POSITION_LIMIT,
+        2,
+        e(I32, ReadWrite, &i32::MAX.to_le_bytes()),
+    );
     let u32v = |v: u32| v.to_le_bytes();
-    od.insert(obj::MAX_PROFILE_VELOCITY, 0, e(U32, ReadWrite, &u32v(25_000)).mappable());
-    od.insert(obj::PROFILE_ACCELERATION, 0, e(U32, ReadWrite, &u32v(10_000)).mappable());
-    od.insert(obj::PROFILE_DECELERATION, 0, e(U32, ReadWrite, &u32v(10_000)).mappable());
-    od.insert(obj::QUICK_STOP_DECELERATION, 0, e(U32, ReadWrite, &u32v(10_000)).mappable());
-    od.insert(obj::TARGET_VELOCITY, 0, Entry::zeroed(I32, ReadWrite).mappable());
+    od.insert(
+        obj::MAX_PROFILE_VELOCITY,
+        0,
+        e(U32, ReadWrite, &u32v(25_000)).mappable(),
+    );
+    od.insert(
+        obj::PROFILE_ACCELERATION,
+        0,
+        e(U32, ReadWrite, &u32v(10_000)).mappable(),
+    );
+    od.insert(
+        obj::PROFILE_DECELERATION,
+        0,
+        e(U32, ReadWrite, &u32v(10_000)).mappable(),
+    );
+    od.insert(
+        obj::QUICK_STOP_DECELERATION,
+        0,
+        e(U32, ReadWrite, &u32v(10_000)).mappable(),
+    );
+    od.insert(
+        obj::TARGET_VELOCITY,
+        0,
+        Entry::zeroed(I32, ReadWrite).mappable(),
+    );
     // Homing.
     od.insert(obj::HOMING_METHOD, 0, e(I8, ReadWrite, &[7]).mappable());
     od.insert(obj::HOMING_SPEEDS, 0, e(U8, ReadOnly, &[2]));
@@ -146,23 +234,59 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     od.insert(obj::HOMING_SPEEDS, 2, e(U32, ReadWrite, &u32v(10)));
     od.insert(obj::HOMING_ACCELERATION, 0, e(U32, ReadWrite, &u32v(1000)));
     od.insert(obj::HOME_OFFSET, 0, Entry::zeroed(I32, ReadWrite));
-    od.insert(obj::HOME_CURRENT_THRESHOLD, 0, e(U16, ReadWrite, &500u16.to_le_bytes()));
+    od.insert(
+        obj::HOME_CURRENT_THRESHOLD,
+        0,
+        e(U16, ReadWrite, &500u16.to_le_bytes()),
+    );
     od.insert(obj::HOME_POSITION, 0, Entry::zeroed(I32, ReadWrite));
     // maxon actual values.
-    od.insert(obj::CURRENT_ACTUAL_AVERAGED, 0, Entry::zeroed(I16, ReadOnly).mappable());
-    od.insert(obj::VELOCITY_ACTUAL_AVERAGED, 0, Entry::zeroed(I32, ReadOnly).mappable());
-    od.insert(obj::FOLLOWING_ERROR_ACTUAL, 0, Entry::zeroed(I16, ReadOnly).mappable());
+    od.insert(
+        obj::CURRENT_ACTUAL_AVERAGED,
+        0,
+        Entry::zeroed(I16, ReadOnly).mappable(),
+    );
+    od.insert(
+        obj::VELOCITY_ACTUAL_AVERAGED,
+        0,
+        Entry::zeroed(I32, ReadOnly).mappable(),
+    );
+    od.insert(
+        obj::FOLLOWING_ERROR_ACTUAL,
+        0,
+        Entry::zeroed(I16, ReadOnly).mappable(),
+    );
     od.insert(obj::ENCODER, 0, e(U8, ReadOnly, &[2]));
     od.insert(obj::ENCODER, 1, e(U32, ReadWrite, &u32v(p.encoder_pulses)));
     od.insert(obj::ENCODER, 2, e(U16, ReadWrite, &0u16.to_le_bytes()));
     od.insert(obj::MAX_ACCELERATION, 0, e(U32, ReadWrite, &u32v(u32::MAX)));
     if epos2 {
-        od.insert(obj::IPM_DATA_RECORD, 0, Entry::zeroed(U64, WriteOnly).mappable());
+        od.insert(
+            obj::IPM_DATA_RECORD,
+            0,
+            Entry::zeroed(U64, WriteOnly).mappable(),
+        );
         od.insert(obj::IPM_BUFFER_STATUS, 0, e(U8, ReadOnly, &[3]));
-        od.insert(obj::IPM_BUFFER_STATUS, 1, Entry::zeroed(U16, ReadOnly).mappable());
-        od.insert(obj::IPM_BUFFER_STATUS, 2, e(U16, ReadWrite, &4u16.to_le_bytes()));
-        od.insert(obj::IPM_BUFFER_STATUS, 3, e(U16, ReadWrite, &60u16.to_le_bytes()));
-        od.insert(obj::INTERPOLATION_SUBMODE, 0, e(I16, ReadWrite, &(-1i16).to_le_bytes()));
+        od.insert(
+            obj::IPM_BUFFER_STATUS,
+            1,
+            Entry::zeroed(U16, ReadOnly).mappable(),
+        );
+        od.insert(
+            obj::IPM_BUFFER_STATUS,
+            2,
+            e(U16, ReadWrite, &4u16.to_le_bytes()),
+        );
+        od.insert(
+            obj::IPM_BUFFER_STATUS,
+            3,
+            e(U16, ReadWrite, &60u16.to_le_bytes()),
+        );
+        od.insert(
+            obj::INTERPOLATION_SUBMODE,
+            0,
+            e(I16, ReadWrite, &(-1i16).to_le_bytes()),
+        );
         let cfg = obj::INTERPOLATION_DATA_CONFIG;
         od.insert(cfg, 0, e(U8, ReadOnly, &[6]));
         od.insert(cfg, 1, e(U32, ReadOnly, &u32v(IPM_BUFFER_SIZE as u32)));
@@ -172,24 +296,44 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
         od.insert(cfg, 5, e(U8, ReadOnly, &[8]));
         od.insert(cfg, 6, Entry::zeroed(U8, WriteOnly));
     } else {
-        od.insert(obj::TARGET_POSITION, 0, Entry::zeroed(I32, ReadWrite).mappable());
+        od.insert(
+            obj::TARGET_POSITION,
+            0,
+            Entry::zeroed(I32, ReadWrite).mappable(),
+        );
         let per = obj::INTERPOLATION_TIME_PERIOD;
         od.insert(per, 0, e(U8, ReadOnly, &[2]));
         od.insert(per, 1, e(U8, ReadWrite, &[p.sync_period_ms.max(1)]));
         od.insert(per, 2, e(I8, ReadWrite, &(-3i8).to_le_bytes()));
-        od.insert(obj::TORQUE_ACTUAL_EPOS4, 0, Entry::zeroed(I16, ReadOnly).mappable());
+        od.insert(
+            obj::TORQUE_ACTUAL_EPOS4,
+            0,
+            Entry::zeroed(I16, ReadOnly).mappable(),
+        );
         od.insert(0x6076, 0, e(U32, ReadOnly, &u32v(p.rated_torque_mnm)));
-        od.insert(obj::QUICK_STOP_OPTION, 0, e(I16, ReadWrite, &6i16.to_le_bytes()));
+        od.insert(
+            obj::QUICK_STOP_OPTION,
+            0,
+            e(I16, ReadWrite, &6i16.to_le_bytes()),
+        );
     }
     install_hook(&mut od, p.family, ipm_enabled);
     od
 }
 
 fn insert_mapping(od: &mut ObjectDictionary, index: u16, map: &[MappingEntry]) {
-    od.insert(index, 0, Entry::new(DataType::U8, Access::ReadWrite, &[map.len() as u8]));
+    od.insert(
+        index,
+        0,
+        Entry::new(DataType::U8, Access::ReadWrite, &[map.len() as u8]),
+    );
     for sub in 1..=8u8 {
         let v = map.get(usize::from(sub) - 1).map_or(0, |m| m.to_u32());
-        od.insert(index, sub, Entry::new(DataType::U32, Access::ReadWrite, &v.to_le_bytes()));
+        od.insert(
+            index,
+            sub,
+            Entry::new(DataType::U32, Access::ReadWrite, &v.to_le_bytes()),
+        );
     }
 }
 
@@ -215,7 +359,10 @@ fn install_hook(od: &mut ObjectDictionary, family: DriveFamily, ipm_enabled: Arc
         }
     }
     od.set_write_hook(Box::new(move |index, sub, data| {
-        let u32_of = |d: &[u8]| d.get(..4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        let u32_of = |d: &[u8]| {
+            d.get(..4)
+                .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        };
         match (index, sub) {
             (0x1600..=0x1603 | 0x1A00..=0x1A03, 0) if data.first().is_some_and(|&n| n > 8) => {
                 Err(AbortCode::INVALID_VALUE)
@@ -236,7 +383,11 @@ fn install_hook(od: &mut ObjectDictionary, family: DriveFamily, ipm_enabled: Arc
                     DriveFamily::Epos2 => matches!(mode, Some(3 | 6 | 7)),
                     DriveFamily::Epos4 => matches!(mode, Some(3 | 6 | 8)),
                 };
-                if ok { Ok(()) } else { Err(AbortCode::INVALID_VALUE) }
+                if ok {
+                    Ok(())
+                } else {
+                    Err(AbortCode::INVALID_VALUE)
+                }
             }
             (obj::IPM_DATA_RECORD, 0) if !ipm_enabled.load(Ordering::Relaxed) => {
                 Err(AbortCode::DEVICE_STATE)

@@ -57,6 +57,8 @@ pub struct JointSample {
     pub torque_nm: f64,
     /// The current the drive reports (A, motor sense), noise included.
     pub current_a: f64,
+    /// The averaged current 0x2027 (A): two 5 ms first-order stages.
+    pub current_avg_a: f64,
 }
 
 struct Slot {
@@ -159,8 +161,9 @@ impl SimRig {
             cfg.bandwidth_hz = opts.bandwidth_hz;
             cfg.initial_qc = scale.to_qc(start);
             cfg.sync_period_ms = profile.bus.sync_period_ms.clamp(1, 255) as u8;
-            cfg.rated_torque_mnm =
-                (profile.motor.nominal_torque_nm / profile.motor.gear_ratio * 1000.0).round() as u32;
+            cfg.rated_torque_mnm = (profile.motor.nominal_torque_nm / profile.motor.gear_ratio
+                * 1000.0)
+                .round() as u32;
             cfg.torque_constant_nm_per_a = profile.motor.torque_constant_nm_per_a;
             let port = bus.connect(&format!("drive{}", axis.node_id));
             nodes.push(node);
@@ -251,7 +254,11 @@ impl Inner {
         let mut q = [[0.0; 3]; 6];
         for s in &self.slots {
             let (p, v, a) = s.drive.motor_state();
-            q[s.joint] = [s.scale.to_joint(p), s.scale.to_joint(v), s.scale.to_joint(a)];
+            q[s.joint] = [
+                s.scale.to_joint(p),
+                s.scale.to_joint(v),
+                s.scale.to_joint(a),
+            ];
         }
         let torque = self.plant.update(&q);
         for s in &mut self.slots {
@@ -273,6 +280,7 @@ impl Inner {
                 acc: q[s.joint][2],
                 torque_nm: tau,
                 current_a: f64::from(reported) / 1000.0,
+                current_avg_a: f64::from(s.drive.od().get_i16(0x2027, 0).unwrap_or(0)) / 1000.0,
             };
         }
     }
