@@ -180,6 +180,7 @@ pub struct SimDrive {
     offset: f64,
     current_ma: f64,
     current_avg_ma: f64,
+    current_avg1_ma: f64,
     vel_avg: f64,
     target_reached: bool,
     homing_attained: bool,
@@ -205,6 +206,9 @@ impl std::fmt::Debug for SimDrive {
             .finish_non_exhaustive()
     }
 }
+
+/// Time constant of each of the two stages of the averaged current 0x2027.
+pub const CURRENT_AVG_STAGE_S: f64 = 0.005;
 
 const TPDOS: usize = 4;
 const RPDOS: usize = 4;
@@ -239,6 +243,7 @@ impl SimDrive {
             offset: 0.0,
             current_ma: 0.0,
             current_avg_ma: 0.0,
+            current_avg1_ma: 0.0,
             vel_avg: 0.0,
             target_reached: false,
             homing_attained: false,
@@ -297,6 +302,10 @@ impl SimDrive {
     /// The object dictionary (for tests and the console's inspector).
     pub fn od(&self) -> &ObjectDictionary {
         &self.od
+    }
+    /// The averaged current 0x2027 before rounding, mA.
+    pub fn current_averaged_ma(&self) -> f64 {
+        self.current_avg_ma
     }
     pub fn statusword(&self) -> u16 {
         self.compose_statusword()
@@ -679,11 +688,7 @@ impl SimDrive {
                 self.start_ramp(AfterStop::Hold);
             }
             6 if bit4_rising => self.homing_start(),
-            3 => {
-                if !matches!(self.motion, Motion::Ramp { .. }) {
-                    self.motion = Motion::Pvm;
-                }
-            }
+            3 if !matches!(self.motion, Motion::Ramp { .. }) => self.motion = Motion::Pvm,
             8 if from != State::OperationEnabled => {
                 let p = self.demand.p;
                 let _ = self.od.set_i32(obj::TARGET_POSITION, 0, p.round() as i32);
@@ -971,8 +976,15 @@ impl SimDrive {
             self.dsm.fault_reaction_complete();
         }
         if self.dsm.is_power_enabled() {
+            let start = self.demand;
             self.setpoint_step(dt_s);
-            self.loop_step(dt_s);
+            // A jump of the set-point (homing reference, enable) is not interpolated.
+            let start = if (start.p - self.demand.p).abs() > 1e6 {
+                self.demand
+            } else {
+                start
+            };
+            self.loop_step(dt_s, start);
             self.check_following_error();
         } else {
             // Non-backdrivable drivetrain: a disabled axis stays where it is.
@@ -981,9 +993,12 @@ impl SimDrive {
             self.hold_here();
         }
         let vel_rpm = self.vel * 60.0 / self.cfg.qc_per_rev;
-        // First-order averages, about 10 ms like the EPOS2's averaged values.
+        // Averaged values: two first-order stages of 5 ms for the current (it also smooths
+        // the acceleration steps of PVT splines at their knots), one of 10 ms for velocity.
+        let k = (dt_s / CURRENT_AVG_STAGE_S).min(1.0);
+        self.current_avg1_ma += k * (self.current_ma - self.current_avg1_ma);
+        self.current_avg_ma += k * (self.current_avg1_ma - self.current_avg_ma);
         let k = (dt_s / 0.01).min(1.0);
-        self.current_avg_ma += k * (self.current_ma - self.current_avg_ma);
         self.vel_avg += k * (vel_rpm - self.vel_avg);
     }
 
@@ -1072,22 +1087,28 @@ impl SimDrive {
 
     /// Critically damped second-order loop with velocity and acceleration feed-forward,
     /// integrated in 4 sub-steps (semi-implicit Euler).
-    fn loop_step(&mut self, dt: f64) {
+    fn loop_step(&mut self, dt: f64, start: Demand) {
         if self.stalled {
             self.vel = 0.0;
             self.acc = 0.0;
             return;
         }
         let wn = std::f64::consts::TAU * self.cfg.bandwidth_hz;
-        let d = Demand {
-            p: self.demand.p - self.offset,
-            ..self.demand
-        };
+        let end = self.demand;
         let n = 4;
         let h = dt / f64::from(n);
         let mut acc_sum = 0.0;
-        for _ in 0..n {
-            let a = d.a + wn * wn * (d.p - self.pos) + 2.0 * wn * (d.v - self.vel);
+        for k in 1..=n {
+            // The set-point moves within the tick too (linear between tick ends), so the
+            // loop sees no staircase and the acceleration no ripple.
+            let f = f64::from(k) / f64::from(n);
+            let lerp = |a: f64, b: f64| a + (b - a) * f;
+            let (dp, dv, da) = (
+                lerp(start.p, end.p) - self.offset,
+                lerp(start.v, end.v),
+                lerp(start.a, end.a),
+            );
+            let a = da + wn * wn * (dp - self.pos) + 2.0 * wn * (dv - self.vel);
             self.vel += a * h;
             self.pos += self.vel * h;
             acc_sum += a;
@@ -1189,11 +1210,7 @@ impl SimDrive {
         }
         let mode = self.mode();
         match mode {
-            7 => {
-                if self.ipm.active {
-                    extra |= 1 << 12;
-                }
-            }
+            7 if self.ipm.active => extra |= 1 << 12,
             6 => {
                 if self.homing_attained {
                     extra |= 1 << 12;
@@ -1202,16 +1219,10 @@ impl SimDrive {
                     extra |= 1 << 13;
                 }
             }
-            3 => {
-                if self.vel.abs() < 1.0 {
-                    extra |= 1 << 12;
-                }
-            }
-            8 => {
-                if self.dsm.state() == State::OperationEnabled {
-                    extra |= 1 << 12;
-                }
-            }
+            // PVM bit 12: speed is zero.
+            3 if self.vel.abs() < 1.0 => extra |= 1 << 12,
+            // CSP bit 12: the drive follows the target.
+            8 if self.dsm.state() == State::OperationEnabled => extra |= 1 << 12,
             _ => {}
         }
         if matches!(mode, 7 | 8) && self.following_error_flag {

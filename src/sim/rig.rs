@@ -57,6 +57,8 @@ pub struct JointSample {
     pub torque_nm: f64,
     /// The current the drive reports (A, motor sense), noise included.
     pub current_a: f64,
+    /// The averaged current 0x2027 (A): two 5 ms first-order stages.
+    pub current_avg_a: f64,
 }
 
 struct Slot {
@@ -278,6 +280,7 @@ impl Inner {
                 acc: q[s.joint][2],
                 torque_nm: tau,
                 current_a: f64::from(reported) / 1000.0,
+                current_avg_a: f64::from(s.drive.od().get_i16(0x2027, 0).unwrap_or(0)) / 1000.0,
             };
         }
     }
