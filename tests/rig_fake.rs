@@ -80,7 +80,7 @@ async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>) -> tokio::time:
     let mut last = None;
     while !seen.iter().all(|&s| s) {
         let t = wait_frame(tap, Duration::from_secs(2), |t| {
-            (0x201..=0x206).contains(&t.frame.id()) && t.frame.payload()[..2] == [0x02, 0x00]
+            (0x201..=0x206).contains(&t.frame.id()) && t.frame.payload()[1..3] == [0x02, 0x00]
         })
         .await
         .expect("quick stop on every axis");
@@ -208,7 +208,7 @@ async fn jog_moves_one_axis_and_the_dead_man_stops_it() {
     );
     // no repeat: the dead-man halts within 300 ms + one SYNC
     let halt = wait_frame(&mut tap, Duration::from_millis(400), |t| {
-        t.frame.id() == 0x201 && t.frame.payload() == [0x0F, 0x01, 0x03]
+        t.frame.id() == 0x201 && t.frame.payload() == [0x03, 0x0F, 0x01]
     })
     .await;
     assert!(
@@ -249,7 +249,7 @@ async fn estop_quick_stops_every_axis_at_once_then_disables_and_sends_nothing_el
         if t.from == bus.find_port("console") {
             let p = t.frame.payload();
             let ok =
-                id == 0x080 || id == 0x77F || ((0x201..=0x206).contains(&id) && p[..2] == [0, 0]);
+                id == 0x080 || id == 0x77F || ((0x201..=0x206).contains(&id) && p[1..3] == [0, 0]);
             assert!(ok, "console sent {} after the e-stop", t.frame);
         }
     }
@@ -395,8 +395,13 @@ async fn execute_streams_the_plan_and_locked_axes_get_no_motion_frames() {
     let end = plan.position(1000);
     let s = rig.status();
     for j in 0..6 {
+        let mut d = s.axes[j].position - end[j];
+        if j < 3 {
+            // the plan wraps angles to (-pi, pi]; the rig streams them unwrapped
+            d -= (d / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+        }
         assert!(
-            (s.axes[j].position - end[j]).abs() < 1e-3,
+            d.abs() < 1e-3,
             "axis {j}: {} vs {}",
             s.axes[j].position,
             end[j]
@@ -427,7 +432,7 @@ async fn locked_axes_never_receive_motion_frames() {
             assert_ne!(id, 0x300 + n, "PVT record to locked node {n}");
             assert_ne!(id, 0x400 + n, "target velocity to locked node {n}");
             if id == 0x200 + n {
-                assert_eq!(p[0] & 0x10, 0, "start bit to locked node {n}: {}", t.frame);
+                assert_eq!(p[1] & 0x10, 0, "start bit to locked node {n}: {}", t.frame);
             }
         }
         if (0x301..=0x306).contains(&id) {

@@ -95,7 +95,7 @@ pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatenc
         while seen < rpdo1.len() {
             let Ok(t) = tap.recv().await else { break };
             let f = t.frame;
-            if rpdo1.contains(&f.id()) && f.payload().first() == Some(&0x02) {
+            if rpdo1.contains(&f.id()) && f.payload().get(1..3) == Some(&[0x02, 0x00][..]) {
                 seen += 1;
             }
         }

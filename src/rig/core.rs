@@ -23,14 +23,15 @@ use crate::canopen::cia402::{Mode, State, Statusword, Step, Target, controlword 
 use crate::canopen::emcy::{Emergency, error_name};
 use crate::canopen::epos::objects as obj;
 use crate::canopen::epos::{
-    BufferStatus, CspStreamer, DriveTrajectory, IpmLevels, IpmStreamer, MAXON_VENDOR_ID,
-    StreamInput, TrajectoryStreamer,
+    BufferStatus, CspStreamer, DrivePoint, DriveTrajectory, IpmLevels, IpmStreamer,
+    MAXON_VENDOR_ID, StreamInput, TrajectoryStreamer,
 };
 use crate::canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer};
 use crate::canopen::nmt::{NmtCommand, NmtState, NmtTarget, nmt_frame};
 use crate::canopen::sdo::{AbortCode, AbortOrigin, SdoAbort, SdoClient, SdoDone, SdoEvent};
 use crate::canopen::sync::SyncProducer;
-use crate::profile::DriveModel;
+use crate::profile::{AxisKind, DriveModel};
+use std::f64::consts::TAU;
 
 /// How long a drive may take to answer a controlword with a new statusword.
 const ENABLE_TIMEOUT: Duration = Duration::from_millis(1000);
@@ -1500,10 +1501,35 @@ impl Core {
         start: [f64; 6],
     ) -> Result<ExecutionReport, RigError> {
         self.refuse_unless_homed()?;
+        let mut spec = spec;
         for i in self.active() {
             let p = self.axes[i].position;
             let tol = self.cfg.start_tolerance[i];
-            if (p - start[i]).abs() > tol {
+            let mut diff = p - start[i];
+            if self.axis(i).kind == AxisKind::Revolute {
+                // Whole turns apart is the same arm pose: shift the trajectory there.
+                let turns = (diff / TAU).round();
+                diff -= turns * TAU;
+                if turns != 0.0
+                    && let Some(t) = spec.axes[i].take()
+                {
+                    let shift = self.axis(i).units.to_qc(turns * TAU).round() as i32;
+                    let pts = t
+                        .points()
+                        .iter()
+                        .map(|p| DrivePoint {
+                            position_qc: p.position_qc.saturating_add(shift),
+                            ..*p
+                        })
+                        .collect();
+                    spec.axes[i] =
+                        Some(DriveTrajectory::new(pts).map_err(|e| RigError::Trajectory {
+                            axis: self.axis(i).label(),
+                            reason: e.to_string(),
+                        })?);
+                }
+            }
+            if diff.abs() > tol {
                 return Err(RigError::Refused(format!(
                     "{} stands at {p:.4}, the plan starts at {:.4} (tolerance {tol}): move_to the start first",
                     self.axis(i).label(),

@@ -262,8 +262,8 @@ impl Drive {
             b[4..].copy_from_slice(&self.current_ma.to_le_bytes());
             self.send(Frame::data(0x280 + me, &b));
         } else if id == 0x200 + me && p.len() == 3 {
-            let word = u16::from_le_bytes([p[0], p[1]]);
-            self.mode = p[2] as i8;
+            self.mode = p[0] as i8;
+            let word = u16::from_le_bytes([p[1], p[2]]);
             let applied = self.sm.apply_controlword(word);
             if applied.to == State::QuickStopActive {
                 self.velocity_rpm = 0.0;

@@ -77,7 +77,9 @@ impl PdoLayout {
                 PdoId::rpdo(1),
                 ev,
                 None,
-                mapping(&[(obj::CONTROLWORD, 0, 16), (obj::MODES_OF_OPERATION, 0, 8)]),
+                // Mode first: drives apply PDO entries in mapping order, so a controlword
+                // always acts in the mode sent with it.
+                mapping(&[(obj::MODES_OF_OPERATION, 0, 8), (obj::CONTROLWORD, 0, 16)]),
             ),
             rpdo2,
             rpdo3: cfg(
@@ -96,11 +98,11 @@ impl PdoLayout {
         }
     }
 
-    /// RPDO1 frame: controlword and mode of operation.
+    /// RPDO1 frame: mode of operation, then controlword.
     pub fn controlword_frame(&self, controlword: u16, mode: Mode) -> crate::can::Frame {
         let m = mode.value().to_le_bytes()[0];
         let c = controlword.to_le_bytes();
-        crate::can::Frame::data(self.rpdo1.cob_id, &[c[0], c[1], m])
+        crate::can::Frame::data(self.rpdo1.cob_id, &[m, c[0], c[1]])
     }
 
     /// RPDO3 frame: target velocity (rpm).
@@ -217,9 +219,9 @@ mod tests {
             [0x204, 0x304, 0x404, 0x184, 0x284]
         );
         let f = l.controlword_frame(0x001F, Mode::InterpolatedPosition);
-        assert_eq!(f.payload(), [0x1F, 0x00, 0x07]);
+        assert_eq!(f.payload(), [0x07, 0x1F, 0x00]);
         let f = l.controlword_frame(0x0002, Mode::Homing);
-        assert_eq!(f.payload(), [0x02, 0x00, 0x06]);
+        assert_eq!(f.payload(), [0x06, 0x02, 0x00]);
         assert_eq!(l.velocity_frame(-2).payload(), [0xFE, 0xFF, 0xFF, 0xFF]);
         let t1 = crate::can::Frame::data(0x184, &[0x37, 0x06, 0x01, 0xC0]);
         assert_eq!(l.decode_tpdo1(&t1), Some((0x0637, Some(0xC001))));

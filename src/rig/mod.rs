@@ -6,7 +6,8 @@
 //! transport quick-stops every axis without waiting for the console.
 //!
 //! PDO layout (EPOS2 default COB-IDs, installed in pre-operational at connect):
-//! - RPDO1 `0x200+id`: controlword 0x6040 (16) + mode of operation 0x6060 (8), event.
+//! - RPDO1 `0x200+id`: mode of operation 0x6060 (8) + controlword 0x6040 (16), event
+//!   (mode first: entries apply in mapping order, so each controlword acts in its mode).
 //! - RPDO2 `0x300+id`: EPOS2 0x20C1 PVT record (64), event; EPOS4 0x607A target (32), SYNC.
 //! - RPDO3 `0x400+id`: target velocity 0x60FF (32), event (jog).
 //! - TPDO1 `0x180+id`: statusword 0x6041 (16) + EPOS2 0x20C4 sub1 buffer status (16),
