@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // joint-indexed arrays side by side read clearer by index
 //! The rig against the idealised fake drives of `rig::fake` on the simulated bus
 //! (paused tokio time): connect, status, home, jog, move, execute, watchdogs, e-stop.
 

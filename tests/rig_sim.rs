@@ -105,12 +105,12 @@ async fn connect_and_home_six_simulated_drives() {
         assert!((a.position + 0.3).abs() < 1e-3, "{a:?}");
     }
     let js = s.sim.joint_state();
-    for j in 0..6 {
+    for (j, (a, sim)) in st.axes.iter().zip(js.iter()).enumerate() {
         assert!(
-            (st.axes[j].position - js[j].pos).abs() < 2e-3,
+            (a.position - sim.pos).abs() < 2e-3,
             "axis {j}: rig {} sim {}",
-            st.axes[j].position,
-            js[j].pos
+            a.position,
+            sim.pos
         );
     }
 }

@@ -5,8 +5,6 @@ use super::axis::AxisConfig;
 use super::{MotionSpec, RigConfig, RigError};
 use crate::canopen::epos::{DrivePoint, DriveTrajectory};
 use crate::plan::Plan;
-use crate::profile::AxisKind;
-use std::f64::consts::{PI, TAU};
 
 /// An axis' trajectory cannot be streamed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -85,26 +83,8 @@ pub fn plan_trajectories(rig: &RigConfig, plan: &Plan) -> Result<MotionSpec, Tra
     }
     let duration_ms = (duration_s * 1000.0).round() as u32;
     let grid = grid_ms(duration_ms, u32::from(rig.ipm_record_ms));
-    // The plan reports revolute angles in (-π, π]; the motors turn continuously, so
-    // unwrap them (a wrap would be a 2π step of the setpoint).
-    let mut unwrapped: Vec<[f64; 6]> = (0..t.len()).map(|k| plan.position(k)).collect();
-    for j in 0..6 {
-        if rig.axes[j].kind != AxisKind::Revolute {
-            continue;
-        }
-        let mut turns = 0.0;
-        for k in 1..unwrapped.len() {
-            let raw_prev = plan.position(k - 1)[j];
-            let raw = unwrapped[k][j];
-            let step = raw - raw_prev;
-            if step > PI {
-                turns -= TAU;
-            } else if step < -PI {
-                turns += TAU;
-            }
-            unwrapped[k][j] = raw + turns;
-        }
-    }
+    // The plan's revolute angles are continuous (model::evaluate unwraps them).
+    let unwrapped: Vec<[f64; 6]> = (0..t.len()).map(|k| plan.position(k)).collect();
     // Linear interpolation between the plan's dense samples.
     let at = |ts: f64| -> ([f64; 6], [f64; 6]) {
         let ts = t0 + ts;
