@@ -209,6 +209,18 @@ impl App {
         App::new(TaskEntry::list(tasks_dir), no_color)
     }
 
+    /// Put the task cursor on the console's selected task (at start: the cursor then shows
+    /// what is chosen).
+    pub fn follow_selection(&mut self, snap: &Snapshot) {
+        if let Some(i) = self
+            .tasks
+            .iter()
+            .position(|t| t.name == snap.console.selection.task)
+        {
+            self.task_cursor = i;
+        }
+    }
+
     /// What the cached kappa region was computed for (tests check it is reused).
     pub fn kappa_cache_key(&self) -> Option<super::geometry::RegionKey> {
         self.kappa_cache.borrow().as_ref().map(|r| r.key)

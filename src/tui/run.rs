@@ -105,6 +105,7 @@ where
 {
     let mut rx = handle.watch();
     let mut snap: Arc<Snapshot> = rx.borrow_and_update().clone();
+    app.follow_selection(&snap);
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut last_tick = Instant::now();
