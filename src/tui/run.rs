@@ -65,12 +65,13 @@ pub enum Exit {
 pub async fn run(handle: SessionHandle, opts: TuiOptions) -> anyhow::Result<()> {
     init_tracing(&opts.log_dir);
     let mut app = App::from_env(&opts.tasks_dir);
+    let (tx, rx) = mpsc::unbounded_channel();
+    // Signals before the terminal changes: a failure here leaves the terminal as it was.
+    spawn_signal_forwarder(tx.clone())?;
     let enhanced = setup_terminal()?;
     let prev_hook = install_panic_hook(handle.clone(), enhanced);
     let stop = Arc::new(AtomicBool::new(false));
-    let (tx, rx) = mpsc::unbounded_channel();
-    spawn_input_thread(tx.clone(), stop.clone());
-    spawn_signal_forwarder(tx)?;
+    spawn_input_thread(tx, stop.clone());
     let result = match Terminal::new(CrosstermBackend::new(std::io::stdout())) {
         Ok(mut terminal) => drive(&mut terminal, &mut app, &handle, rx).await,
         Err(e) => Err(e.into()),
