@@ -65,12 +65,13 @@ pub enum Exit {
 pub async fn run(handle: SessionHandle, opts: TuiOptions) -> anyhow::Result<()> {
     init_tracing(&opts.log_dir);
     let mut app = App::from_env(&opts.tasks_dir);
+    let (tx, rx) = mpsc::unbounded_channel();
+    // Signals before the terminal changes: a failure here leaves the terminal as it was.
+    spawn_signal_forwarder(tx.clone())?;
     let enhanced = setup_terminal()?;
     let prev_hook = install_panic_hook(handle.clone(), enhanced);
     let stop = Arc::new(AtomicBool::new(false));
-    let (tx, rx) = mpsc::unbounded_channel();
-    spawn_input_thread(tx.clone(), stop.clone());
-    spawn_signal_forwarder(tx)?;
+    spawn_input_thread(tx, stop.clone());
     let result = match Terminal::new(CrosstermBackend::new(std::io::stdout())) {
         Ok(mut terminal) => drive(&mut terminal, &mut app, &handle, rx).await,
         Err(e) => Err(e.into()),
@@ -105,6 +106,7 @@ where
 {
     let mut rx = handle.watch();
     let mut snap: Arc<Snapshot> = rx.borrow_and_update().clone();
+    app.follow_selection(&snap);
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut last_tick = Instant::now();
