@@ -17,8 +17,16 @@ use tokio::sync::broadcast;
 
 const NODES: [u8; 6] = [1, 2, 3, 4, 5, 6];
 
+/// The rig profile with the carriages homed at the negative end of their guides, so that
+/// homing and moves travel a known distance on the fake drives.
 fn profile() -> Profile {
-    Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap()
+    let mut p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    for a in p.axis.iter_mut() {
+        if a.kind == pkmctl::profile::AxisKind::Prismatic {
+            a.home_position = -0.3;
+        }
+    }
+    p
 }
 
 fn drives(bus: &SimBus, nodes: &[u8]) -> Vec<FakeDrive> {

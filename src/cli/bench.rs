@@ -12,8 +12,10 @@ pub enum BenchKind {
     Model,
     /// Wall time of the whole Table 5 study on all cores.
     Study,
-    /// Frames/s through the slcan codec and the sim bus.
+    /// Frames/s through the slcan codec and the sim bus, e-stop latency, streaming bus load.
     Bus,
+    /// Time to draw one TUI frame at 80x24 and 200x60.
+    Tui,
 }
 
 #[derive(Args, Debug)]
@@ -50,6 +52,15 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
         BenchKind::Model => bench_model(&a),
         BenchKind::Study => bench_study(&a),
         BenchKind::Bus => bench_bus(&a),
+        BenchKind::Tui => {
+            for (w, h, d) in pkmctl::tui::bench::frame_times() {
+                println!(
+                    "draw one frame at {w}x{h}: {:.3} ms (median)",
+                    d.as_secs_f64() * 1e3
+                );
+            }
+            Ok(0)
+        }
     }
 }
 

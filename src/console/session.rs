@@ -638,12 +638,17 @@ impl Driver {
                     self.end_jog("jog stop");
                 }
                 Effect::MoveToStart(plan) => {
-                    let target = plan.start_position();
                     let from = self.console.joints.position;
                     let profile = self.opts.profile.clone();
                     self.with_rig(move |rig| async move {
-                        let d = move_duration_s(&profile, &from, &target);
-                        Event::MovedToStart(rig.move_to(target, d).await.map_err(|e| e.to_string()))
+                        // A parallel mechanism moves consistently only through its inverse
+                        // kinematics: the move to the start is itself a plan (a line in the
+                        // task space, the unlocked axes on a quintic), checked like any other.
+                        let r = match transfer_plan(&profile, &plan, &from) {
+                            Ok(t) => rig.execute(&t).await.map(|_| ()).map_err(|e| e.to_string()),
+                            Err(e) => Err(e),
+                        };
+                        Event::MovedToStart(r)
                     })
                 }
                 Effect::Execute(plan) => {
@@ -823,19 +828,108 @@ async fn open_rig(
     Ok((rig, sim))
 }
 
-/// A rest-to-rest move's duration: the farthest axis peaks at half its speed limit, at least 0.5 s.
-fn move_duration_s(profile: &Profile, from: &[f64; 6], to: &[f64; 6]) -> f64 {
-    let l = &profile.limits;
-    let mut t: f64 = 0.5;
-    for j in 0..6 {
-        let v = if j < 3 {
-            l.revolute_speed_limit_rad_s
-        } else {
-            l.prismatic_speed_limit_m_s
-        };
-        t = t.max((to[j] - from[j]).abs() / (0.5 * v) * 1.875);
+/// The plan that takes the rig from where it stands (`from`: theta1..3, delta1..3) to the start
+/// of `plan`: the pose by forward kinematics, a quintic line to the plan's start pose, the
+/// unlocked axes quintic to the plan's start strokes.
+pub fn transfer_plan(profile: &Profile, plan: &Plan, from: &[f64; 6]) -> Result<Plan, String> {
+    use crate::model::{DeltaRates, PoseRates, Workspace, forward_kinematics, inverse_kinematics};
+    use crate::profile::{AlphaSpec, PathSpec, TimeLawSpec};
+    use crate::resolve::{Problem, SchemeKind};
+    let m = Manipulator::new(profile, plan.unlocked);
+    let target = plan.start_position();
+    let theta = [from[0], from[1], from[2]];
+    let mut delta = [from[3], from[4], from[5]];
+    let mut delta_to = [target[3], target[4], target[5]];
+    for c in 1..=3 {
+        if !plan.unlocked.contains(c) {
+            delta[c - 1] = m.locked_delta_m()[c - 1];
+            delta_to[c - 1] = m.locked_delta_m()[c - 1];
+        }
     }
-    t.min(30.0)
+    // The start pose of the plan, and where the rig stands: forward kinematics from guesses,
+    // kept only if the inverse kinematics gives the measured angles back (the same assembly).
+    let mut ws = Workspace::new();
+    let pose_of = |theta: [f64; 3],
+                   delta: [f64; 3],
+                   guesses: &[[f64; 3]],
+                   ws: &mut Workspace|
+     -> Option<[f64; 3]> {
+        guesses.iter().find_map(|g| {
+            let x = forward_kinematics(&m, theta, delta, *g).ok()?;
+            let d = DeltaRates {
+                delta_m: delta,
+                ..DeltaRates::default()
+            };
+            inverse_kinematics(
+                &m,
+                &PoseRates {
+                    x,
+                    ..PoseRates::default()
+                },
+                &d,
+                ws,
+            )
+            .ok()?;
+            let same = (0..3).all(|i| {
+                let e = ws.chains[i].theta_rad() - theta[i];
+                (e - (e / std::f64::consts::TAU).round() * std::f64::consts::TAU).abs() < 1e-6
+            });
+            same.then_some(x)
+        })
+    };
+    let t0 = [target[0], target[1], target[2]];
+    let x_to = pose_of(t0, delta_to, &[[0.0; 3], [-0.0208, 0.1182, 0.0]], &mut ws)
+        .ok_or("the plan's start configuration does not assemble")?;
+    let x_from = pose_of(
+        theta,
+        delta,
+        &[x_to, [0.0; 3], [-0.0208, 0.1182, 0.0]],
+        &mut ws,
+    )
+    .ok_or("where the rig stands does not assemble (forward kinematics)")?;
+    let dist = (x_to[0] - x_from[0]).hypot(x_to[1] - x_from[1])
+        + profile.geometry.platform_radius_m * (x_to[2] - x_from[2]).abs();
+    let stroke = (0..3)
+        .map(|i| (delta_to[i] - delta[i]).abs())
+        .fold(0.0, f64::max);
+    // Peak speeds of a quintic are 1.875 x the mean: keep them to a tenth of the limits.
+    let duration_s = (1.875
+        * (dist / 0.02).max(stroke / (0.1 * profile.limits.prismatic_speed_limit_m_s)))
+    .clamp(0.5, 30.0);
+    let file = crate::profile::TaskFile {
+        name: "move to start".into(),
+        duration_s,
+        time_law: TimeLawSpec::Quintic,
+        accel_fraction: None,
+        path: PathSpec::Line {
+            from: [x_from[0], x_from[1]],
+            to: [x_to[0], x_to[1]],
+            alpha_rad: AlphaSpec::Linear([x_from[2], x_to[2]]),
+        },
+    };
+    let task = Task::from_file(&file);
+    let kind = if plan.unlocked.is_empty() {
+        SchemeKind::None
+    } else {
+        SchemeKind::Ongoing
+    };
+    let n = ((duration_s * 1000.0) as usize + 1).clamp(101, 30001);
+    let problem = Problem::new(
+        profile,
+        &task,
+        plan.unlocked,
+        kind,
+        plan.objective,
+        plan.weights,
+        n,
+    );
+    let mut x: Vec<f64> = plan.unlocked.chains().map(|c| delta[c - 1]).collect();
+    x.extend(plan.unlocked.chains().map(|c| delta_to[c - 1]));
+    let transfer = Plan::build(&problem, &task, &x).map_err(|e| format!("move to start: {e}"))?;
+    if let Some(f) = crate::plan::preflight(&transfer, profile).first() {
+        return Err(format!("move to start refused: {f}"));
+    }
+    Ok(transfer)
 }
 
 /// Peak predicted |tau| per axis (theta1..3, delta1..3) of a plan.

@@ -268,7 +268,12 @@ pub fn check_against_rig(
         let name = profile
             .axis(kind, (j % 3 + 1) as u8)
             .map_or_else(|| format!("joint {j}"), |a| a.name.clone());
-        if (actual - planned).abs() > tolerance {
+        let mut diff = actual - planned;
+        if j < 3 {
+            // A revolute motor turns freely: whole turns between the plan and the rig do not count.
+            diff -= (diff / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+        }
+        if diff.abs() > tolerance {
             out.push(CheckFailure::StartPose {
                 joint: name,
                 actual,
