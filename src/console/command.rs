@@ -82,21 +82,22 @@ pub struct ParseError {
     pub message: String,
 }
 
-/// The words of a line with their 1-based columns.
+/// The words of a line with their 1-based columns (counted in characters, as an editor shows).
 pub fn words(line: &str) -> Vec<(usize, &str)> {
     let mut out = Vec::new();
-    let mut start = None;
-    for (i, c) in line.char_indices() {
+    // (byte offset, character column) of the word being read
+    let mut start: Option<(usize, usize)> = None;
+    for (col, (i, c)) in line.char_indices().enumerate() {
         if c.is_whitespace() {
-            if let Some(s) = start.take() {
-                out.push((s + 1, &line[s..i]));
+            if let Some((s, sc)) = start.take() {
+                out.push((sc + 1, &line[s..i]));
             }
         } else if start.is_none() {
-            start = Some(i);
+            start = Some((i, col));
         }
     }
-    if let Some(s) = start {
-        out.push((s + 1, &line[s..]));
+    if let Some((s, sc)) = start {
+        out.push((sc + 1, &line[s..]));
     }
     out
 }
@@ -130,11 +131,20 @@ fn end(ws: &[(usize, &str)], n: usize) -> Result<(), ParseError> {
 
 /// Parse one command; `Ok(vec)` because `unlock 1,2` is one command per axis.
 pub fn parse_command(line: &str) -> Result<Vec<Command>, ParseError> {
+    // "expected X" after the last word points just past the end of the line, not beyond it.
+    let last = line.chars().count() + 1;
+    parse_words(line).map_err(|mut e| {
+        e.column = e.column.min(last);
+        e
+    })
+}
+
+fn parse_words(line: &str) -> Result<Vec<Command>, ParseError> {
     let ws = words(line);
     let Some(&(c0, head)) = ws.first() else {
         return Err(err(1, format!("expected a command: {COMMAND_HELP}")));
     };
-    let after = c0 + head.len() + 1;
+    let after = c0 + head.chars().count() + 1;
     let arg = ws.get(1);
     let one = |c: Command, n: usize| -> Result<Vec<Command>, ParseError> {
         end(&ws, n)?;
@@ -224,7 +234,11 @@ pub fn parse_command(line: &str) -> Result<Vec<Command>, ParseError> {
                 "alpha" => Some(PlatformDof::Alpha),
                 _ => None,
             };
-            let v = number(ws.get(2), col + a.len() + 1, "a velocity (rad/s or m/s)")?;
+            let v = number(
+                ws.get(2),
+                col + a.chars().count() + 1,
+                "a velocity (rad/s or m/s)",
+            )?;
             if let Some(dof) = dof {
                 return one(Command::JogPlatform { dof, velocity: v }, 3);
             }

@@ -111,21 +111,24 @@ pub fn parse_script(src: &str, file: &Path) -> Result<Vec<ScriptLine>, ScriptErr
         if text.trim().is_empty() {
             continue;
         }
+        // A column past the end of the line (after its last word) is clamped to just past it.
+        let last = raw.chars().count() + 1;
         let err = |column: usize, message: String| ScriptError {
             file: file.to_path_buf(),
             line: line_no,
-            column,
+            column: column.min(last),
             message,
         };
         let ws = words(text);
-        let (c0, head) = ws[0];
+        let (_, head) = ws[0];
         let step = match head {
             "expect" => parse_expect(&ws).map_err(|(c, m)| err(c, m))?,
             "wait" => parse_wait(&ws).map_err(|(c, m)| err(c, m))?,
-            "report" => Step::Report(text[c0 - 1 + head.len()..].trim().to_string()),
+            "report" => Step::Report(text.trim_start()[head.len()..].trim().to_string()),
             "jog" if ws.len() >= 5 && ws[3].1 == "for" => {
-                let cmd_text: String = ws[..3].iter().map(|w| w.1).collect::<Vec<_>>().join(" ");
-                let cmd = parse_command(&cmd_text).map_err(|e| err(e.column, e.message))?;
+                // The command is the text before `for`, so its error columns are the line's.
+                let upto = ws[3].1.as_ptr() as usize - text.as_ptr() as usize;
+                let cmd = parse_command(&text[..upto]).map_err(|e| err(e.column, e.message))?;
                 let d = duration(ws[4].1).ok_or_else(|| {
                     err(
                         ws[4].0,
