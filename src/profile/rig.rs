@@ -443,8 +443,9 @@ impl Profile {
                 return Err(invalid(
                     f("chain"),
                     format!(
-                        "a second {:?} axis for chain {}; expected one per joint",
-                        a.kind, a.chain
+                        "a second {} axis for chain {}; expected one per joint",
+                        format!("{:?}", a.kind).to_lowercase(),
+                        a.chain
                     ),
                 ));
             }
@@ -470,7 +471,8 @@ impl Profile {
                     return Err(invalid(
                         "axis",
                         format!(
-                            "expected an axis of kind {kind:?} on chain {chain} (six axes: theta1..3, delta1..3)"
+                            "expected a {} axis on chain {chain} (six axes: theta1..3, delta1..3)",
+                            format!("{kind:?}").to_lowercase()
                         ),
                     ));
                 }
