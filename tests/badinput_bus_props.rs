@@ -287,7 +287,11 @@ proptest! {
 
 fn entries() -> impl Strategy<Value = Vec<MappingEntry>> {
     proptest::collection::vec(
-        (any::<u16>(), any::<u8>(), prop_oneof![1u8..=64, Just(0u8), 65u8..=255]),
+        (
+            any::<u16>(),
+            any::<u8>(),
+            prop_oneof![1u8..=64, Just(0u8), 65u8..=255],
+        ),
         0..10,
     )
     .prop_map(|v| {

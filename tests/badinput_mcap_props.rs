@@ -42,8 +42,11 @@ fn write_log(compression: ChunkCompression, tag: &str) -> Log {
         .unwrap();
     for i in 0..40u64 {
         let t = WALL + i * 1_000_000;
-        h.log(t, LogMsg::new(t, LogLevel::Info, "badinput", format!("line {i}")))
-            .unwrap();
+        h.log(
+            t,
+            LogMsg::new(t, LogLevel::Info, "badinput", format!("line {i}")),
+        )
+        .unwrap();
         h.log(
             t,
             CanFrameMsg::new(
@@ -98,7 +101,11 @@ fn logs() -> &'static [Log; 3] {
 fn read_damaged(path: &Path, bytes: &[u8], at_most: u64) -> Result<(), TestCaseError> {
     match read_log_bytes(path, bytes) {
         Ok(s) => {
-            prop_assert!(s.message_count <= at_most, "{} > {at_most}", s.message_count);
+            prop_assert!(
+                s.message_count <= at_most,
+                "{} > {at_most}",
+                s.message_count
+            );
             prop_assert_eq!(s.messages.len() as u64, s.message_count);
             prop_assert!(s.decode_errors <= s.message_count);
             if let (Some(a), Some(b)) = (s.start_ns, s.end_ns) {

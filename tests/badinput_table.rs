@@ -25,7 +25,12 @@ struct Case {
     expected: &'static str,
 }
 
-const fn case(kind: Kind, fixture: &'static str, what: &'static str, expected: &'static str) -> Case {
+const fn case(
+    kind: Kind,
+    fixture: &'static str,
+    what: &'static str,
+    expected: &'static str,
+) -> Case {
     Case {
         kind,
         fixture,
@@ -37,27 +42,132 @@ const fn case(kind: Kind, fixture: &'static str, what: &'static str, expected: &
 use Kind::{Profile as P, Script as S, Task as T};
 
 const CASES: &[Case] = &[
-    case(P, "profile-missing-key.toml", "a missing key (`geometry.link2_m` deleted)", "tests/badinput/profile-missing-key.toml:7:1: missing field `link2_m`"),
-    case(P, "profile-unknown-key.toml", "an unknown key (`limits.jerk_limit`)", "tests/badinput/profile-unknown-key.toml:46:1: field `jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`"),
-    case(P, "profile-units-key.toml", "a wrong units key (`link1_mm = 191.0` for `link1_m`)", "tests/badinput/profile-units-key.toml:10:1: field `link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`"),
-    case(P, "profile-nan.toml", "NaN (`link2_m = nan`)", "tests/badinput/profile-nan.toml:11:1: field `geometry.link2_m`: expected a finite number, got NaN"),
-    case(P, "profile-negative-length.toml", "a negative length (`link1_m = -0.191`)", "tests/badinput/profile-negative-length.toml:10:1: field `geometry.link1_m`: expected a positive number, got -0.191"),
-    case(P, "profile-stroke-reversed.toml", "a reversed stroke (`stroke_m = [0.3, -0.3]`)", "tests/badinput/profile-stroke-reversed.toml:16:1: field `geometry.stroke_m`: expected [min, max] with min < max, got [0.3, -0.3]"),
-    case(P, "profile-locked-delta.toml", "`locked_delta_m[1] = 0.35` outside the stroke", "tests/badinput/profile-locked-delta.toml:17:24: field `geometry.locked_delta_m[1]`: expected a value in [-0.3, 0.3], got 0.35"),
-    case(P, "profile-node-clash.toml", "two axes on one node id (delta2 on node 2)", "tests/badinput/profile-node-clash.toml:127:1: field `axis[4].node_id`: node id 2 clashes with axis[1] (theta2); node ids must be unique"),
-    case(P, "profile-master-node.toml", "an axis on the master's node id (theta3 on 127)", "tests/badinput/profile-master-node.toml:102:1: field `axis[2].node_id`: node id 127 clashes with bus.master_node_id"),
-    case(P, "profile-duplicate-axis.toml", "two prismatic axes for chain 2", "tests/badinput/profile-duplicate-axis.toml:139:1: field `axis[5].chain`: a second prismatic axis for chain 2; expected one per joint"),
-    case(P, "profile-missing-axis.toml", "a missing axis (delta3 deleted)", "tests/badinput/profile-missing-axis.toml:74:3: field `axis`: expected a prismatic axis on chain 3 (six axes: theta1..3, delta1..3)"),
-    case(T, "task-unknown-kind.toml", "an unknown path kind (`spiral`)", "tests/badinput/task-unknown-kind.toml:7:8: unknown variant `spiral`, expected one of `line`, `arc`, `waypoints`"),
-    case(T, "task-one-waypoint.toml", "a waypoint list of one pose", "tests/badinput/task-one-waypoint.toml:9:1: field `path.poses`: expected at least 2 poses, got 1"),
-    case(T, "task-accel-quintic.toml", "`accel_fraction` on a quintic law", "tests/badinput/task-accel-quintic.toml:6:1: field `accel_fraction`: only the trapezoidal time law takes accel_fraction"),
-    case(T, "task-negative-duration.toml", "a negative duration", "tests/badinput/task-negative-duration.toml:4:1: field `duration_s`: expected a positive number, got -1"),
-    case(S, "script-unknown-command.pkm", "an unknown command", "tests/badinput/script-unknown-command.pkm:3:1: unknown command `teleport`; expected one of: unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit"),
-    case(S, "script-bad-number.pkm", "a bad number", "tests/badinput/script-bad-number.pkm:2:13: expected the kappa weight w2, got `heavy`"),
-    case(S, "script-bad-state.pkm", "a bad state name in `wait state`", "tests/badinput/script-bad-state.pkm:3:12: expected a state (idle, planning, planned, connecting, connected, homing, ready, jogging, moving, executing, stopping, done, faulted, e-stopped), got `flying`"),
-    case(S, "script-bad-comparison.pkm", "a bad comparison", "tests/badinput/script-bad-comparison.pkm:3:13: expected a comparison: <, <=, >, >=, ==, got `<>`"),
-    case(S, "script-jog-for-spaced.pkm", "a bad velocity in a timed jog, with extra spaces", "tests/badinput/script-jog-for-spaced.pkm:2:12: expected a velocity (rad/s or m/s), got `fast`"),
-    case(S, "script-unicode-column.pkm", "a bad quantity after a non-ASCII word (columns count characters)", "tests/badinput/script-unicode-column.pkm:2:10: expected a quantity (cost, max_torque_nm, max_kappa, measured_torque_nm, torque_ratio, evaluations, energy_j, faults), `state` or `refused`, got `θ₁`"),
+    case(
+        P,
+        "profile-missing-key.toml",
+        "a missing key (`geometry.link2_m` deleted)",
+        "tests/badinput/profile-missing-key.toml:7:1: missing field `link2_m`",
+    ),
+    case(
+        P,
+        "profile-unknown-key.toml",
+        "an unknown key (`limits.jerk_limit`)",
+        "tests/badinput/profile-unknown-key.toml:46:1: field `jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`",
+    ),
+    case(
+        P,
+        "profile-units-key.toml",
+        "a wrong units key (`link1_mm = 191.0` for `link1_m`)",
+        "tests/badinput/profile-units-key.toml:10:1: field `link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
+    ),
+    case(
+        P,
+        "profile-nan.toml",
+        "NaN (`link2_m = nan`)",
+        "tests/badinput/profile-nan.toml:11:1: field `geometry.link2_m`: expected a finite number, got NaN",
+    ),
+    case(
+        P,
+        "profile-negative-length.toml",
+        "a negative length (`link1_m = -0.191`)",
+        "tests/badinput/profile-negative-length.toml:10:1: field `geometry.link1_m`: expected a positive number, got -0.191",
+    ),
+    case(
+        P,
+        "profile-stroke-reversed.toml",
+        "a reversed stroke (`stroke_m = [0.3, -0.3]`)",
+        "tests/badinput/profile-stroke-reversed.toml:16:1: field `geometry.stroke_m`: expected [min, max] with min < max, got [0.3, -0.3]",
+    ),
+    case(
+        P,
+        "profile-locked-delta.toml",
+        "`locked_delta_m[1] = 0.35` outside the stroke",
+        "tests/badinput/profile-locked-delta.toml:17:24: field `geometry.locked_delta_m[1]`: expected a value in [-0.3, 0.3], got 0.35",
+    ),
+    case(
+        P,
+        "profile-node-clash.toml",
+        "two axes on one node id (delta2 on node 2)",
+        "tests/badinput/profile-node-clash.toml:127:1: field `axis[4].node_id`: node id 2 clashes with axis[1] (theta2); node ids must be unique",
+    ),
+    case(
+        P,
+        "profile-master-node.toml",
+        "an axis on the master's node id (theta3 on 127)",
+        "tests/badinput/profile-master-node.toml:102:1: field `axis[2].node_id`: node id 127 clashes with bus.master_node_id",
+    ),
+    case(
+        P,
+        "profile-duplicate-axis.toml",
+        "two prismatic axes for chain 2",
+        "tests/badinput/profile-duplicate-axis.toml:139:1: field `axis[5].chain`: a second prismatic axis for chain 2; expected one per joint",
+    ),
+    case(
+        P,
+        "profile-missing-axis.toml",
+        "a missing axis (delta3 deleted)",
+        "tests/badinput/profile-missing-axis.toml:74:3: field `axis`: expected a prismatic axis on chain 3 (six axes: theta1..3, delta1..3)",
+    ),
+    case(
+        T,
+        "task-unknown-kind.toml",
+        "an unknown path kind (`spiral`)",
+        "tests/badinput/task-unknown-kind.toml:7:8: unknown variant `spiral`, expected one of `line`, `arc`, `waypoints`",
+    ),
+    case(
+        T,
+        "task-one-waypoint.toml",
+        "a waypoint list of one pose",
+        "tests/badinput/task-one-waypoint.toml:9:1: field `path.poses`: expected at least 2 poses, got 1",
+    ),
+    case(
+        T,
+        "task-accel-quintic.toml",
+        "`accel_fraction` on a quintic law",
+        "tests/badinput/task-accel-quintic.toml:6:1: field `accel_fraction`: only the trapezoidal time law takes accel_fraction",
+    ),
+    case(
+        T,
+        "task-negative-duration.toml",
+        "a negative duration",
+        "tests/badinput/task-negative-duration.toml:4:1: field `duration_s`: expected a positive number, got -1",
+    ),
+    case(
+        S,
+        "script-unknown-command.pkm",
+        "an unknown command",
+        "tests/badinput/script-unknown-command.pkm:3:1: unknown command `teleport`; expected one of: unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit",
+    ),
+    case(
+        S,
+        "script-bad-number.pkm",
+        "a bad number",
+        "tests/badinput/script-bad-number.pkm:2:13: expected the kappa weight w2, got `heavy`",
+    ),
+    case(
+        S,
+        "script-bad-state.pkm",
+        "a bad state name in `wait state`",
+        "tests/badinput/script-bad-state.pkm:3:12: expected a state (idle, planning, planned, connecting, connected, homing, ready, jogging, moving, executing, stopping, done, faulted, e-stopped), got `flying`",
+    ),
+    case(
+        S,
+        "script-bad-comparison.pkm",
+        "a bad comparison",
+        "tests/badinput/script-bad-comparison.pkm:3:13: expected a comparison: <, <=, >, >=, ==, got `<>`",
+    ),
+    case(
+        S,
+        "script-jog-for-spaced.pkm",
+        "a bad velocity in a timed jog, with extra spaces",
+        "tests/badinput/script-jog-for-spaced.pkm:2:12: expected a velocity (rad/s or m/s), got `fast`",
+    ),
+    case(
+        S,
+        "script-unicode-column.pkm",
+        "a bad quantity after a non-ASCII word (columns count characters)",
+        "tests/badinput/script-unicode-column.pkm:2:10: expected a quantity (cost, max_torque_nm, max_kappa, measured_torque_nm, torque_ratio, evaluations, energy_j, faults), `state` or `refused`, got `θ₁`",
+    ),
 ];
 
 fn path(fixture: &str) -> String {
@@ -108,7 +218,10 @@ fn every_bad_input_gets_its_exact_error() {
     for c in CASES {
         let got = actual(c);
         if got != c.expected {
-            wrong.push(format!("{}:\n  expected {:?}\n  got      {:?}", c.fixture, c.expected, got));
+            wrong.push(format!(
+                "{}:\n  expected {:?}\n  got      {:?}",
+                c.fixture, c.expected, got
+            ));
         }
     }
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
@@ -132,19 +245,36 @@ const CLI: &[Cli] = &[
         expected: "pkmctl: unreachable: at sample 691 (t = 0.6910 s): chain 3 cannot reach the pose (x=0.2438 m, y=-0.0280 m, alpha=0.0000 rad) with delta=0.0000 m: |C-A| = 0.4232 m outside [0.0410, 0.4230] m",
     },
     Cli {
-        args: &["evaluate", "--task", "tests/badinput/unreachable-task.toml", "--json"],
+        args: &[
+            "evaluate",
+            "--task",
+            "tests/badinput/unreachable-task.toml",
+            "--json",
+        ],
         what: "an unreachable task, `--json`",
         code: 2,
         expected: "{\"error\":\"at sample 691 (t = 0.6910 s): chain 3 cannot reach the pose (x=0.2438 m, y=-0.0280 m, alpha=0.0000 rad) with delta=0.0000 m: |C-A| = 0.4232 m outside [0.0410, 0.4230] m\",\"scheme\":\"none\",\"unlock\":[]}",
     },
     Cli {
-        args: &["evaluate", "--unlock", "1", "--scheme", "prepositioning", "--delta", "0.5"],
+        args: &[
+            "evaluate",
+            "--unlock",
+            "1",
+            "--scheme",
+            "prepositioning",
+            "--delta",
+            "0.5",
+        ],
         what: "a prepositioning beyond the guide",
         code: 1,
         expected: "pkmctl: decision variable 0.5 m is outside the stroke [-0.3, 0.3] m (geometry.stroke_m)",
     },
     Cli {
-        args: &["evaluate", "--profile", "tests/badinput/profile-units-key.toml"],
+        args: &[
+            "evaluate",
+            "--profile",
+            "tests/badinput/profile-units-key.toml",
+        ],
         what: "a bad profile on the command line",
         code: 2,
         expected: "pkmctl: tests/badinput/profile-units-key.toml:10:1: field `link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
@@ -187,7 +317,10 @@ fn the_command_line_refuses_bad_input_with_the_cause_and_exit_code() {
 fn an_unreachable_task_names_the_chain_and_the_time() {
     let (code, text) = run(&CLI[0]);
     assert_eq!(code, 2);
-    assert!(text.starts_with("pkmctl: unreachable: at sample "), "{text}");
+    assert!(
+        text.starts_with("pkmctl: unreachable: at sample "),
+        "{text}"
+    );
     assert!(text.contains("(t = 0."), "{text}");
     assert!(text.contains("chain 3 cannot reach the pose"), "{text}");
     let (code, text) = run(&CLI[1]);
