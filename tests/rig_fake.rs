@@ -18,9 +18,11 @@ use tokio::sync::broadcast;
 const NODES: [u8; 6] = [1, 2, 3, 4, 5, 6];
 
 /// The rig profile with the carriages homed at the negative end of their guides, so that
-/// homing and moves travel a known distance on the fake drives.
+/// homing and moves travel a known distance on the fake drives, and PVT records every 10 ms
+/// so that streams are long enough to refill.
 fn profile() -> Profile {
     let mut p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    p.bus.ipm_record_ms = 10;
     for a in p.axis.iter_mut() {
         if a.kind == pkmctl::profile::AxisKind::Prismatic {
             a.home_position = -0.3;
