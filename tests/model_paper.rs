@@ -294,3 +294,37 @@ fn unreachable_pose_names_chain_and_singular_pose_gives_infinite_kappa() {
         f64::INFINITY
     );
 }
+
+#[test]
+fn planned_joint_angles_are_continuous_across_plus_minus_pi() {
+    // theta2 of the paper's 3PRRR ongoing plan crosses -pi: the trace must not jump by 2 pi.
+    let p = profile();
+    let m = Manipulator::new(&p, UnlockSet::ALL);
+    let samples = paper_task().sample(1001);
+    let mut ws = Workspace::new();
+    let mut trace = Trace::default();
+    evaluate_trajectory(
+        &m,
+        &samples,
+        |k| {
+            ongoing(
+                samples.t_s[k],
+                1.0,
+                [0.036, 0.142, 0.25],
+                [0.0876, 0.0905, 0.25],
+            )
+        },
+        TrajectoryInput {
+            count_prismatic: true,
+        },
+        &mut ws,
+        Some(&mut trace),
+    )
+    .unwrap();
+    let worst = trace
+        .theta_rad
+        .windows(2)
+        .flat_map(|w| (0..3).map(move |i| (w[1][i] - w[0][i]).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst < 0.1, "largest step between samples {worst} rad");
+}

@@ -123,7 +123,6 @@ async fn connect_and_home_six_simulated_drives() {
 }
 
 #[tokio::test(start_paused = true)]
-#[ignore = "known failure on main: theta2 trips EMCY 0x8611 during the 3PRRR execution on the simulated rig (passed on the rig branch before the last sim merge; issue 4 note)"]
 async fn execute_the_paper_line_from_connect_to_done_on_the_simulated_rig() {
     execute_paper_line(3..6).await;
 }

@@ -61,7 +61,6 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 #[tokio::test(start_paused = true)]
-#[ignore = "known failure: theta2 trips a following error on the simulated rig when chain 2's axis moves (issue 5 note)"]
 async fn quickstart_script_passes_on_the_simulated_rig() {
     let dir = tmp("quickstart");
     let (r, out, log) = run("profiles/scripts/quickstart.pkm", &dir).await;
@@ -94,7 +93,6 @@ async fn refusals_script_passes() {
 }
 
 #[tokio::test(start_paused = true)]
-#[ignore = "known failure: rows 1-3 pass (measured/predicted 1.08); the 2PRRR+RRR and 3PRRR rows trip a theta2 following error on the simulated rig (issue 5 note)"]
 async fn paper_experiment_prints_seven_rows_with_predicted_and_measured_torque() {
     let dir = tmp("paper");
     let (r, out, _) = run("profiles/scripts/paper-experiment.pkm", &dir).await;

@@ -175,6 +175,7 @@ pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()
         log_lines: Vec::new(),
         recorder: None,
         recorder_error: None,
+        finished_log: None,
         plan_seq: 0,
         plan_id: String::new(),
         exec_start_ns: 0,
@@ -206,6 +207,7 @@ struct Driver {
     log_lines: Vec<String>,
     recorder: Option<RecorderHandle>,
     recorder_error: Option<String>,
+    finished_log: Option<PathBuf>,
     plan_seq: u64,
     plan_id: String,
     exec_start_ns: u64,
@@ -304,7 +306,10 @@ impl Driver {
                 };
                 (Some(r.path().to_path_buf()), text)
             }
-            (None, Some(e)) => (None, e.clone()),
+            (None, Some(e)) => (self.finished_log.clone(), e.clone()),
+            (None, None) if self.finished_log.is_some() => {
+                (self.finished_log.clone(), "finished".into())
+            }
             (None, None) => (None, "not recording".into()),
         }
     }
@@ -363,6 +368,7 @@ impl Driver {
         self.sim = None;
         if let Some(r) = self.recorder.take() {
             let _ = r.finish();
+            self.finished_log = Some(r.path().to_path_buf());
         }
         self.publish();
     }

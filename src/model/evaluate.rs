@@ -163,8 +163,16 @@ where
         if let Some(t) = trace.as_deref_mut() {
             t.t_s.push(samples.t_s[k]);
             let c = &ws.chains;
-            t.theta_rad
-                .push([c[0].theta_rad(), c[1].theta_rad(), c[2].theta_rad()]);
+            let mut th = [c[0].theta_rad(), c[1].theta_rad(), c[2].theta_rad()];
+            // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
+            if let Some(prev) = t.theta_rad.last() {
+                for i in 0..3 {
+                    let d = th[i] - prev[i];
+                    th[i] = prev[i] + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI;
+                }
+            }
+            t.theta_rad.push(th);
             t.theta_dot
                 .push([c[0].theta_dot, c[1].theta_dot, c[2].theta_dot]);
             t.delta_m.push(d.delta_m);
