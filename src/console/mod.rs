@@ -525,6 +525,12 @@ impl Console {
                     return Err(refuse(&name, format!("{st}: stop first")));
                 }
                 fx.push(Effect::Disconnect);
+                // The rig closes in the background; the console no longer drives it.
+                self.connected = false;
+                self.homed = false;
+                self.rig_unlocked = None;
+                let to = self.resting();
+                self.go(to, "disconnected by the operator", &mut fx);
             }
             Command::Quit => {
                 if st.is_motion() || self.connected {

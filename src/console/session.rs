@@ -55,7 +55,8 @@ enum Input {
 /// Results of rig work that the driver itself must hold (not console events).
 enum Link {
     Connected(Result<(Rig, Option<SimRig>), String>),
-    RigEvent(RigEvent),
+    /// An event of the rig of connection `generation` (older ones are stale).
+    RigEvent(u64, RigEvent),
 }
 
 /// A jog ends when no jog command arrives within this (the dead-man), as the rig's own.
@@ -177,6 +178,7 @@ pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()
         recorder_error: None,
         finished_log: None,
         plan_seq: 0,
+        generation: 0,
         plan_id: String::new(),
         exec_start_ns: 0,
     };
@@ -209,6 +211,8 @@ struct Driver {
     recorder_error: Option<String>,
     finished_log: Option<PathBuf>,
     plan_seq: u64,
+    /// Bumped at every connect and disconnect: events of older rigs are ignored.
+    generation: u64,
     plan_id: String,
     exec_start_ns: u64,
 }
@@ -377,13 +381,15 @@ impl Driver {
         match link {
             Link::Connected(Ok((rig, sim))) => {
                 // Forward the rig's events for as long as it lives.
+                self.generation += 1;
+                let generation = self.generation;
                 let mut events = rig.subscribe();
                 let tx = self.link_tx.clone();
                 tokio::spawn(async move {
                     loop {
                         match events.recv().await {
                             Ok(ev) => {
-                                if tx.send(Link::RigEvent(ev)).is_err() {
+                                if tx.send(Link::RigEvent(generation, ev)).is_err() {
                                     break;
                                 }
                             }
@@ -397,7 +403,8 @@ impl Driver {
                 self.feed(Event::Connected(Ok(())));
             }
             Link::Connected(Err(e)) => self.feed(Event::Connected(Err(e))),
-            Link::RigEvent(ev) => match ev {
+            Link::RigEvent(generation, _) if generation != self.generation => {}
+            Link::RigEvent(_, ev) => match ev {
                 RigEvent::Sample(j) => self.feed(Event::Joints(super::JointView {
                     t_s: j.t_s,
                     position: j.position,
@@ -693,10 +700,12 @@ impl Driver {
                     if let Some(rig) = self.rig.take() {
                         let ev = self.ev_tx.clone();
                         let sim = self.sim.take();
+                        // The console has let go already (see Command::Disconnect).
+                        self.generation += 1;
+                        let _ = ev;
                         tokio::spawn(async move {
                             rig.disconnect().await;
                             drop(sim);
-                            let _ = ev.send(Event::Disconnected("operator".into()));
                         });
                     }
                 }
