@@ -42,33 +42,6 @@ pub fn configuration(m: &Manipulator, pose: [f64; 3], delta_m: [f64; 3]) -> Opti
     })
 }
 
-fn thetas(
-    m: &Manipulator,
-    pose: [f64; 3],
-    delta_m: [f64; 3],
-    ws: &mut Workspace,
-) -> Option<[f64; 3]> {
-    let x = PoseRates {
-        x: pose,
-        ..PoseRates::default()
-    };
-    let d = DeltaRates {
-        delta_m,
-        ..DeltaRates::default()
-    };
-    inverse_kinematics(m, &x, &d, ws).ok()?;
-    Some([
-        ws.chains[0].theta_rad(),
-        ws.chains[1].theta_rad(),
-        ws.chains[2].theta_rad(),
-    ])
-}
-
-fn wrap(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    a - t * ((a + std::f64::consts::PI) / t).floor()
-}
-
 /// The pose whose inverse kinematics gives the measured theta (Newton from `guess`, numeric
 /// Jacobian). None if it does not converge: the view then says so instead of guessing.
 pub fn forward_kinematics(
@@ -77,69 +50,8 @@ pub fn forward_kinematics(
     delta_m: [f64; 3],
     guess: [f64; 3],
 ) -> Option<[f64; 3]> {
-    if theta_rad
-        .iter()
-        .chain(delta_m.iter())
-        .chain(guess.iter())
-        .any(|v| !v.is_finite())
-    {
-        return None;
-    }
-    let mut ws = Workspace::new();
-    let mut x = guess;
-    for _ in 0..30 {
-        let th = thetas(m, x, delta_m, &mut ws)?;
-        let r = [0, 1, 2].map(|i| wrap(th[i] - theta_rad[i]));
-        if r.iter().map(|v| v.abs()).fold(0.0, f64::max) < 1e-10 {
-            return Some(x);
-        }
-        let h = 1e-7;
-        let mut j = [[0.0; 3]; 3];
-        for k in 0..3 {
-            let mut xp = x;
-            xp[k] += h;
-            let tp = thetas(m, xp, delta_m, &mut ws)?;
-            for i in 0..3 {
-                j[i][k] = wrap(tp[i] - th[i]) / h;
-            }
-        }
-        let dx = solve3(&j, &r)?;
-        // Damped: a full step may leave the reachable set near its edge.
-        let mut step = 1.0;
-        loop {
-            let cand = [0, 1, 2].map(|k| x[k] - step * dx[k]);
-            if thetas(m, cand, delta_m, &mut ws).is_some() {
-                x = cand;
-                break;
-            }
-            step *= 0.5;
-            if step < 1e-4 {
-                return None;
-            }
-        }
-    }
-    None
-}
-
-fn solve3(a: &[[f64; 3]; 3], b: &[f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(a);
-    if !d.is_finite() || d.abs() < 1e-300 {
-        return None;
-    }
-    let mut out = [0.0; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let mut m = *a;
-        for i in 0..3 {
-            m[i][k] = b[i];
-        }
-        *o = det(&m) / d;
-    }
-    out.iter().all(|v| v.is_finite()).then_some(out)
+    // One forward kinematics for the whole crate: the model's.
+    crate::model::forward_kinematics(m, theta_rad, delta_m, guess).ok()
 }
 
 /// Grid points (x, y) where kappa > limit (or a singularity) at one delta and alpha.
