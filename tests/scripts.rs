@@ -65,15 +65,19 @@ async fn quickstart_script_passes_on_the_simulated_rig() {
     let dir = tmp("quickstart");
     let (r, out, log) = run("profiles/scripts/quickstart.pkm", &dir).await;
     assert!(r.is_ok(), "{r:?}\n{}", out.join("\n"));
-    let summary = pkmctl::record::read_log(&log.unwrap()).unwrap();
-    for topic in [
+    let log = log.unwrap();
+    let summary = pkmctl::record::read_log(&log).unwrap();
+    let topics = [
         "/plan",
+        "/setpoints",
         "/joint_state",
         "/can/frames",
         "/console/state",
         "/console/log",
+        "/optimiser/progress",
         "/execution",
-    ] {
+    ];
+    for topic in topics {
         assert!(
             summary
                 .topics
@@ -82,6 +86,30 @@ async fn quickstart_script_passes_on_the_simulated_rig() {
             "{topic} in {:?}",
             summary.topics
         );
+    }
+    // The independent reader (Python `mcap`, installed by .ci/run) opens the same log.
+    let python = std::env::var("PKMCTL_PYTHON").unwrap_or_else(|_| "python3".into());
+    let out = std::process::Command::new(&python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/interop/read_mcap.py"
+        ))
+        .arg(&log)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "read_mcap.py failed (run .ci/interop-deps.sh): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["complete"], true, "{v}");
+    for topic in topics {
+        assert!(
+            v["topics"][topic]["count"].as_u64().unwrap_or(0) > 0,
+            "{topic} in {v}"
+        );
+        assert_eq!(v["topics"][topic]["message_encoding"], "json");
     }
 }
 
