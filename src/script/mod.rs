@@ -399,19 +399,15 @@ pub async fn run_script(
                     ))
                 })?;
                 if let (Some(Command::Optimise), Some(p)) = (cmds.last(), &snap.console.plan) {
-                    {
-                        detail = format!(
-                            "cost {:.4}, max |tau| {:.4} N.m, max kappa {:.4}",
-                            p.cost.cost, p.evaluation.max_torque_nm, p.evaluation.max_kappa
-                        );
-                    }
+                    detail = format!(
+                        "cost {:.4}, max |tau| {:.4} N.m, max kappa {:.4}",
+                        p.cost.cost, p.evaluation.max_torque_nm, p.evaluation.max_kappa
+                    );
                 }
                 if let (Some(Command::Execute), Some(m)) =
                     (cmds.last(), snap.console.measured_peak_nm())
                 {
-                    {
-                        detail = format!("measured peak {m:.4} N.m");
-                    }
+                    detail = format!("measured peak {m:.4} N.m");
                 }
             }
             Step::JogFor(cmd, d) => {
