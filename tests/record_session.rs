@@ -2,7 +2,6 @@
 //! Python `mcap` package; flushing on an injected clock; finishing on drop.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -20,27 +19,12 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 /// Runs tests/interop/read_mcap.py; fails (never skips) if the Python package is missing.
+#[path = "interop/python.rs"]
+mod python;
+
+/// The independent reader: the Python `mcap` package.
 fn python_read(path: &Path, extra: &[&str]) -> Value {
-    let probe = Command::new("python3").args(["-c", "import mcap"]).output();
-    match probe {
-        Ok(o) if o.status.success() => {}
-        _ => panic!(
-            "the Python `mcap` package is needed for the interop test: run `pip install mcap`"
-        ),
-    }
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/read_mcap.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(path)
-        .args(extra)
-        .output()
-        .expect("run python3");
-    assert!(
-        out.status.success(),
-        "read_mcap.py failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("read_mcap.py prints JSON")
+    python::read_mcap(path, extra)
 }
 
 fn plan() -> PlanMsg {

@@ -7,6 +7,9 @@ use pkmctl::profile::Profile;
 use pkmctl::script::{Reporter, ScriptLine, parse_script, run_script};
 use std::path::{Path, PathBuf};
 
+#[path = "interop/python.rs"]
+mod python;
+
 struct Collect(Vec<String>);
 
 impl Reporter for Collect {
@@ -88,21 +91,7 @@ async fn quickstart_script_passes_on_the_simulated_rig() {
         );
     }
     // The independent reader (Python `mcap`, installed by .ci/run) opens the same log.
-    let python = std::env::var("PKMCTL_PYTHON").unwrap_or_else(|_| "python3".into());
-    let out = std::process::Command::new(&python)
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/interop/read_mcap.py"
-        ))
-        .arg(&log)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "read_mcap.py failed (run .ci/interop-deps.sh): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = python::read_mcap(&log, &[]);
     assert_eq!(v["complete"], true, "{v}");
     for topic in topics {
         assert!(

@@ -24,7 +24,7 @@ pub fn script(name: &str) -> String {
 /// Panics, naming the fix, unless `python` runs and can import every module in
 /// `modules` (import names: `can`, `canopen`, `serial`).
 pub fn require_modules(python: &str, modules: &[&str]) {
-    const FIX: &str = "the interop tests need python-can, canopen and pyserial: run \
+    const FIX: &str = "the interop tests need python-can, canopen, pyserial and mcap: run \
         `.ci/interop-deps.sh` (it installs the pinned versions with pip), or point \
         PKMCTL_PYTHON at a Python that has them";
     let probe = "import importlib.util, sys\n\
@@ -146,4 +146,23 @@ fn collect(pipe: impl Read + Send + 'static, tag: &'static str, log: &Arc<Mutex<
             log.push('\n');
         }
     });
+}
+
+/// Reads a pkmctl log with `tests/interop/read_mcap.py` (the Python `mcap` package) and
+/// returns its JSON; fails with the fix, never skips, if the package is missing.
+pub fn read_mcap(path: &Path, extra: &[&str]) -> serde_json::Value {
+    let py = python();
+    require_modules(&py, &["mcap"]);
+    let out = Command::new(&py)
+        .arg(script("read_mcap.py"))
+        .arg(path)
+        .args(extra)
+        .output()
+        .expect("run python3");
+    assert!(
+        out.status.success(),
+        "read_mcap.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("read_mcap.py prints JSON")
 }
