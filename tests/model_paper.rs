@@ -70,9 +70,9 @@ fn table5_3rrr_row_max_kappa_and_torque() {
 }
 
 #[test]
-fn prrr_prepositioning_torque_ratio_matches_model_md() {
-    // MODEL.md: the PRRR+2RRR prepositioning torque over the 3RRR torque is 1.411 at the
-    // paper's optimum... here we check the 3RRR figure is insensitive to an unlocked axis held still.
+fn an_unlocked_axis_held_still_leaves_the_3rrr_figures_and_reports_its_holding_effort() {
+    // Prepositioning at delta = 0 is the 3RRR: same torques and kappa; the held axis's effort
+    // (MODEL.md: about 0.0015 N.m) is reported apart, not counted.
     let p = profile();
     let samples = paper_task().sample(1001);
     let mut ws = Workspace::new();
@@ -156,6 +156,7 @@ fn jacobians_match_central_differences_of_inverse_kinematics() {
     let jac = jacobians(&m, &ws);
     let analytic_theta_dot = [0, 1, 2].map(|i| ws.chains[i].theta_dot);
     let analytic_beta_dot = [0, 1, 2].map(|i| ws.chains[i].beta_dot);
+    let analytic_b_dot = [0, 1, 2].map(|i| ws.chains[i].b_dot);
     // Central differences along (x_dot, delta_dot).
     let e = 1e-6;
     let step = |s: f64| {
@@ -203,12 +204,15 @@ fn jacobians_match_central_differences_of_inverse_kinematics() {
             (beta_dot - analytic_beta_dot[i]).abs() < 1e-6,
             "K_{i}2 beta_dot"
         );
+        // K_i2's position rows give B_i's velocity, K_i1's angle row theta_i's rate.
         let b_dot = [(k2.row(0) * theta_dot)[0], (k2.row(1) * theta_dot)[0]];
-        let s = ws.chains[i];
-        let _ = s;
+        let analytic = analytic_b_dot[i];
+        assert!(
+            (b_dot[0] - analytic[0]).abs() < 1e-6 && (b_dot[1] - analytic[1]).abs() < 1e-6,
+            "K_{i}2 B_dot {b_dot:?} vs {analytic:?}"
+        );
         let k1 = &jac.bodies[i].k1;
         assert!(((k1.row(2) * theta_dot)[0] - analytic_theta_dot[i]).abs() < 1e-6);
-        assert!(b_dot.iter().all(|v| v.is_finite()));
     }
 }
 
