@@ -2,6 +2,7 @@
 //! `sim`, `socketcan:IFACE`, `slcan:/dev/ttyXXX[@BITRATE]`, `slcan+tcp:HOST:PORT[@BITRATE]`.
 
 pub mod bench;
+pub mod lock;
 mod frame;
 mod prng;
 pub mod sim;
@@ -10,6 +11,7 @@ pub mod socketcan;
 mod transport;
 
 pub use frame::{CanError, Frame, FrameError, FrameKind};
+pub use lock::{BusLock, LockError};
 pub use sim::{BusCounters, Faults, PortId, SimBus, SimPort, TappedFrame};
 pub use slcan::Bitrate;
 pub use transport::{BoxFuture, CanTransport, TransportError};

@@ -49,7 +49,33 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
         };
         let mut json = JsonReporter;
         let rep: &mut dyn Reporter = if a.json { &mut json } else { &mut text };
-        let result = run_script(&lines, &a.file, &handle, rep).await;
+        // SIGHUP (the SSH session dropped) or SIGTERM: e-stop with the signal as reason, then
+        // leave as after any failure (quit stops motion and closes the log).
+        let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let result = tokio::select! {
+            r = run_script(&lines, &a.file, &handle, rep) => r,
+            why = async {
+                tokio::select! {
+                    _ = hup.recv() => "SIGHUP (the terminal hung up)",
+                    _ = term.recv() => "SIGTERM (asked to terminate)",
+                }
+            } => {
+                let reason = format!("operator terminal lost: {why}");
+                handle.estop_because(&reason);
+                let _ = handle
+                    .wait_until(std::time::Duration::from_secs(5), |s| {
+                        s.console.state == pkmctl::console::State::EStopped
+                    })
+                    .await;
+                Err(pkmctl::script::ScriptError {
+                    file: a.file.clone(),
+                    line: 0,
+                    column: 0,
+                    message: reason,
+                })
+            }
+        };
         // Leave safely whatever happened: quit stops motion and closes the log.
         let _ = handle.submit(pkmctl::console::Command::Quit).await;
         let _ = join.await;

@@ -309,12 +309,7 @@ impl Console {
         let st = self.state;
         // e-stop first, in every state.
         if let Command::EStop = cmd {
-            fx.push(Effect::EStop("operator e-stop".into()));
-            if self.state == State::Planning {
-                fx.push(Effect::CancelOptimiser);
-            }
-            self.go(State::EStopped, "operator e-stop", &mut fx);
-            return Ok(fx);
+            return Ok(self.estop("operator e-stop"));
         }
         if matches!(st, State::EStopped)
             && !matches!(cmd, Command::Reset | Command::Quit | Command::Disconnect)
@@ -619,6 +614,17 @@ impl Console {
         Ok(())
     }
 
+    /// e-stop, in every state, naming why: the operator, or a hazard the driver found itself
+    /// (the terminal lost, a signal, the session log failing, a panic in the TUI).
+    pub fn estop(&mut self, reason: &str) -> Vec<Effect> {
+        let mut fx = vec![Effect::EStop(reason.to_string())];
+        if self.state == State::Planning {
+            fx.push(Effect::CancelOptimiser);
+        }
+        self.go(State::EStopped, reason, &mut fx);
+        fx
+    }
+
     /// Apply an outcome from the driver.
     pub fn event(&mut self, ev: Event) -> Vec<Effect> {
         let mut fx = Vec::new();
@@ -666,9 +672,9 @@ impl Console {
                 }
                 Err(e) => {
                     self.faults.push(e.clone());
+                    // Faulted until reset: the operator acknowledges what the bus said.
                     if self.state == State::Connecting {
-                        let to = self.resting();
-                        self.go(to, format!("connect failed: {e}"), &mut fx);
+                        self.go(State::Faulted, format!("connect failed: {e}"), &mut fx);
                     }
                 }
             },

@@ -33,6 +33,42 @@ pub struct SessionOptions {
     pub log_dir: Option<PathBuf>,
 }
 
+/// Seams for the fault campaign and the soak test: where the simulated rig lives, what
+/// plans, how the log is written. `SessionHooks::default()` is the production session.
+#[derive(Clone, Default)]
+pub struct SessionHooks {
+    /// The bus a `sim` URI connects to; a fresh bus per connection when None.
+    pub sim_bus: Option<SimBus>,
+    /// Called with each simulated rig as it is spawned (to inject faults, to inspect drives).
+    pub on_sim_rig: Option<Arc<dyn Fn(&SimRig) + Send + Sync>>,
+    /// Plans instead of the optimiser (the campaign optimises once and reuses the plan).
+    pub planner: Option<Planner>,
+    /// Options of the session log (a size cap stands in for a full disk).
+    pub recorder: Option<crate::record::RecorderOptions>,
+}
+
+/// A replacement for the optimiser: the selection in, the plan out.
+pub type Planner = Arc<dyn Fn(&Selection) -> Result<Plan, String> + Send + Sync>;
+
+impl std::fmt::Debug for SessionHooks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SessionHooks")
+            .field("sim_bus", &self.sim_bus.is_some())
+            .field("on_sim_rig", &self.on_sim_rig.is_some())
+            .field("planner", &self.planner.is_some())
+            .field("recorder", &self.recorder)
+            .finish()
+    }
+}
+
+/// The e-stop line: a flag and a wake-up that jump every queue, and why.
+#[derive(Default)]
+struct EStopLine {
+    raised: AtomicBool,
+    notify: Notify,
+    reason: std::sync::Mutex<Option<String>>,
+}
+
 /// What the faces of the console draw: the console and the session's own status.
 #[derive(Debug, Clone)]
 pub struct Snapshot {
@@ -54,10 +90,20 @@ enum Input {
 
 /// Results of rig work that the driver itself must hold (not console events).
 enum Link {
-    Connected(Result<(Rig, Option<SimRig>), String>),
+    Connected(Result<Connection, String>),
     /// An event of the rig of connection `generation` (older ones are stale).
     RigEvent(u64, RigEvent),
 }
+
+/// What a connect brings back: the rig, the simulated rig behind a `sim` bus, the bus lock.
+struct Connection {
+    rig: Rig,
+    sim: Option<SimRig>,
+    lock: Option<crate::can::BusLock>,
+}
+
+/// How often the session log's health is checked while connected.
+const LOG_WATCH: Duration = Duration::from_millis(20);
 
 /// A jog ends when no jog command arrives within this (the dead-man), as the rig's own.
 const JOG_DEADMAN: Duration = Duration::from_millis(crate::rig::JOG_TIMEOUT_MS);
@@ -68,7 +114,7 @@ const PLATFORM_STEP_S: f64 = 0.1;
 #[derive(Clone)]
 pub struct SessionHandle {
     tx: mpsc::UnboundedSender<Input>,
-    estop: Arc<(AtomicBool, Notify)>,
+    estop: Arc<EStopLine>,
     state: watch::Receiver<Arc<Snapshot>>,
 }
 
@@ -76,8 +122,8 @@ impl SessionHandle {
     /// Send a command without waiting for the verdict. An e-stop jumps every queue.
     pub fn send(&self, cmd: Command) {
         if cmd == Command::EStop {
-            self.estop.0.store(true, Ordering::SeqCst);
-            self.estop.1.notify_one();
+            self.estop.raised.store(true, Ordering::SeqCst);
+            self.estop.notify.notify_one();
             return;
         }
         let _ = self.tx.send(Input::Command(cmd, None));
@@ -108,6 +154,17 @@ impl SessionHandle {
                 reason: "the session has ended".into(),
             })
         })
+    }
+
+    /// e-stop for a reason other than the operator's key (the terminal lost, SIGTERM, a
+    /// panic): the same line as [`Command::EStop`], with the reason carried to the log.
+    pub fn estop_because(&self, reason: &str) {
+        *self
+            .estop
+            .reason
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = Some(reason.to_string());
+        self.send(Command::EStop);
     }
 
     pub fn snapshot(&self) -> Arc<Snapshot> {
@@ -144,6 +201,14 @@ impl SessionHandle {
 
 /// Start a session on the current tokio runtime.
 pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()>) {
+    spawn_with(opts, SessionHooks::default())
+}
+
+/// Start a session with seams set (see [`SessionHooks`]).
+pub fn spawn_with(
+    opts: SessionOptions,
+    hooks: SessionHooks,
+) -> (SessionHandle, tokio::task::JoinHandle<()>) {
     let (tx, rx) = mpsc::unbounded_channel();
     let (ev_tx, ev_rx) = mpsc::unbounded_channel();
     let console = Console::new(opts.profile.clone());
@@ -157,12 +222,14 @@ pub fn spawn(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()
         log_lines: Vec::new(),
     });
     let (state_tx, state_rx) = watch::channel(snapshot);
-    let estop = Arc::new((AtomicBool::new(false), Notify::new()));
+    let estop = Arc::new(EStopLine::default());
     let (link_tx, link_rx) = mpsc::unbounded_channel();
     let driver = Driver {
         link_tx,
         rig: None,
         sim: None,
+        bus_lock: None,
+        hooks,
         jog_deadline: None,
         platform_jog: false,
         platform_busy: Arc::new(AtomicBool::new(false)),
@@ -196,6 +263,9 @@ struct Driver {
     rig: Option<Rig>,
     /// The simulated rig behind the `sim` bus, alive while connected.
     sim: Option<SimRig>,
+    /// Held while connected: a second console on the same bus is refused.
+    bus_lock: Option<crate::can::BusLock>,
+    hooks: SessionHooks,
     jog_deadline: Option<tokio::time::Instant>,
     platform_jog: bool,
     platform_busy: Arc<AtomicBool>,
@@ -227,7 +297,8 @@ impl Driver {
             return;
         };
         let machine = self.console.selection.unlocked.machine_name();
-        match Recorder::new(dir, &machine).start(wall_ns()) {
+        let options = self.hooks.recorder.clone().unwrap_or_default();
+        match Recorder::new(dir, &machine).options(options).start(wall_ns()) {
             Ok(h) => {
                 crate::record::install_panic_flush(&h);
                 self.log(format!("recording to {}", h.path().display()));
@@ -323,19 +394,31 @@ impl Driver {
         mut rx: mpsc::UnboundedReceiver<Input>,
         mut ev_rx: mpsc::UnboundedReceiver<Event>,
         mut link_rx: mpsc::UnboundedReceiver<Link>,
-        estop: Arc<(AtomicBool, Notify)>,
+        estop: Arc<EStopLine>,
     ) {
         loop {
             // e-stop before anything else queued.
-            if estop.0.swap(false, Ordering::SeqCst) {
-                self.apply_command(Command::EStop, None);
+            if estop.raised.swap(false, Ordering::SeqCst) {
+                let reason = estop
+                    .reason
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .take();
+                match reason {
+                    Some(r) => self.hazard(&r),
+                    None => self.apply_command(Command::EStop, None),
+                }
                 self.publish();
                 continue;
             }
             let jog_deadline = self.jog_deadline;
+            let watch_log = self.console.connected && self.recorder.is_some();
             tokio::select! {
                 biased;
-                _ = estop.1.notified() => continue,
+                _ = estop.notify.notified() => continue,
+                _ = tokio::time::sleep(LOG_WATCH), if watch_log => {
+                    self.check_log();
+                }
                 Some(link) = link_rx.recv() => self.on_link(link),
                 _ = async { tokio::time::sleep_until(jog_deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if jog_deadline.is_some() => {
                     self.jog_deadline = None;
@@ -370,6 +453,7 @@ impl Driver {
             rig.disconnect().await;
         }
         self.sim = None;
+        self.bus_lock = None;
         if let Some(r) = self.recorder.take() {
             let _ = r.finish();
             self.finished_log = Some(r.path().to_path_buf());
@@ -377,9 +461,69 @@ impl Driver {
         self.publish();
     }
 
+    /// A hazard the session found itself: e-stop with its reason, and record it.
+    fn hazard(&mut self, reason: &str) {
+        self.log(format!("> estop ({reason})"));
+        let fx = self.console.estop(reason);
+        self.carry_out(fx);
+    }
+
+    /// A session log that stopped writing: nothing moves unrecorded.
+    fn check_log(&mut self) {
+        let Some(r) = &self.recorder else { return };
+        if let RecorderState::Failed(e) = r.status().state {
+            let reason = format!("session log failed: {e}");
+            self.recorder = None;
+            self.recorder_error = Some(reason.clone());
+            if self.console.state != State::EStopped {
+                self.hazard(&reason);
+            }
+        }
+    }
+
+    /// Why motion cannot be recorded, if it cannot: connect and motion are then refused.
+    fn unrecordable(&mut self, cmd: &Command) -> Option<Refusal> {
+        if matches!(cmd, Command::Reset)
+            && self.recorder_error.is_some()
+            && self.recorder.is_none()
+            && self.opts.log_dir.is_some()
+        {
+            // A failed log is replaced by a new file at reset; if that fails too, no reset.
+            self.recorder_error = None;
+            self.ensure_recorder();
+            return self.recorder_error.as_ref().map(|e| Refusal {
+                command: cmd.name(),
+                reason: format!("{e}: the session log still cannot be written"),
+            });
+        }
+        let moves = matches!(
+            cmd,
+            Command::Connect
+                | Command::Home
+                | Command::Jog { .. }
+                | Command::JogPlatform { .. }
+                | Command::GoToStart
+                | Command::Execute
+        );
+        if !moves || self.opts.log_dir.is_none() {
+            return None;
+        }
+        if matches!(cmd, Command::Connect) {
+            self.ensure_recorder();
+        } else {
+            self.check_log();
+        }
+        self.recorder_error.as_ref().map(|e| Refusal {
+            command: cmd.name(),
+            reason: format!(
+                "{e}; pkmctl does not move a rig it cannot record (free the disk or choose another --log-dir)"
+            ),
+        })
+    }
+
     fn on_link(&mut self, link: Link) {
         match link {
-            Link::Connected(Ok((rig, sim))) => {
+            Link::Connected(Ok(Connection { rig, sim, lock })) => {
                 // Forward the rig's events for as long as it lives.
                 self.generation += 1;
                 let generation = self.generation;
@@ -400,6 +544,7 @@ impl Driver {
                 });
                 self.rig = Some(rig);
                 self.sim = sim;
+                self.bus_lock = lock;
                 self.feed(Event::Connected(Ok(())));
             }
             Link::Connected(Err(e)) => self.feed(Event::Connected(Err(e))),
@@ -418,6 +563,7 @@ impl Driver {
                 RigEvent::State(crate::rig::RigState::Disconnected) => {
                     if self.rig.take().is_some() {
                         self.sim = None;
+                        self.bus_lock = None;
                         self.feed(Event::Disconnected("the rig disconnected".into()));
                     }
                 }
@@ -513,8 +659,9 @@ impl Driver {
         let profile = self.opts.profile.clone();
         let unlocked = self.console.selection.unlocked;
         let tx = self.link_tx.clone();
+        let hooks = self.hooks.clone();
         tokio::spawn(async move {
-            let r = open_rig(&uri, &profile, unlocked).await;
+            let r = open_rig(&uri, &profile, unlocked, &hooks).await;
             let _ = tx.send(Link::Connected(r));
         });
     }
@@ -580,7 +727,10 @@ impl Driver {
     }
 
     fn apply_command(&mut self, cmd: Command, reply: Option<oneshot::Sender<Result<(), Refusal>>>) {
-        let result = self.console.command(&cmd);
+        let result = match self.unrecordable(&cmd) {
+            Some(r) => Err(r),
+            None => self.console.command(&cmd),
+        };
         match &result {
             Ok(fx) => {
                 self.last_refusal = None;
@@ -700,12 +850,15 @@ impl Driver {
                     if let Some(rig) = self.rig.take() {
                         let ev = self.ev_tx.clone();
                         let sim = self.sim.take();
+                        let lock = self.bus_lock.take();
                         // The console has let go already (see Command::Disconnect).
                         self.generation += 1;
                         let _ = ev;
                         tokio::spawn(async move {
                             rig.disconnect().await;
                             drop(sim);
+                            // The bus is free for another console once the rig has let go.
+                            drop(lock);
                         });
                     }
                 }
@@ -723,8 +876,12 @@ impl Driver {
             .profile_path
             .parent()
             .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"));
+        let planner = self.hooks.planner.clone();
         std::thread::spawn(move || {
-            let result = plan_selection(&profile, &tasks_dir, &sel, &cancel, &ev);
+            let result = match planner {
+                Some(p) => p(&sel),
+                None => plan_selection(&profile, &tasks_dir, &sel, &cancel, &ev),
+            };
             let _ = ev.send(Event::Planned(result.map(Box::new)));
         });
     }
@@ -816,31 +973,38 @@ pub fn state_names() -> String {
         .join(", ")
 }
 
-/// Open the bus (and, for `sim`, the simulated rig behind it) and connect.
+/// Open the bus (and, for `sim`, the simulated rig behind it) and connect. A real bus is
+/// locked first: two consoles commanding one rig would fight over it.
 async fn open_rig(
     uri: &str,
     profile: &Profile,
     unlocked: crate::model::UnlockSet,
-) -> Result<(Rig, Option<SimRig>), String> {
-    let (transport, sim) = if uri == "sim" || uri.starts_with("sim:") {
-        let bus = SimBus::new();
+    hooks: &SessionHooks,
+) -> Result<Connection, String> {
+    let (transport, sim, lock) = if uri == "sim" || uri.starts_with("sim:") {
+        let bus = hooks.sim_bus.clone().unwrap_or_default();
         let mut opts = crate::sim::SimOptions::from_profile(profile);
         opts.unlocked = unlocked;
         let sim = SimRig::spawn_with(profile, &bus, opts);
+        if let Some(f) = &hooks.on_sim_rig {
+            f(&sim);
+        }
         let t = crate::can::open_with_sim(uri, &bus)
             .await
             .map_err(|e| e.to_string())?;
-        (t, Some(sim))
+        (t, Some(sim), None)
     } else {
+        let lock = crate::can::BusLock::acquire(uri).map_err(|e| e.to_string())?;
         (
             crate::can::open(uri).await.map_err(|e| e.to_string())?,
             None,
+            Some(lock),
         )
     };
     let rig = crate::rig::connect(profile, unlocked, transport)
         .await
         .map_err(|e| e.to_string())?;
-    Ok((rig, sim))
+    Ok(Connection { rig, sim, lock })
 }
 
 /// The plan that takes the rig from where it stands (`from`: theta1..3, delta1..3) to the start

@@ -137,6 +137,9 @@ pub struct RecorderOptions {
     /// Target uncompressed chunk size (default 1 MiB); a full chunk closes by itself.
     pub chunk_size: u64,
     pub clock: Arc<dyn MonotonicClock>,
+    /// The most the file may grow to; past it writes fail as on a full disk (ENOSPC).
+    /// None (the default): as large as the disk allows.
+    pub max_file_bytes: Option<u64>,
 }
 
 impl Default for RecorderOptions {
@@ -147,6 +150,7 @@ impl Default for RecorderOptions {
             compression: ChunkCompression::Zstd,
             chunk_size: 1024 * 1024,
             clock: Arc::new(SystemClock::default()),
+            max_file_bytes: None,
         }
     }
 }
@@ -158,6 +162,7 @@ impl std::fmt::Debug for RecorderOptions {
             .field("capacity", &self.capacity)
             .field("compression", &self.compression)
             .field("chunk_size", &self.chunk_size)
+            .field("max_file_bytes", &self.max_file_bytes)
             .finish_non_exhaustive()
     }
 }
@@ -379,7 +384,41 @@ fn mcap_message(e: &mcap::McapError) -> String {
     message
 }
 
-type McapWriter = mcap::Writer<BufWriter<File>>;
+type McapWriter = mcap::Writer<BufWriter<LogFile>>;
+
+/// The log file, with the size cap of [`RecorderOptions::max_file_bytes`]: a write that would
+/// pass it writes what fits and then fails with ENOSPC, as a full disk does.
+struct LogFile {
+    file: File,
+    cap: Option<u64>,
+    pos: u64,
+}
+
+impl io::Write for LogFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let room = match self.cap {
+            Some(cap) => cap.saturating_sub(self.pos),
+            None => u64::MAX,
+        };
+        if room == 0 && !buf.is_empty() {
+            return Err(io::Error::from_raw_os_error(libc::ENOSPC));
+        }
+        let n = buf.len().min(usize::try_from(room).unwrap_or(usize::MAX));
+        let n = self.file.write(&buf[..n])?;
+        self.pos += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl io::Seek for LogFile {
+    fn seek(&mut self, to: io::SeekFrom) -> io::Result<u64> {
+        self.pos = self.file.seek(to)?;
+        Ok(self.pos)
+    }
+}
 
 struct Session {
     path: PathBuf,
@@ -422,7 +461,11 @@ impl Session {
             .compression(compression)
             .compression_threads(0)
             .chunk_size(Some(options.chunk_size))
-            .create(BufWriter::new(file))
+            .create(BufWriter::new(LogFile {
+                file,
+                cap: options.max_file_bytes,
+                pos: 0,
+            }))
             .map_err(|e| fail(&e))?;
         let mut channels = BTreeMap::new();
         for topic in Topic::ALL {

@@ -611,6 +611,15 @@ impl Core {
                 self.raise(fault);
                 return;
             }
+            // Error passive: this controller has counted so many errors that its frames may
+            // no longer get through; a trajectory cannot be trusted to arrive, so stop.
+            FrameKind::Error(CanError::ErrorPassive) if self.watching => {
+                let fault = self.bus_fault(
+                    "error passive reported by the CAN controller (too many bus errors)".into(),
+                );
+                self.raise(fault);
+                return;
+            }
             FrameKind::Error(e) => {
                 self.log(format!("bus {}: {e}", self.uri));
                 return;

@@ -167,6 +167,8 @@ pub struct SimDrive {
     cfg: DriveConfig,
     od: ObjectDictionary,
     sdo: SdoServer,
+    /// An object this drive refuses over SDO, with the abort code it answers.
+    sdo_refused: Option<(u16, u32)>,
     nmt: NmtSlave,
     hb: HeartbeatProducer,
     consumer: HeartbeatConsumer,
@@ -224,6 +226,7 @@ impl SimDrive {
         SimDrive {
             od,
             sdo: SdoServer::new(node),
+            sdo_refused: None,
             nmt: NmtSlave::new(node),
             hb: HeartbeatProducer::new(node, NmtState::PreOperational, Duration::ZERO),
             consumer: HeartbeatConsumer::new(),
@@ -342,6 +345,12 @@ impl SimDrive {
         self.raise_fault(fault.code(), reg);
     }
     /// Stops (or resumes) producing heartbeats, as a drive whose CAN link died would.
+    /// Answers every SDO request on `index` with abort `code` (None: answer normally), as a
+    /// drive whose firmware lacks the object or refuses the value.
+    pub fn refuse_sdo(&mut self, refused: Option<(u16, u32)>) {
+        self.sdo_refused = refused;
+    }
+
     pub fn set_heartbeat_muted(&mut self, muted: bool) {
         self.heartbeat_muted = muted;
     }
@@ -385,6 +394,18 @@ impl SimDrive {
             return;
         }
         if id == 0x600 + u16::from(self.cfg.node.get()) {
+            let p = frame.payload();
+            if let Some((index, code)) = self.sdo_refused
+                && p.len() == 8
+                && matches!(p[0] >> 5, 1 | 2)
+                && u16::from_le_bytes([p[1], p[2]]) == index
+            {
+                let mut d = [0x80, p[1], p[2], p[3], 0, 0, 0, 0];
+                d[4..].copy_from_slice(&code.to_le_bytes());
+                self.outbox
+                    .push(Frame::data(0x580 + u16::from(self.cfg.node.get()), &d));
+                return;
+            }
             self.refresh_od();
             if let Some(out) = self.sdo.on_frame(frame, &mut self.od) {
                 if let Some(f) = out.reply {

@@ -322,6 +322,10 @@ impl DriveHandle {
     pub fn inject_fault(&self, fault: InjectedFault) {
         self.with(|d| d.inject_fault(fault));
     }
+    /// See [`SimDrive::refuse_sdo`].
+    pub fn refuse_sdo(&self, refused: Option<(u16, u32)>) {
+        self.with(|d| d.refuse_sdo(refused));
+    }
     /// Stops (or resumes) the drive's heartbeat: the master sees the drive lost.
     pub fn set_heartbeat_muted(&self, muted: bool) {
         self.with(|d| d.set_heartbeat_muted(muted));

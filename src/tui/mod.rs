@@ -16,5 +16,5 @@ pub use app::{App, CommandLine, JOG_DEADMAN_S, JOG_TARGETS, JogHold, JogTarget, 
 pub use capture::{buffer_text, capture};
 pub use geometry::{Configuration, KappaRegion, RegionKey, configuration, forward_kinematics};
 pub use render::draw;
-pub use run::{Exit, Input, TuiOptions, drive, run};
+pub use run::{Exit, Input, TuiOptions, drive, guard, leave, run};
 pub use widgets::SignedGauge;

@@ -73,13 +73,13 @@ pub async fn run(handle: SessionHandle, opts: TuiOptions) -> anyhow::Result<()> 
     let stop = Arc::new(AtomicBool::new(false));
     spawn_input_thread(tx, stop.clone());
     let result = match Terminal::new(CrosstermBackend::new(std::io::stdout())) {
-        Ok(mut terminal) => drive(&mut terminal, &mut app, &handle, rx).await,
+        Ok(mut terminal) => guard(&handle, drive(&mut terminal, &mut app, &handle, rx)).await,
         Err(e) => Err(e.into()),
     };
     stop.store(true, Ordering::SeqCst);
     if result.is_err() {
         // Whatever went wrong with the screen, the rig must not keep moving unwatched.
-        leave(&handle).await;
+        leave(&handle, "the terminal failed").await;
     }
     restore_terminal(enhanced);
     // Give the panic hook back (ours would restore a terminal that is no longer ours).
@@ -137,11 +137,11 @@ where
                     urgent = true;
                 }
                 Some(Input::Lost(why)) => {
-                    leave(handle).await;
+                    leave(handle, &format!("operator terminal lost: {why}")).await;
                     return Ok(Exit::Lost(why));
                 }
                 None => {
-                    leave(handle).await;
+                    leave(handle, "operator terminal lost: input closed").await;
                     return Ok(Exit::Lost("input closed".into()));
                 }
             },
@@ -164,11 +164,46 @@ where
     }
 }
 
-/// e-stop if anything moves, quit, and wait (bounded) for the session to finish.
-async fn leave(handle: &SessionHandle) {
+/// Run the TUI loop `fut`; if it panics, e-stop (naming the panic), quit and wait for the
+/// session to close its log before the panic goes on.
+pub async fn guard<T>(handle: &SessionHandle, fut: impl Future<Output = T>) -> T {
+    match CatchUnwind(Box::pin(fut)).await {
+        Ok(v) => v,
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            leave(handle, &format!("panic in the TUI: {msg}")).await;
+            std::panic::resume_unwind(payload)
+        }
+    }
+}
+
+/// A future that turns a panic of the one inside into an `Err`.
+struct CatchUnwind<F: Future>(std::pin::Pin<Box<F>>);
+
+impl<F: Future> Future for CatchUnwind<F> {
+    type Output = std::thread::Result<F::Output>;
+    fn poll(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Self::Output> {
+        let inner = self.0.as_mut();
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| inner.poll(cx))) {
+            Ok(std::task::Poll::Pending) => std::task::Poll::Pending,
+            Ok(std::task::Poll::Ready(v)) => std::task::Poll::Ready(Ok(v)),
+            Err(p) => std::task::Poll::Ready(Err(p)),
+        }
+    }
+}
+
+/// e-stop (with `why`) if anything moves, quit, and wait (bounded) for the session to finish.
+pub async fn leave(handle: &SessionHandle, why: &str) {
     let mut rx = handle.watch();
     if handle.snapshot().console.state.is_motion() {
-        handle.send(Command::EStop);
+        handle.estop_because(why);
     }
     handle.send(Command::Quit);
     let _ = tokio::time::timeout(Duration::from_secs(5), async {
@@ -211,8 +246,8 @@ fn spawn_signal_forwarder(tx: mpsc::UnboundedSender<Input>) -> anyhow::Result<()
     let mut term = signal(SignalKind::terminate())?;
     tokio::spawn(async move {
         let why = tokio::select! {
-            _ = hup.recv() => "SIGHUP",
-            _ = term.recv() => "SIGTERM",
+            _ = hup.recv() => "SIGHUP (the terminal hung up)",
+            _ = term.recv() => "SIGTERM (asked to terminate)",
         };
         let _ = tx.send(Input::Lost(why.into()));
     });
@@ -254,7 +289,7 @@ fn install_panic_hook(handle: SessionHandle, enhanced: bool) -> Arc<Hook> {
     let chained = prev.clone();
     std::panic::set_hook(Box::new(move |info| {
         if handle.snapshot().console.state.is_motion() {
-            handle.send(Command::EStop);
+            handle.estop_because("panic in the TUI");
         }
         restore_terminal(enhanced);
         chained(info);
