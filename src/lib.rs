@@ -4,6 +4,7 @@
 pub mod can;
 pub mod canopen;
 pub mod console;
+pub mod faults;
 pub mod model;
 pub mod plan;
 pub mod profile;

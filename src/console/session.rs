@@ -37,10 +37,10 @@ pub struct SessionOptions {
 /// plans, how the log is written. `SessionHooks::default()` is the production session.
 #[derive(Clone, Default)]
 pub struct SessionHooks {
-    /// The bus a `sim` URI connects to; a fresh bus per connection when None.
+    /// The bus a `sim` URI connects to, with a simulated rig the caller has spawned on it
+    /// (and keeps, to inject faults and watch the drives). None: the session spawns a fresh
+    /// bus and simulated rig at every connect.
     pub sim_bus: Option<SimBus>,
-    /// Called with each simulated rig as it is spawned (to inject faults, to inspect drives).
-    pub on_sim_rig: Option<Arc<dyn Fn(&SimRig) + Send + Sync>>,
     /// Plans instead of the optimiser (the campaign optimises once and reuses the plan).
     pub planner: Option<Planner>,
     /// Options of the session log (a size cap stands in for a full disk).
@@ -54,7 +54,6 @@ impl std::fmt::Debug for SessionHooks {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SessionHooks")
             .field("sim_bus", &self.sim_bus.is_some())
-            .field("on_sim_rig", &self.on_sim_rig.is_some())
             .field("planner", &self.planner.is_some())
             .field("recorder", &self.recorder)
             .finish()
@@ -104,6 +103,9 @@ struct Connection {
 
 /// How often the session log's health is checked while connected.
 const LOG_WATCH: Duration = Duration::from_millis(20);
+/// While connected the session flushes its log this often on its own clock (the simulated
+/// one in tests), besides the recorder's own flush each second of wall time.
+const LOG_FLUSH: Duration = Duration::from_millis(500);
 
 /// A jog ends when no jog command arrives within this (the dead-man), as the rig's own.
 const JOG_DEADMAN: Duration = Duration::from_millis(crate::rig::JOG_TIMEOUT_MS);
@@ -245,6 +247,9 @@ pub fn spawn_with(
         recorder_error: None,
         finished_log: None,
         plan_seq: 0,
+        next_flush: tokio::time::Instant::now(),
+        failed_log: None,
+        next_log_check: tokio::time::Instant::now(),
         generation: 0,
         plan_id: String::new(),
         exec_start_ns: 0,
@@ -281,6 +286,10 @@ struct Driver {
     recorder_error: Option<String>,
     finished_log: Option<PathBuf>,
     plan_seq: u64,
+    next_flush: tokio::time::Instant,
+    /// Why the last session log failed, for the first message of the next one.
+    failed_log: Option<String>,
+    next_log_check: tokio::time::Instant,
     /// Bumped at every connect and disconnect: events of older rigs are ignored.
     generation: u64,
     plan_id: String,
@@ -303,6 +312,10 @@ impl Driver {
                 crate::record::install_panic_flush(&h);
                 self.log(format!("recording to {}", h.path().display()));
                 self.recorder = Some(h);
+                if let Some(prev) = self.failed_log.take() {
+                    // The new file says why the one before it ends early.
+                    self.record_fault("log", 0, &prev);
+                }
             }
             Err(e) => {
                 let msg = format!("not recording: {e}");
@@ -350,6 +363,7 @@ impl Driver {
                 }
             }
             Event::Fault(reason) => self.record_fault("rig", 0, reason),
+            Event::Connected(Err(e)) => self.record_fault("connect", 0, e),
             Event::Executed(r) => {
                 let outcome = match r {
                     Ok(_) => "completed".to_string(),
@@ -413,10 +427,13 @@ impl Driver {
             }
             let jog_deadline = self.jog_deadline;
             let watch_log = self.console.connected && self.recorder.is_some();
+            let log_due = self.next_log_check;
             tokio::select! {
                 biased;
                 _ = estop.notify.notified() => continue,
-                _ = tokio::time::sleep(LOG_WATCH), if watch_log => {
+                // A deadline, not a fresh sleep per turn: events come faster than LOG_WATCH.
+                _ = tokio::time::sleep_until(log_due), if watch_log => {
+                    self.next_log_check = tokio::time::Instant::now() + LOG_WATCH;
                     self.check_log();
                 }
                 Some(link) = link_rx.recv() => self.on_link(link),
@@ -471,9 +488,15 @@ impl Driver {
     /// A session log that stopped writing: nothing moves unrecorded.
     fn check_log(&mut self) {
         let Some(r) = &self.recorder else { return };
+        let now = tokio::time::Instant::now();
+        if now >= self.next_flush {
+            self.next_flush = now + LOG_FLUSH;
+            r.flush();
+        }
         if let RecorderState::Failed(e) = r.status().state {
             let reason = format!("session log failed: {e}");
             self.recorder = None;
+            self.failed_log = Some(reason.clone());
             self.recorder_error = Some(reason.clone());
             if self.console.state != State::EStopped {
                 self.hazard(&reason);
@@ -982,17 +1005,20 @@ async fn open_rig(
     hooks: &SessionHooks,
 ) -> Result<Connection, String> {
     let (transport, sim, lock) = if uri == "sim" || uri.starts_with("sim:") {
-        let bus = hooks.sim_bus.clone().unwrap_or_default();
-        let mut opts = crate::sim::SimOptions::from_profile(profile);
-        opts.unlocked = unlocked;
-        let sim = SimRig::spawn_with(profile, &bus, opts);
-        if let Some(f) = &hooks.on_sim_rig {
-            f(&sim);
-        }
+        let (bus, sim) = match &hooks.sim_bus {
+            Some(bus) => (bus.clone(), None),
+            None => {
+                let bus = SimBus::new();
+                let mut opts = crate::sim::SimOptions::from_profile(profile);
+                opts.unlocked = unlocked;
+                let sim = SimRig::spawn_with(profile, &bus, opts);
+                (bus, Some(sim))
+            }
+        };
         let t = crate::can::open_with_sim(uri, &bus)
             .await
             .map_err(|e| e.to_string())?;
-        (t, Some(sim), None)
+        (t, sim, None)
     } else {
         let lock = crate::can::BusLock::acquire(uri).map_err(|e| e.to_string())?;
         (

@@ -137,9 +137,11 @@ pub struct RecorderOptions {
     /// Target uncompressed chunk size (default 1 MiB); a full chunk closes by itself.
     pub chunk_size: u64,
     pub clock: Arc<dyn MonotonicClock>,
-    /// The most the file may grow to; past it writes fail as on a full disk (ENOSPC).
-    /// None (the default): as large as the disk allows.
-    pub max_file_bytes: Option<u64>,
+    /// A quota: the bytes every file written with these options may still take, shared and
+    /// counted down as they are written (a caller may lower it at any time, to 0 for a full
+    /// disk); past it writes fail as on a full disk (ENOSPC). None (the default): as much
+    /// as the disk holds.
+    pub quota_bytes: Option<Arc<AtomicU64>>,
 }
 
 impl Default for RecorderOptions {
@@ -150,7 +152,7 @@ impl Default for RecorderOptions {
             compression: ChunkCompression::Zstd,
             chunk_size: 1024 * 1024,
             clock: Arc::new(SystemClock::default()),
-            max_file_bytes: None,
+            quota_bytes: None,
         }
     }
 }
@@ -162,7 +164,7 @@ impl std::fmt::Debug for RecorderOptions {
             .field("capacity", &self.capacity)
             .field("compression", &self.compression)
             .field("chunk_size", &self.chunk_size)
-            .field("max_file_bytes", &self.max_file_bytes)
+            .field("quota_bytes", &self.quota_bytes)
             .finish_non_exhaustive()
     }
 }
@@ -386,18 +388,18 @@ fn mcap_message(e: &mcap::McapError) -> String {
 
 type McapWriter = mcap::Writer<BufWriter<LogFile>>;
 
-/// The log file, with the size cap of [`RecorderOptions::max_file_bytes`]: a write that would
-/// pass it writes what fits and then fails with ENOSPC, as a full disk does.
+/// The log file, with the quota of [`RecorderOptions::quota_bytes`]: a write that would pass
+/// it writes what fits and then fails with ENOSPC, as a full disk does.
 struct LogFile {
     file: File,
-    cap: Option<u64>,
+    cap: Option<Arc<AtomicU64>>,
     pos: u64,
 }
 
 impl io::Write for LogFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let room = match self.cap {
-            Some(cap) => cap.saturating_sub(self.pos),
+        let room = match &self.cap {
+            Some(cap) => cap.load(Ordering::Relaxed),
             None => u64::MAX,
         };
         if room == 0 && !buf.is_empty() {
@@ -406,6 +408,11 @@ impl io::Write for LogFile {
         let n = buf.len().min(usize::try_from(room).unwrap_or(usize::MAX));
         let n = self.file.write(&buf[..n])?;
         self.pos += n as u64;
+        if let Some(cap) = &self.cap {
+            let _ = cap.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |c| {
+                Some(c.saturating_sub(n as u64))
+            });
+        }
         Ok(n)
     }
     fn flush(&mut self) -> io::Result<()> {
@@ -463,7 +470,7 @@ impl Session {
             .chunk_size(Some(options.chunk_size))
             .create(BufWriter::new(LogFile {
                 file,
-                cap: options.max_file_bytes,
+                cap: options.quota_bytes.clone(),
                 pos: 0,
             }))
             .map_err(|e| fail(&e))?;
@@ -811,16 +818,18 @@ impl RecorderHandle {
     }
 }
 
-/// Installs a panic hook that finishes the log before the previous hook runs, so a
-/// panicking console leaves a complete file. The hook holds the recorder weakly: it does
-/// not keep the recorder alive, and does nothing once the recorder is gone.
+/// Installs a panic hook that flushes the log (everything sent so far is on disk) before the
+/// previous hook runs. It does not finish the file: a panic caught by tokio in one task does
+/// not end the session, which goes on recording; a panic that ends the process finishes the
+/// file as the unwinding drops the last handle, and even without that the file reads back
+/// to this flush. The hook holds the recorder weakly: it does not keep it alive.
 pub fn install_panic_flush(handle: &RecorderHandle) {
     let weak = handle.downgrade();
     let previous = panic::take_hook();
     panic::set_hook(Box::new(move |info| {
         if let Some(inner) = weak.upgrade() {
             let handle = RecorderHandle { inner };
-            let _ = handle.finish();
+            let _ = handle.flush_sync();
         }
         previous(info);
     }));

@@ -39,6 +39,10 @@ const ENABLE_TIMEOUT: Duration = Duration::from_millis(1000);
 const CONTROLWORD_RETRY: Duration = Duration::from_millis(100);
 /// Margin added to the computed quick-stop ramp before the disable controlword.
 const DISABLE_MARGIN: Duration = Duration::from_millis(20);
+/// After a trip, stop commands are repeated this often to drives still powered...
+const STOP_RESEND: Duration = Duration::from_millis(10);
+/// ... for at most this long (the drives' own heartbeat watchdog takes over after it).
+const STOP_ENFORCE_FOR: Duration = Duration::from_secs(2);
 /// A halted axis counts as standing still below this motor speed.
 const STANDSTILL_RPM: f64 = 1.0;
 /// Longest controlled halt before `stop` gives up waiting and disables.
@@ -126,6 +130,9 @@ pub(super) struct Core {
     tripped: bool,
     pending_trip: Option<RigFault>,
     pending_disable: Option<Duration>,
+    /// After a trip: (next resend, give up at). Until every drive reports its power stage
+    /// off, the stop commands are sent again, so a lost frame cannot leave an axis moving.
+    stop_enforce: Option<(Duration, Duration)>,
     transport_dead: bool,
     estop_closed: bool,
     cmd_closed: bool,
@@ -233,6 +240,7 @@ impl Core {
             tripped: false,
             pending_trip: None,
             pending_disable: None,
+            stop_enforce: None,
             transport_dead: false,
             estop_closed: false,
             cmd_closed: false,
@@ -411,6 +419,8 @@ impl Core {
                 .fold(0.0, f64::max);
             let ramp = Duration::from_secs_f64(max_rpm / f64::from(QUICK_STOP_DECELERATION_RPM_S));
             self.pending_disable = Some(self.now() + ramp + DISABLE_MARGIN);
+            let now = self.now();
+            self.stop_enforce = Some((now + STOP_RESEND, now + STOP_ENFORCE_FOR));
         }
         if !self.faults.iter().any(|f| f.reason == fault.reason) {
             self.faults.push(fault.clone());
@@ -458,6 +468,7 @@ impl Core {
             hb_lost,
             self.jog.as_ref().map(|j| j.deadline),
             self.pending_disable,
+            self.stop_enforce.map(|(next, _)| next),
             self.op_deadline,
         ]
         .into_iter()
@@ -594,6 +605,45 @@ impl Core {
         {
             self.disable_all().await;
         }
+        if let Some((next, until)) = self.stop_enforce
+            && now >= next
+        {
+            self.enforce_stop(now, until).await;
+        }
+    }
+
+    /// Sends the quick stop (during the ramp) or the disable (after it) again to every drive
+    /// whose last statusword still shows its power stage on.
+    async fn enforce_stop(&mut self, now: Duration, until: Duration) {
+        let ramping = self.pending_disable.is_some();
+        let mut all_off = true;
+        for i in 0..6 {
+            let state = self.axes[i]
+                .statusword
+                .and_then(|sw| State::from_statusword(sw).ok());
+            let on = match state {
+                Some(State::OperationEnabled) => true,
+                Some(State::QuickStopActive | State::SwitchedOn) => !ramping,
+                Some(State::FaultReactionActive) => false,
+                Some(_) => false,
+                None => true,
+            };
+            if !on {
+                continue;
+            }
+            all_off = false;
+            let word = if ramping {
+                cw::QUICK_STOP_CMD
+            } else {
+                cw::DISABLE_VOLTAGE
+            };
+            let mode = self.axes[i].mode;
+            let f = self.layouts[i].controlword_frame(word, mode);
+            if self.send(f, Class::Safety).await.is_ok() {
+                self.axes[i].last_cw = word;
+            }
+        }
+        self.stop_enforce = (!all_off && now < until).then_some((now + STOP_RESEND, until));
     }
 
     // ---- frames ------------------------------------------------------------------
@@ -1770,6 +1820,7 @@ impl Core {
         self.tripped = false;
         self.pending_trip = None;
         self.pending_disable = None;
+        self.stop_enforce = None;
         for i in 0..6 {
             let mode = self.axes[i].mode;
             self.controlword(i, cw::DISABLE_VOLTAGE, mode).await?;

@@ -43,8 +43,10 @@ pub const JOG_TIMEOUT_MS: u64 = 300;
 pub const BOOT_TIMEOUT_MS: u64 = 3000;
 /// Longest homing run before it is declared failed.
 pub const HOMING_TIMEOUT_MS: u64 = 120_000;
-/// Quick stop deceleration written to 0x6085 (rpm/s at the motor, EPOS2 default).
-pub const QUICK_STOP_DECELERATION_RPM_S: u32 = 10_000;
+/// Quick stop deceleration written to 0x6085 (rpm/s at the motor; 5x the EPOS2 default):
+/// 2000 rpm (a carriage at 0.16 m/s) stops in 40 ms, so the drive's own heartbeat watchdog
+/// (150 ms) plus this ramp stays within 200 ms when the console cannot reach the drives.
+pub const QUICK_STOP_DECELERATION_RPM_S: u32 = 50_000;
 /// Profile acceleration and deceleration for jogs and halts (0x6083/0x6084, rpm/s).
 pub const PROFILE_ACCELERATION_RPM_S: u32 = 10_000;
 /// Capacity of the event broadcast: a console that lags further loses events (`Lagged`).
