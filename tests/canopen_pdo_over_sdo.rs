@@ -77,6 +77,7 @@ fn client_configures_tpdo_on_server_and_pdo_round_trips() {
         cob_id: PdoId::tpdo(2).default_cob_id(node).unwrap(),
         transmission_type: transmission::EVENT_PROFILE,
         inhibit_time_100us: Some(10),
+        event_timer_ms: None,
         mapping: mapping.clone(),
     };
     let mut c = SdoClient::new(node, Duration::from_millis(100));

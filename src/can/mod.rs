@@ -2,8 +2,8 @@
 //! `sim`, `socketcan:IFACE`, `slcan:/dev/ttyXXX[@BITRATE]`, `slcan+tcp:HOST:PORT[@BITRATE]`.
 
 pub mod bench;
-pub mod lock;
 mod frame;
+pub mod lock;
 mod prng;
 pub mod sim;
 pub mod slcan;

@@ -271,6 +271,9 @@ pub struct PdoConfig {
     pub transmission_type: u8,
     /// TPDO inhibit time in 100 µs units (written only for TPDOs).
     pub inhibit_time_100us: Option<u16>,
+    /// TPDO event timer, ms (sub 5): the PDO is sent at least this often, so a lost frame
+    /// is repeated. Written only for TPDOs.
+    pub event_timer_ms: Option<u16>,
     pub mapping: PdoMapping,
 }
 
@@ -288,6 +291,9 @@ impl PdoConfig {
         ];
         if let (PdoKind::Tpdo, Some(t)) = (self.pdo.kind, self.inhibit_time_100us) {
             w.push(SdoWrite::new(comm, 3, &t.to_le_bytes()));
+        }
+        if let (PdoKind::Tpdo, Some(t)) = (self.pdo.kind, self.event_timer_ms) {
+            w.push(SdoWrite::new(comm, 5, &t.to_le_bytes()));
         }
         w.push(SdoWrite::new(map, 0, &[0]));
         for (i, e) in self.mapping.entries().iter().enumerate() {
@@ -348,6 +354,7 @@ mod tests {
             cob_id: 0x281,
             transmission_type: transmission::EVENT_PROFILE,
             inhibit_time_100us: Some(10),
+            event_timer_ms: None,
             mapping: PdoMapping::new(vec![
                 MappingEntry::new(0x6041, 0, 16),
                 MappingEntry::new(0x20C4, 1, 16),
@@ -379,6 +386,7 @@ mod tests {
             cob_id: 0x401,
             transmission_type: transmission::EVENT_PROFILE,
             inhibit_time_100us: Some(10),
+            event_timer_ms: None,
             mapping: PdoMapping::new(vec![MappingEntry::new(0x20C1, 0, 64)]).unwrap(),
         };
         let w = cfg.sdo_writes();

@@ -105,7 +105,7 @@ struct Connection {
 const LOG_WATCH: Duration = Duration::from_millis(20);
 /// While connected the session flushes its log this often on its own clock (the simulated
 /// one in tests), besides the recorder's own flush each second of wall time.
-const LOG_FLUSH: Duration = Duration::from_millis(500);
+const LOG_FLUSH: Duration = Duration::from_millis(250);
 
 /// A jog ends when no jog command arrives within this (the dead-man), as the rig's own.
 const JOG_DEADMAN: Duration = Duration::from_millis(crate::rig::JOG_TIMEOUT_MS);
@@ -161,11 +161,7 @@ impl SessionHandle {
     /// e-stop for a reason other than the operator's key (the terminal lost, SIGTERM, a
     /// panic): the same line as [`Command::EStop`], with the reason carried to the log.
     pub fn estop_because(&self, reason: &str) {
-        *self
-            .estop
-            .reason
-            .lock()
-            .unwrap_or_else(|e| e.into_inner()) = Some(reason.to_string());
+        *self.estop.reason.lock().unwrap_or_else(|e| e.into_inner()) = Some(reason.to_string());
         self.send(Command::EStop);
     }
 
@@ -307,7 +303,12 @@ impl Driver {
         };
         let machine = self.console.selection.unlocked.machine_name();
         let options = self.hooks.recorder.clone().unwrap_or_default();
-        match Recorder::new(dir, &machine).options(options).start(wall_ns()) {
+        // The first flush proves the file takes data (a full disk fails here, not later).
+        let started = Recorder::new(dir, &machine)
+            .options(options)
+            .start(wall_ns())
+            .and_then(|h| h.flush_sync().map(|()| h));
+        match started {
             Ok(h) => {
                 crate::record::install_panic_flush(&h);
                 self.log(format!("recording to {}", h.path().display()));

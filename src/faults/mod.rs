@@ -324,7 +324,10 @@ struct Drives(Arc<Mutex<Vec<DriveHandle>>>);
 impl Drives {
     fn of(sim: &SimRig) -> Drives {
         Drives(Arc::new(Mutex::new(
-            sim.nodes().iter().filter_map(|n| sim.drive(n.get())).collect(),
+            sim.nodes()
+                .iter()
+                .filter_map(|n| sim.drive(n.get()))
+                .collect(),
         )))
     }
 
@@ -608,10 +611,7 @@ impl Run {
         if !self.connect_home().await {
             return None;
         }
-        if matches!(
-            case.fault,
-            Fault::Sighup | Fault::Sigterm | Fault::TuiPanic
-        ) {
+        if matches!(case.fault, Fault::Sighup | Fault::Sigterm | Fault::TuiPanic) {
             self.start_tui();
         }
         match case.phase {
@@ -681,9 +681,9 @@ impl Run {
         match self.case.fault {
             Fault::HeartbeatLost => self.drive(5).set_heartbeat_muted(true),
             Fault::FollowingError => self.drive(2).inject_fault(InjectedFault::FollowingError),
-            Fault::BufferUnderflow => self.drive(2).inject_fault(InjectedFault::Code(
-                crate::canopen::emcy::codes::IPM_BUFFER,
-            )),
+            Fault::BufferUnderflow => self
+                .drive(2)
+                .inject_fault(InjectedFault::Code(crate::canopen::emcy::codes::IPM_BUFFER)),
             Fault::OverCurrent => self.drive(2).inject_fault(InjectedFault::OverCurrent),
             Fault::LimitSwitch => self.drive(2).inject_fault(InjectedFault::NegativeLimit),
             Fault::BusOff => self.bus.set_bus_off(true),
@@ -709,9 +709,14 @@ impl Run {
 
     /// Polls every millisecond of sim time: when the console reached faulted or e-stopped,
     /// when every axis was at rest and off.
-    async fn watch(&self, injected: Instant, deadline_s: f64) -> (Option<Instant>, Option<Instant>) {
+    async fn watch(
+        &self,
+        injected: Instant,
+        deadline_s: f64,
+    ) -> (Option<Instant>, Option<Instant>) {
         let mut detected = None;
         let mut stopped = None;
+        let mut rest_since: Option<Instant> = None;
         // Losses may strike late: a homing runs for seconds.
         let horizon = injected
             + if matches!(self.case.fault, Fault::FrameLoss(_)) {
@@ -719,13 +724,13 @@ impl Run {
             } else {
                 Duration::from_secs(3)
             };
-        let expects_stop = !matches!(
-            self.case.phase,
-            Phase::Connect | Phase::Planning
-        );
+        let expects_stop = !matches!(self.case.phase, Phase::Connect | Phase::Planning);
         let _ = deadline_s;
         while Instant::now() < horizon {
             let st = self.handle.snapshot().console.state;
+            if std::env::var_os("PKMCTL_FAULTS_STATES").is_some() {
+                eprintln!("{:>6} ms {st}", (Instant::now() - injected).as_millis());
+            }
             if detected.is_none() && matches!(st, State::Faulted | State::EStopped) {
                 detected = Some(Instant::now());
             }
@@ -735,17 +740,39 @@ impl Run {
                     .iter()
                     .map(|d| {
                         d.with_drive(|s| {
-                            format!("{}:{:.0}:{}", u8::from(s.is_power_enabled()), s.motor_state().1 / 4096.0 * 60.0, s.state())
+                            format!(
+                                "{}:{:.0}:{}",
+                                u8::from(s.is_power_enabled()),
+                                s.motor_state().1 / 4096.0 * 60.0,
+                                s.state()
+                            )
                         })
                     })
                     .collect();
-                eprintln!("{:>4} ms {}", (Instant::now() - injected).as_millis(), line.join(" "));
+                eprintln!(
+                    "{:>4} ms {}",
+                    (Instant::now() - injected).as_millis(),
+                    line.join(" ")
+                );
             }
             if stopped.is_none() && expects_stop && self.drives.all_stopped() {
                 stopped = Some(Instant::now());
             }
-            let done_moving = !st.is_transient() && !matches!(st, State::Faulted | State::EStopped);
-            if (detected.is_some() && (stopped.is_some() || !expects_stop)) || done_moving {
+            let at_rest = !st.is_transient() && !matches!(st, State::Faulted | State::EStopped);
+            if !at_rest {
+                rest_since = None;
+            } else if rest_since.is_none() {
+                rest_since = Some(Instant::now());
+            }
+            if detected.is_some() && (stopped.is_some() || !expects_stop) {
+                break;
+            }
+            if rest_since.is_some() {
+                // The motion ended without a fault: the losses end with the phase they
+                // were injected into.
+                if matches!(self.case.fault, Fault::FrameLoss(_)) {
+                    self.bus.set_drop_fraction(0.0);
+                }
                 break;
             }
             tokio::time::sleep(Duration::from_millis(1)).await;
@@ -793,8 +820,7 @@ impl Run {
                     self.fail(format!("console {st} ({reason}), not faulted or e-stopped"));
                 }
                 for n in case.fault.names() {
-                    if !reason.contains(n) && !snap.console.faults.iter().any(|f| f.contains(n))
-                    {
+                    if !reason.contains(n) && !snap.console.faults.iter().any(|f| f.contains(n)) {
                         self.fail(format!("the reason does not name `{n}`: {reason}"));
                     }
                 }
@@ -823,10 +849,7 @@ impl Run {
 
     async fn recover(&mut self) -> Option<bool> {
         let case = self.case;
-        if matches!(
-            case.fault,
-            Fault::Sighup | Fault::Sigterm | Fault::TuiPanic
-        ) {
+        if matches!(case.fault, Fault::Sighup | Fault::Sigterm | Fault::TuiPanic) {
             // The console has left (that is the reaction); a restart is the recovery.
             return None;
         }
@@ -895,12 +918,18 @@ impl Run {
             self.fail("the session log does not hold the fault");
         }
         if recovered == Some(false) && self.case.fault != Fault::LogUnwritable {
-            self.fail("reset did not recover");
+            self.fail(format!(
+                "reset did not recover ({}: {})",
+                snap.console.state, snap.console.reason
+            ));
         }
         Outcome {
             case: self.case,
             state: self.faulted_state.unwrap_or(snap.console.state),
-            reason: self.faulted_reason.clone().unwrap_or(snap.console.reason.clone()),
+            reason: self
+                .faulted_reason
+                .clone()
+                .unwrap_or(snap.console.reason.clone()),
             detected_s,
             stopped_s,
             deadline_s,
@@ -921,11 +950,11 @@ impl Run {
         let handle = self.handle.clone();
         let panic_now = self.panic_now.clone();
         self.tui = Some(tokio::spawn(async move {
-            let mut term =
-                match ratatui::Terminal::new(ratatui::backend::TestBackend::new(80, 24)) {
-                    Ok(t) => t,
-                    Err(_) => return,
-                };
+            let mut term = match ratatui::Terminal::new(ratatui::backend::TestBackend::new(80, 24))
+            {
+                Ok(t) => t,
+                Err(_) => return,
+            };
             let mut app = crate::tui::App::new(Vec::new(), true);
             let looped = crate::tui::guard(&handle, async {
                 tokio::select! {

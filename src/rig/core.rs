@@ -1313,6 +1313,23 @@ impl Core {
                 });
             }
         }
+        // A drive still in fault from before this connection (typically the heartbeat of a
+        // console that went away) is reset once, and says so; a fault that stays is reported.
+        for i in 0..6 {
+            let v = self.sdo(i, obj::STATUSWORD, 0, None).await?;
+            let Some(b) = v.get(..2) else { continue };
+            let sw = u16::from_le_bytes([b[0], b[1]]);
+            if matches!(drive_state(Some(sw)), Some(State::Fault)) {
+                self.log(format!(
+                    "{}: in fault before this connection (statusword 0x{sw:04X}): fault reset",
+                    self.axis(i).label()
+                ));
+                self.sdo_write(i, obj::CONTROLWORD, 0, &cw::FAULT_RESET_CMD.to_le_bytes())
+                    .await?;
+                self.sdo_write(i, obj::CONTROLWORD, 0, &0u16.to_le_bytes())
+                    .await?;
+            }
+        }
         for i in 0..6 {
             for w in configuration_writes(&self.cfg, &self.cfg.axes[i].clone()) {
                 self.sdo_write(i, w.index, w.sub, &w.data).await?;

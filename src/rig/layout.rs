@@ -46,6 +46,9 @@ impl PdoLayout {
             cob_id: cob(pdo, node),
             transmission_type: ty,
             inhibit_time_100us: inhibit,
+            // No event timer yet: the homing wait would take a periodic statusword sent
+            // before the drive saw the start for "attained" (see the fault campaign).
+            event_timer_ms: None,
             mapping: m,
         };
         let ev = transmission::EVENT_PROFILE;
