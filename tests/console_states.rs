@@ -234,3 +234,74 @@ fn selection_change_discards_the_plan_and_quit_stops_motion() {
     assert!(fx.contains(&Effect::Disconnect));
     assert!(fx.contains(&Effect::Quit));
 }
+
+fn optimum(w1: f64, tau: f64, kappa: f64) -> pkmctl::resolve::ParetoPoint {
+    pkmctl::resolve::ParetoPoint {
+        w_torque: w1,
+        w_kappa: 1.0 - w1,
+        max_torque_nm: tau,
+        max_kappa: kappa,
+        x: vec![0.0],
+    }
+}
+
+#[test]
+fn a_pareto_sweep_plans_without_losing_the_plan_and_ignores_stale_outcomes() {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "unlock 1").unwrap();
+    cmd(&mut c, "optimise").unwrap();
+    c.event(Event::Planned(Ok(Box::new(plan_for(
+        &p,
+        &[1],
+        SchemeKind::Prepositioning,
+        &[-0.0591],
+    )))));
+    assert_eq!(c.state, State::Planned);
+    let fx = cmd(&mut c, "pareto 3").unwrap();
+    let Effect::StartPareto { id, points, .. } = fx[0].clone() else {
+        panic!("{fx:?}")
+    };
+    assert_eq!((points, c.state), (3, State::Planning));
+    assert!(c.plan.is_some(), "the sweep keeps the plan");
+    assert_eq!(refused(&mut c, "optimise"), "optimise: busy (planning)");
+    // An optimiser's late answer does not end the sweep; an older sweep's points are dropped.
+    c.event(Event::Planned(Err("cancelled".into())));
+    c.event(Event::ParetoPoint(id - 1, optimum(0.0, 9.0, 9.0)));
+    assert_eq!(c.state, State::Planning);
+    c.event(Event::ParetoPoint(id, optimum(0.0, 0.20, 1.40)));
+    c.event(Event::ParetoPoint(id, optimum(0.5, 0.19, 1.45)));
+    c.event(Event::ParetoPoint(id, optimum(1.0, 0.19, 1.50)));
+    c.event(Event::ParetoDone(id, Ok(())));
+    assert_eq!(c.state, State::Planned);
+    assert_eq!(c.pareto.points.len(), 3);
+    assert_eq!(c.pareto.front(), vec![true, true, false]);
+    assert!(!c.pareto.running);
+    assert!(
+        c.reason.contains("3 points, 2 on the front"),
+        "{}",
+        c.reason
+    );
+    // Cancel ends a sweep through its own outcome; an e-stop ends it at once.
+    cmd(&mut c, "pareto").unwrap();
+    assert_eq!(c.pareto.total, PARETO_POINTS);
+    assert!(matches!(
+        cmd(&mut c, "cancel").unwrap()[0],
+        Effect::CancelOptimiser
+    ));
+    c.event(Event::ParetoDone(c.pareto.id, Err("cancelled".into())));
+    assert_eq!(c.state, State::Planned);
+    assert!(
+        c.reason.contains("after 0 of 11 points: cancelled"),
+        "{}",
+        c.reason
+    );
+    cmd(&mut c, "pareto 2").unwrap();
+    let fx = cmd(&mut c, "estop").unwrap();
+    assert!(fx.contains(&Effect::CancelOptimiser));
+    assert!(!c.pareto.running);
+    c.event(Event::ParetoPoint(c.pareto.id, optimum(0.0, 0.2, 1.4)));
+    c.event(Event::ParetoDone(c.pareto.id, Ok(())));
+    assert_eq!(c.state, State::EStopped);
+    assert!(c.pareto.points.is_empty());
+}

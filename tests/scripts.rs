@@ -135,3 +135,39 @@ async fn a_failed_expectation_names_file_and_line() {
     assert_eq!(e.line, 2);
     assert!(e.message.contains("expected cost < 0.1"), "{e}");
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_script_runs_a_pareto_sweep_and_keeps_the_plan() {
+    let path = std::env::temp_dir().join(format!("pkmctl-pareto-{}.pkm", std::process::id()));
+    std::fs::write(
+        &path,
+        "unlock 1\noptimise\npareto 3\nexpect state planned\nexpect cost < 1.3\n",
+    )
+    .unwrap();
+    let src = std::fs::read_to_string(&path).unwrap();
+    let lines = parse_script(&src, &path).unwrap();
+    let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
+    let (handle, join) = session::spawn(SessionOptions {
+        profile: Profile::load(&profile_path).unwrap(),
+        profile_path,
+        bus_uri: "sim".into(),
+        log_dir: None,
+    });
+    let mut rep = Collect(Vec::new());
+    let r = run_script(&lines, &path, &handle, &mut rep).await;
+    assert!(r.is_ok(), "{r:?}\n{}", rep.0.join("\n"));
+    let sweep = handle.snapshot().console.pareto.clone();
+    assert_eq!(sweep.total, 3);
+    let w: Vec<f64> = sweep.points.iter().map(|p| p.w_torque).collect();
+    assert_eq!(w, vec![0.0, 0.5, 1.0]);
+    assert!(sweep.points.iter().all(|p| p.feasible()), "{sweep:?}");
+    // All kappa (w1 = 0) gives the least kappa, all torque (w1 = 1) the least torque.
+    let (k, t) = (&sweep.points[0], &sweep.points[2]);
+    assert!(k.max_kappa <= t.max_kappa + 1e-9, "{sweep:?}");
+    assert!(t.max_torque_nm <= k.max_torque_nm + 1e-9, "{sweep:?}");
+    let line = rep.0.iter().find(|l| l.contains("pareto 3")).unwrap();
+    assert!(line.contains("3 points"), "{line}");
+    let _ = handle.submit(Command::Quit).await;
+    join.await.unwrap();
+    let _ = std::fs::remove_file(&path);
+}

@@ -3,11 +3,12 @@
 //! to a `Console` directly, as the session would, so every screen is deterministic.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use pkmctl::canopen::cia402::State as Drive;
 use pkmctl::console::session::Snapshot;
-use pkmctl::console::{Command, Console, JointView, State};
+use pkmctl::console::{Command, Console, JointView, ParetoSweep, State};
 use pkmctl::model::UnlockSet;
 use pkmctl::profile::Profile;
-use pkmctl::resolve::{Phase, Progress, SchemeKind};
+use pkmctl::resolve::{ParetoPoint, Phase, Progress, SchemeKind};
 use pkmctl::tui::{App, TaskEntry, View, bench, capture};
 use std::path::Path;
 use std::sync::Arc;
@@ -48,6 +49,34 @@ fn ch(c: char) -> KeyEvent {
         KeyModifiers::NONE
     };
     KeyEvent::new(KeyCode::Char(c), m)
+}
+
+/// A sweep optimum at torque weight `w1` with its (max kappa, max torque N.m).
+fn optimum(w1: f64, kappa: f64, tau: f64) -> ParetoPoint {
+    ParetoPoint {
+        w_torque: w1,
+        w_kappa: 1.0 - w1,
+        max_torque_nm: tau,
+        max_kappa: kappa,
+        x: vec![0.0],
+    }
+}
+
+/// A finished sweep: four optima on the front, one dominated, one infeasible.
+fn sweep() -> ParetoSweep {
+    ParetoSweep {
+        id: 1,
+        total: 6,
+        points: vec![
+            optimum(0.0, 2.0, 0.6),
+            optimum(0.2, 2.5, 0.45),
+            optimum(0.4, 3.5, 0.5),
+            optimum(0.6, 3.0, 0.4),
+            optimum(0.8, 4.0, 0.35),
+            optimum(1.0, f64::INFINITY, f64::INFINITY),
+        ],
+        running: false,
+    }
 }
 
 /// Press keys, applying the resulting commands to the console as the session would.
@@ -146,7 +175,24 @@ fn help_overlay_lists_every_binding_of_the_key_map() {
     for b in pkmctl::tui::keymap::KEYMAP {
         assert!(big.contains(b.help), "help misses `{}`", b.help);
     }
-    screen!("help_80x24", capture(&app, &snap, 80, 24));
+    // At 80x24 too every binding has its row, its text cut at the column's width.
+    let small = capture(&app, &snap, 80, 24);
+    for b in pkmctl::tui::keymap::KEYMAP {
+        let scope = match b.scope {
+            pkmctl::tui::keymap::Scope::Global => String::new(),
+            pkmctl::tui::keymap::Scope::Views(vs) => format!(
+                "[{}] ",
+                vs.iter().map(|v| &v.title()[..1]).collect::<String>()
+            ),
+        };
+        let row = format!("{} {scope}{}", pkmctl::tui::keymap::keys_label(b), b.help);
+        let head: String = row.chars().take(16).collect();
+        assert!(
+            small.contains(&head),
+            "80x24 help misses `{head}`:\n{small}"
+        );
+    }
+    screen!("help_80x24", small);
     screen!("help_160x48", big);
     press(&mut app, &mut snap, &[key(KeyCode::Esc)]);
     assert!(!app.help);
@@ -192,13 +238,72 @@ fn optimisation_view_shows_progress_and_convergence() {
     c.history = (0..=42)
         .map(|i| (i * 100, 1.2345 + 2.0 / (1.0 + i as f64)))
         .collect();
+    c.pareto = sweep();
     let mut snap = snapshot(c);
-    app.pareto = vec![(2.0, 0.6), (2.5, 0.45), (3.0, 0.4), (4.0, 0.35)];
     press(&mut app, &mut snap, &[key(KeyCode::F(2))]);
     screen!("optimisation_80x24", capture(&app, &snap, 80, 24));
     screen!("optimisation_160x48", capture(&app, &snap, 160, 48));
     let cmds = press(&mut app, &mut snap, &[ch('c')]);
     assert_eq!(cmds, vec![Command::Cancel]);
+}
+
+#[test]
+fn shift_p_starts_a_pareto_sweep_from_any_view_and_shows_the_optimisation_view() {
+    for view in View::ALL {
+        let mut app = app();
+        app.view = view;
+        let mut snap = planned();
+        let cmds = press(&mut app, &mut snap, &[ch('P')]);
+        assert_eq!(
+            cmds,
+            vec![Command::Pareto {
+                points: pkmctl::console::PARETO_POINTS
+            }]
+        );
+        assert_eq!(app.view, View::Optimisation);
+        assert_eq!(snap.console.state, State::Planning);
+        assert!(snap.console.pareto.running);
+        // The plan stays: a sweep does not change the selection.
+        assert!(snap.console.plan.is_some());
+        let text = capture(&app, &snap, 80, 24);
+        assert!(text.contains("Pareto 0/11"), "{text}");
+        assert!(
+            text.contains("sweep       0 of 11 weight pairs done"),
+            "{text}"
+        );
+    }
+}
+
+#[test]
+fn the_pareto_sweep_is_a_scatter_of_max_tau_against_max_kappa() {
+    let mut app = app();
+    app.view = View::Optimisation;
+    let mut snap = planned();
+    let before = capture(&app, &snap, 160, 48);
+    assert!(before.contains("P sweeps the Pareto front"), "{before}");
+    assert!(!before.contains("max tau vs max kappa"), "{before}");
+    snap.console.pareto = sweep();
+    let text = capture(&app, &snap, 160, 48);
+    // The scatter is the right half below the optimiser panel.
+    let chart: String = text
+        .lines()
+        .skip(10)
+        .map(|l| l.chars().skip(80).collect::<String>() + "\n")
+        .collect();
+    assert!(chart.contains("Pareto 6/6: max tau vs max kappa"), "{text}");
+    assert!(chart.contains("max kappa"), "{chart}");
+    assert!(chart.contains("max tau N.m"), "{chart}");
+    // Bounds: kappa 2..4 padded by 10 %, tau 0.35..0.6 by 25 %; the infeasible one left out.
+    assert!(chart.contains("1.80") && chart.contains("4.20"), "{chart}");
+    assert!(chart.contains("0.475"), "{chart}");
+    // Four dots on the front; the dominated optimum in braille.
+    assert_eq!(chart.matches('•').count(), 4, "{chart}");
+    assert!(
+        chart
+            .chars()
+            .any(|c| ('\u{2801}'..='\u{28FF}').contains(&c)),
+        "{chart}"
+    );
 }
 
 #[test]
@@ -267,6 +372,14 @@ fn execution_view_shows_following_errors_and_faults() {
         current_a: [0.1; 6],
         torque_nm: [0.05, -0.05, 0.1, 0.0, 0.0, 0.0],
         setpoint: [1.001, 2.0, -1.0, 0.0101, 0.02, 0.03],
+        drive_state: [
+            Some(Drive::OperationEnabled),
+            Some(Drive::OperationEnabled),
+            Some(Drive::QuickStopActive),
+            Some(Drive::OperationEnabled),
+            Some(Drive::SwitchOnDisabled),
+            Some(Drive::Fault),
+        ],
     };
     c.faults.push("node 4: heartbeat lost".into());
     snap.log_lines = vec![
@@ -279,8 +392,29 @@ fn execution_view_shows_following_errors_and_faults() {
         &mut snap,
         &[key(KeyCode::F(5)), key(KeyCode::Down)],
     );
-    screen!("execution_80x24", capture(&app, &snap, 80, 24));
-    screen!("execution_160x48", capture(&app, &snap, 160, 48));
+    // Each axis row: its drive state beside its position and following error.
+    let narrow = capture(&app, &snap, 80, 24);
+    let row = |text: &str, axis: &str| {
+        text.lines()
+            .find(|l| l.contains(&format!(" {axis} ")))
+            .unwrap_or_else(|| panic!("no row for {axis}:\n{text}"))
+            .to_string()
+    };
+    assert!(
+        row(&narrow, "theta1").contains("op-enabled 1.000   0.001"),
+        "{narrow}"
+    );
+    assert!(row(&narrow, "theta3").contains("quick-stop"), "{narrow}");
+    assert!(row(&narrow, "delta2").contains("sw-on-dis"), "{narrow}");
+    assert!(row(&narrow, "delta3").contains("fault"), "{narrow}");
+    let wide = capture(&app, &snap, 160, 48);
+    assert!(row(&wide, "theta1").contains("operation enabled"), "{wide}");
+    assert!(
+        row(&wide, "delta2").contains("switch on disabled"),
+        "{wide}"
+    );
+    screen!("execution_80x24", narrow);
+    screen!("execution_160x48", wide);
 }
 
 #[test]
@@ -325,6 +459,7 @@ fn the_command_line_accepts_every_script_command() {
         "weights 1 0.5",
         "seed 7",
         "optimise",
+        "pareto 5",
         "cancel",
         "connect",
         "home",
@@ -473,8 +608,20 @@ fn drawing_never_panics_on_odd_states_and_tiny_terminals() {
         p.trace = Default::default();
         p.joint_names.clear();
     }
-    let fresh = snapshot(Console::new(profile()));
-    app.pareto = vec![(f64::NAN, 1.0), (1.0, f64::INFINITY)];
+    let mut fresh = snapshot(Console::new(profile()));
+    fresh.console.pareto = ParetoSweep {
+        id: 1,
+        total: 3,
+        points: vec![
+            optimum(0.0, f64::NAN, 1.0),
+            optimum(0.5, 1.0, f64::INFINITY),
+        ],
+        running: true,
+    };
+    odd.console.pareto = ParetoSweep {
+        points: vec![optimum(0.0, 1.0, 1.0); 3],
+        ..sweep()
+    };
     for snap in [&odd, &empty, &fresh] {
         for v in View::ALL {
             app.view = v;

@@ -517,43 +517,30 @@ pub struct ParetoArgs {
 }
 
 pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
+    use pkmctl::resolve::pareto::{on_front, sweep_point, weight_of};
     use rayon::prelude::*;
     let s = a.machine.setup()?;
     if a.points < 2 {
         bail!("--points: expected at least 2, got {}", a.points);
     }
-    let pts: Vec<(f64, f64, f64, f64)> = (0..a.points)
-        .into_par_iter()
-        .map(|k| {
-            let w1 = k as f64 / (a.points - 1) as f64;
-            let mut ss = Setup {
-                weights: s.weights,
-                ..clone_setup(&s)
-            };
-            ss.weights.w_torque = w1;
-            ss.weights.w_kappa = 1.0 - w1;
-            ss.objective = Objective::Weighted;
-            match optimise_plan(&ss, a.seed, false) {
-                Ok(Ok(p)) => (
-                    w1,
-                    1.0 - w1,
-                    p.evaluation.max_torque_nm,
-                    p.evaluation.max_kappa,
-                ),
-                _ => (w1, 1.0 - w1, f64::INFINITY, f64::INFINITY),
-            }
-        })
-        .collect();
-    let dominated = |i: usize| {
-        pts.iter().enumerate().any(|(j, q)| {
-            j != i && q.2 <= pts[i].2 && q.3 <= pts[i].3 && (q.2 < pts[i].2 || q.3 < pts[i].3)
-        })
+    let coarse = problem(&s, 51);
+    let mid = coarse.resampled(s.task.sample(101));
+    let fine = coarse.resampled(s.task.sample(pkmctl::plan::PLAN_SAMPLES));
+    let opts = OptimiseOptions {
+        seed: a.seed,
+        ..OptimiseOptions::default()
     };
+    let cancel = AtomicBool::new(false);
+    let pts: Vec<_> = (0..a.points)
+        .into_par_iter()
+        .filter_map(|k| sweep_point(&coarse, &mid, &fine, weight_of(k, a.points), &opts, &cancel))
+        .collect();
+    let front = on_front(&pts);
     if a.machine.json {
         let v: Vec<serde_json::Value> = pts
             .iter()
-            .enumerate()
-            .map(|(i, p)| json!({"w_torque": p.0, "w_kappa": p.1, "max_torque_nm": p.2, "max_kappa": p.3, "front": !dominated(i)}))
+            .zip(&front)
+            .map(|(p, f)| json!({"w_torque": p.w_torque, "w_kappa": p.w_kappa, "max_torque_nm": p.max_torque_nm, "max_kappa": p.max_kappa, "front": f}))
             .collect();
         println!("{}", serde_json::Value::Array(v));
     } else {
@@ -562,27 +549,16 @@ pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
             "{:>6} {:>6} {:>12} {:>10}  front",
             "w1", "w2", "max |tau|", "max kappa"
         );
-        for (i, p) in pts.iter().enumerate() {
+        for (p, f) in pts.iter().zip(&front) {
             println!(
                 "{:>6.2} {:>6.2} {:>12.4} {:>10.4}  {}",
-                p.0,
-                p.1,
-                p.2,
-                p.3,
-                if dominated(i) { "" } else { "*" }
+                p.w_torque,
+                p.w_kappa,
+                p.max_torque_nm,
+                p.max_kappa,
+                if *f { "*" } else { "" }
             );
         }
     }
     Ok(0)
-}
-
-fn clone_setup(s: &Setup) -> Setup {
-    Setup {
-        profile: s.profile.clone(),
-        task: s.task.clone(),
-        unlocked: s.unlocked,
-        kind: s.kind,
-        objective: s.objective,
-        weights: s.weights,
-    }
 }

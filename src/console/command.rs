@@ -22,6 +22,11 @@ pub enum Command {
     },
     Seed(u64),
     Optimise,
+    /// Optimise the weighted cost for `points` weight pairs from w1 = 0 to w1 = 1 (w2 = 1 - w1):
+    /// the Pareto sweep of max torque against max kappa.
+    Pareto {
+        points: usize,
+    },
     Cancel,
     Connect,
     Home,
@@ -57,6 +62,7 @@ impl Command {
             Command::Weights { .. } => "weights",
             Command::Seed(_) => "seed",
             Command::Optimise => "optimise",
+            Command::Pareto { .. } => "pareto",
             Command::Cancel => "cancel",
             Command::Connect => "connect",
             Command::Home => "home",
@@ -102,7 +108,12 @@ pub fn words(line: &str) -> Vec<(usize, &str)> {
     out
 }
 
-pub const COMMAND_HELP: &str = "unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit";
+pub const COMMAND_HELP: &str = "unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | pareto [N] | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit";
+
+/// Weight pairs of a `pareto` without a number (w1 = 0, 0.1, ..., 1).
+pub const PARETO_POINTS: usize = 11;
+/// How many weight pairs a `pareto` may ask for.
+pub const PARETO_RANGE: std::ops::RangeInclusive<usize> = 2..=101;
 
 fn err(column: usize, message: impl Into<String>) -> ParseError {
     ParseError {
@@ -214,6 +225,26 @@ fn parse_words(line: &str) -> Result<Vec<Command>, ParseError> {
             one(Command::Seed(s), 2)
         }
         "optimise" | "optimize" | "plan" => one(Command::Optimise, 1),
+        "pareto" => {
+            let points = match arg {
+                None => PARETO_POINTS,
+                Some((col, t)) => t
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|n| PARETO_RANGE.contains(n))
+                    .ok_or_else(|| {
+                        err(
+                            *col,
+                            format!(
+                                "expected a number of weight pairs {}..={}, got `{t}`",
+                                PARETO_RANGE.start(),
+                                PARETO_RANGE.end()
+                            ),
+                        )
+                    })?,
+            };
+            one(Command::Pareto { points }, 2)
+        }
         "cancel" => one(Command::Cancel, 1),
         "connect" => one(Command::Connect, 1),
         "home" => one(Command::Home, 1),
@@ -305,6 +336,17 @@ mod tests {
             parse_command("scheme ongoing-spline:3").unwrap(),
             vec![Command::Scheme(SchemeKind::OngoingSpline { via: 3 })]
         );
+        assert_eq!(
+            parse_command("pareto").unwrap(),
+            vec![Command::Pareto {
+                points: PARETO_POINTS
+            }]
+        );
+        assert_eq!(
+            parse_command("pareto 5").unwrap(),
+            vec![Command::Pareto { points: 5 }]
+        );
+        assert_eq!(parse_command("pareto 1").unwrap_err().column, 8);
         let e = parse_command("unlock 4").unwrap_err();
         assert_eq!(e.column, 8);
         let e = parse_command("jog 2 fast").unwrap_err();

@@ -8,13 +8,15 @@
 pub mod command;
 pub mod recording;
 pub mod session;
+pub mod sweep;
 
-pub use command::{Command, ParseError, PlatformDof, parse_command};
+pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
 
+use crate::canopen::cia402::State as DriveState;
 use crate::model::UnlockSet;
 use crate::plan::{CheckFailure, Plan};
 use crate::profile::Profile;
-use crate::resolve::{Objective, Progress, SchemeKind, Weights};
+use crate::resolve::{Objective, ParetoPoint, Progress, SchemeKind, Weights};
 use std::fmt;
 use std::sync::Arc;
 
@@ -118,6 +120,12 @@ pub struct Selection {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
     StartOptimiser(Selection),
+    /// Start Pareto sweep `id` of the selection over `points` weight pairs.
+    StartPareto {
+        id: u64,
+        selection: Selection,
+        points: usize,
+    },
     CancelOptimiser,
     Connect,
     Home,
@@ -150,6 +158,10 @@ pub enum Effect {
 pub enum Event {
     Progress(Progress),
     Planned(Result<Box<Plan>, String>),
+    /// One optimum of Pareto sweep `id`, in weight order.
+    ParetoPoint(u64, ParetoPoint),
+    /// Sweep `id` has ended (Err: cancelled or failed).
+    ParetoDone(u64, Result<(), String>),
     Connected(Result<(), String>),
     Homed(Result<(), String>),
     JogEnded(Result<(), String>),
@@ -173,6 +185,27 @@ pub struct JointView {
     pub current_a: [f64; 6],
     pub torque_nm: [f64; 6],
     pub setpoint: [f64; 6],
+    /// CiA 402 state of each drive from its last statusword (None before the first).
+    pub drive_state: [Option<DriveState>; 6],
+}
+
+/// The Pareto sweep the console has run or is running.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ParetoSweep {
+    /// Bumped at every start: outcomes of an older sweep are ignored.
+    pub id: u64,
+    /// Weight pairs asked for.
+    pub total: usize,
+    /// The optimima so far, in weight order (w1 = 0 first).
+    pub points: Vec<ParetoPoint>,
+    pub running: bool,
+}
+
+impl ParetoSweep {
+    /// Which points are on the front (`resolve::pareto::on_front`).
+    pub fn front(&self) -> Vec<bool> {
+        crate::resolve::pareto::on_front(&self.points)
+    }
 }
 
 /// The outcome of an execution: measured peaks beside the predicted ones.
@@ -211,6 +244,7 @@ pub struct Console {
     pub progress: Option<Progress>,
     /// (evaluations, best cost): the convergence curve of the last optimisation.
     pub history: Vec<(usize, f64)>,
+    pub pareto: ParetoSweep,
     pub connected: bool,
     pub homed: bool,
     /// The lock pattern the rig was connected with.
@@ -242,6 +276,7 @@ impl Console {
             checks: Vec::new(),
             progress: None,
             history: Vec::new(),
+            pareto: ParetoSweep::default(),
             connected: false,
             homed: false,
             rig_unlocked: None,
@@ -312,6 +347,7 @@ impl Console {
             fx.push(Effect::EStop("operator e-stop".into()));
             if self.state == State::Planning {
                 fx.push(Effect::CancelOptimiser);
+                self.pareto.running = false;
             }
             self.go(State::EStopped, "operator e-stop", &mut fx);
             return Ok(fx);
@@ -402,6 +438,38 @@ impl Console {
                 self.history.clear();
                 fx.push(Effect::StartOptimiser(self.selection.clone()));
                 self.go(State::Planning, "optimising", &mut fx);
+            }
+            Command::Pareto { points } => {
+                if st.is_transient() {
+                    return Err(refuse(&name, format!("busy ({st})")));
+                }
+                if !PARETO_RANGE.contains(points) {
+                    return Err(refuse(
+                        &name,
+                        format!(
+                            "{points} weight pairs: expected {}..={}",
+                            PARETO_RANGE.start(),
+                            PARETO_RANGE.end()
+                        ),
+                    ));
+                }
+                // The sweep leaves the selection and its plan as they are.
+                self.pareto = ParetoSweep {
+                    id: self.pareto.id + 1,
+                    total: *points,
+                    points: Vec::new(),
+                    running: true,
+                };
+                fx.push(Effect::StartPareto {
+                    id: self.pareto.id,
+                    selection: self.selection.clone(),
+                    points: *points,
+                });
+                self.go(
+                    State::Planning,
+                    format!("Pareto sweep over {points} weight pairs"),
+                    &mut fx,
+                );
             }
             Command::Cancel => {
                 if st != State::Planning {
@@ -544,6 +612,7 @@ impl Console {
                 }
                 if st == State::Planning {
                     fx.push(Effect::CancelOptimiser);
+                    self.pareto.running = false;
                 }
                 self.quit = true;
                 fx.push(Effect::Quit);
@@ -628,7 +697,7 @@ impl Console {
                 self.progress = Some(p);
             }
             Event::Planned(r) => {
-                if self.state != State::Planning {
+                if self.state != State::Planning || self.pareto.running {
                     return fx; // a late result after an e-stop or cancel
                 }
                 match r {
@@ -653,6 +722,34 @@ impl Console {
                         let to = self.resting();
                         self.go(to, format!("planning failed: {e}"), &mut fx);
                     }
+                }
+            }
+            Event::ParetoPoint(id, p) => {
+                if id == self.pareto.id && self.pareto.running {
+                    self.pareto.points.push(p);
+                }
+            }
+            Event::ParetoDone(id, r) => {
+                if id != self.pareto.id || !self.pareto.running {
+                    return fx; // an older sweep, or one stopped by an e-stop
+                }
+                self.pareto.running = false;
+                let msg = match r {
+                    Ok(()) => format!(
+                        "Pareto sweep done: {} points, {} on the front",
+                        self.pareto.points.len(),
+                        self.pareto.front().iter().filter(|f| **f).count()
+                    ),
+                    Err(e) => format!(
+                        "Pareto sweep ended after {} of {} points: {e}",
+                        self.pareto.points.len(),
+                        self.pareto.total
+                    ),
+                };
+                self.messages.push(msg.clone());
+                if self.state == State::Planning {
+                    let to = self.resting();
+                    self.go(to, msg, &mut fx);
                 }
             }
             Event::Connected(r) => match r {

@@ -412,6 +412,13 @@ impl Driver {
                     current_a: j.current_a,
                     torque_nm: j.torque_nm,
                     setpoint: j.setpoint,
+                    drive_state: self.rig.as_ref().map_or([None; 6], |r| {
+                        r.watch_status()
+                            .borrow()
+                            .axes
+                            .each_ref()
+                            .map(|a| a.drive_state)
+                    }),
                 })),
                 RigEvent::Fault(f) => self.feed(Event::Fault(f.reason.clone())),
                 RigEvent::Frame { tx, frame, at_s: _ } => self.record_frame(tx, &frame),
@@ -607,6 +614,11 @@ impl Driver {
                     self.ensure_recorder();
                     self.start_optimiser(sel)
                 }
+                Effect::StartPareto {
+                    id,
+                    selection,
+                    points,
+                } => self.start_pareto(id, selection, points),
                 Effect::CancelOptimiser => self.cancel.store(true, Ordering::SeqCst),
                 Effect::Transition { from, to, reason } => {
                     self.log(format!("{from} -> {to}: {reason}"));
@@ -713,6 +725,21 @@ impl Driver {
         }
     }
 
+    fn start_pareto(&mut self, id: u64, sel: Selection, points: usize) {
+        let cancel = Arc::new(AtomicBool::new(false));
+        self.cancel = cancel.clone();
+        let ev = self.ev_tx.clone();
+        let profile = self.opts.profile.clone();
+        let tasks_dir = self
+            .opts
+            .profile_path
+            .parent()
+            .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"));
+        std::thread::spawn(move || {
+            super::sweep::run_pareto(&profile, &tasks_dir, &sel, points, id, &cancel, &ev)
+        });
+    }
+
     fn start_optimiser(&mut self, sel: Selection) {
         let cancel = Arc::new(AtomicBool::new(false));
         self.cancel = cancel.clone();
@@ -784,6 +811,14 @@ fn event_line(ev: &Event) -> Option<String> {
         Event::Progress(_) | Event::Joints(_) => None,
         Event::Planned(Ok(p)) => Some(format!("planned: cost {:.4}", p.cost.cost)),
         Event::Planned(Err(e)) => Some(format!("planning: {e}")),
+        Event::ParetoPoint(_, p) => Some(format!(
+            "pareto w1 {:.2} w2 {:.2}: max tau {:.4} N.m, max kappa {:.3}",
+            p.w_torque, p.w_kappa, p.max_torque_nm, p.max_kappa
+        )),
+        Event::ParetoDone(_, r) => Some(format!(
+            "pareto: {}",
+            r.as_ref().map_or_else(|e| e.clone(), |_| "done".into())
+        )),
         Event::Connected(Ok(())) => Some("connected".into()),
         Event::Connected(Err(e)) => Some(format!("connect failed: {e}")),
         Event::Homed(r) => Some(format!(

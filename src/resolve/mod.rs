@@ -4,9 +4,11 @@
 
 mod objective;
 mod optimise;
+pub mod pareto;
 mod scheme;
 pub mod study;
 
 pub use objective::{CostEval, Objective, Problem, Weights};
 pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, optimise};
+pub use pareto::ParetoPoint;
 pub use scheme::{Scheme, SchemeKind, SchemeParseError};

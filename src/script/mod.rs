@@ -404,6 +404,11 @@ pub async fn run_script(
                         p.cost.cost, p.evaluation.max_torque_nm, p.evaluation.max_kappa
                     );
                 }
+                if let Some(Command::Pareto { .. }) = cmds.last() {
+                    let sweep = &snap.console.pareto;
+                    let front = sweep.front().iter().filter(|f| **f).count();
+                    detail = format!("{} points, {front} on the front", sweep.points.len());
+                }
                 if let (Some(Command::Execute), Some(m)) =
                     (cmds.last(), snap.console.measured_peak_nm())
                 {

@@ -5,7 +5,7 @@
 use super::geometry::KappaRegion;
 use super::keymap::{self, Action};
 use crate::console::session::Snapshot;
-use crate::console::{Command, ParseError, PlatformDof, State, parse_command};
+use crate::console::{Command, PARETO_POINTS, ParseError, PlatformDof, State, parse_command};
 use crate::model::Task;
 use crate::profile::TaskFile;
 use crate::resolve::{Objective, SchemeKind};
@@ -178,8 +178,6 @@ pub struct App {
     pub no_color: bool,
     pub tasks: Vec<TaskEntry>,
     pub task_cursor: usize,
-    /// (max kappa, max torque N.m) of a Pareto front, when someone computes one.
-    pub pareto: Vec<(f64, f64)>,
     /// The kappa > limit region of the workspace view, for one (delta, alpha, bounds).
     pub(crate) kappa_cache: RefCell<Option<KappaRegion>>,
 }
@@ -198,7 +196,6 @@ impl App {
             no_color,
             tasks,
             task_cursor: 0,
-            pareto: Vec::new(),
             kappa_cache: RefCell::new(None),
         }
     }
@@ -346,6 +343,12 @@ impl App {
             Action::Optimise => {
                 self.view = View::Optimisation;
                 vec![Command::Optimise]
+            }
+            Action::Pareto => {
+                self.view = View::Optimisation;
+                vec![Command::Pareto {
+                    points: PARETO_POINTS,
+                }]
             }
             Action::Cancel => vec![Command::Cancel],
             Action::ToggleAxis(i) => {

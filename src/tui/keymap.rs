@@ -84,6 +84,7 @@ pub enum Action {
     Quit,
     Reset,
     Optimise,
+    Pareto,
     Cancel,
     ToggleAxis(usize),
     TaskUp,
@@ -220,6 +221,13 @@ pub const KEYMAP: &[Binding] = &[
         scope: Scope::Global,
         action: Action::Optimise,
         help: "optimise the selection (plan)",
+        hint: "",
+    },
+    Binding {
+        keys: &[Char('P')],
+        scope: Scope::Global,
+        action: Action::Pareto,
+        help: "Pareto sweep: 11 weight pairs, max tau vs max kappa",
         hint: "",
     },
     Binding {

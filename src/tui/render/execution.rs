@@ -1,7 +1,8 @@
-//! Execution: the rig's axes (positions, setpoints, following errors), the jog target, the
-//! rig status (bus, log), faults, the last execution and the session log.
+//! Execution: the rig's axes (CiA 402 drive states, positions, setpoints, following errors),
+//! the jog target, the rig status (bus, log), faults, the last execution and the session log.
 
 use super::{block, num};
+use crate::canopen::cia402::State as DriveState;
 use crate::console::session::Snapshot;
 use crate::tui::app::{App, JOG_TARGETS, JogTarget};
 use crate::tui::theme::Theme;
@@ -15,14 +16,18 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     let [top, bottom] =
         Layout::vertical([Constraint::Length(12.min(area.height)), Constraint::Min(0)]).areas(area);
     let [axes_area, status_area] =
-        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(top);
+        Layout::horizontal([Constraint::Percentage(64), Constraint::Percentage(36)]).areas(top);
 
     let j = &c.joints;
-    // The velocity column only where there is room for it.
-    let wide = axes_area.width >= 62;
-    let mut head = vec!["", "axis", "mode", "pos", "set", "f.err", "tau"];
+    // The setpoint and velocity columns only where there is room for them.
+    let wide = axes_area.width >= 66;
+    // CiA 402's own names where they fit, else at most 10 columns.
+    let long_names = axes_area.width >= 80;
+    let drive_w = if long_names { 22 } else { 10 };
+    let mut head = vec!["", "axis", "mode", "drive", "pos", "f.err", "tau"];
     if wide {
-        head.insert(6, "vel");
+        head.insert(5, "set");
+        head.insert(7, "vel");
     }
     let header = Row::new(head).style(theme.title());
     let mut rows = Vec::new();
@@ -42,6 +47,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 let (p, prec) = (j.position[i], if i < 3 { 3 } else { 4 });
                 let live = c.connected;
                 let show = |v: f64| if live { num(v, prec) } else { "—".into() };
+                let drive = j.drive_state[i].filter(|_| live);
                 let mut cells = vec![
                     Cell::from(mark),
                     Cell::from(target.name()),
@@ -50,8 +56,16 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                     } else {
                         theme.dim()
                     }),
+                    Cell::from(
+                        drive.map_or("—", |d| if long_names { d.name() } else { drive_label(d) }),
+                    )
+                    .style(match drive {
+                        Some(DriveState::OperationEnabled) => theme.good(),
+                        Some(DriveState::Fault | DriveState::FaultReactionActive) => theme.bad(),
+                        Some(DriveState::QuickStopActive) => theme.warn(),
+                        _ => theme.dim(),
+                    }),
                     Cell::from(show(p)),
-                    Cell::from(show(j.setpoint[i])),
                     Cell::from(show(j.setpoint[i] - p)),
                     Cell::from(if live {
                         num(j.torque_nm[i], 3)
@@ -60,7 +74,8 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                     }),
                 ];
                 if wide {
-                    cells.insert(6, Cell::from(show(j.velocity[i])));
+                    cells.insert(5, Cell::from(show(j.setpoint[i])));
+                    cells.insert(7, Cell::from(show(j.velocity[i])));
                 }
                 cells
             }
@@ -68,6 +83,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 Cell::from(mark),
                 Cell::from(target.name()),
                 Cell::from("pose").style(theme.dim()),
+                Cell::from("jog speed").style(theme.dim()),
                 Cell::from(num(target.speed(), 3)),
                 Cell::from(target.unit()),
             ],
@@ -83,13 +99,14 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         Constraint::Length(2),
         Constraint::Length(6),
         Constraint::Length(4),
-        Constraint::Length(7),
+        Constraint::Length(drive_w),
         Constraint::Length(7),
         Constraint::Length(7),
         Constraint::Length(6),
     ];
     if wide {
-        widths.insert(6, Constraint::Length(7));
+        widths.insert(5, Constraint::Length(7));
+        widths.insert(7, Constraint::Length(7));
     }
     let table = Table::new(rows, widths)
         .header(header)
@@ -108,12 +125,8 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
             yes(c.connected),
             yes(c.homed)
         )),
-        Line::from(format!("bus       {}", snap.bus_uri)),
-        Line::from(format!("log       {}", snap.log_status)),
     ];
-    if let Some(p) = &snap.log_path {
-        st.push(Line::from(format!("          {}", p.display())));
-    }
+    // Most important first: a narrow panel cuts the last lines.
     st.push(Line::from(format!(
         "plan      {}",
         c.plan.as_ref().map_or("none".to_string(), |p| format!(
@@ -131,6 +144,16 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
             num(worst(&e.measured_peak_nm), 3),
             num(worst(&e.predicted_peak_nm), 3)
         )));
+    }
+    st.push(Line::from(format!("bus       {}", snap.bus_uri)));
+    st.push(Line::from(format!("log       {}", snap.log_status)));
+    if let Some(p) = &snap.log_path {
+        // The folder is the session's log folder; the file names the run.
+        let name = p.file_name().map_or_else(
+            || p.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        st.push(Line::from(format!("          {name}")));
     }
     st.push(Line::styled(
         "c connect  h home  g start  e execute  s stop  d disconnect",
@@ -171,4 +194,18 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         Paragraph::new(log).block(block("session log", theme)),
         log_area,
     );
+}
+
+/// A CiA 402 state in at most 10 columns.
+pub(crate) fn drive_label(s: DriveState) -> &'static str {
+    match s {
+        DriveState::NotReadyToSwitchOn => "not-ready",
+        DriveState::SwitchOnDisabled => "sw-on-dis",
+        DriveState::ReadyToSwitchOn => "ready-swon",
+        DriveState::SwitchedOn => "switched",
+        DriveState::OperationEnabled => "op-enabled",
+        DriveState::QuickStopActive => "quick-stop",
+        DriveState::FaultReactionActive => "fault-reac",
+        DriveState::Fault => "fault",
+    }
 }

@@ -220,11 +220,8 @@ fn draw_help(frame: &mut Frame, area: Rect, _app: &App, theme: &Theme) {
             (keymap::keys_label(b), format!("{scope}{}", b.help))
         })
         .collect();
-    let popup = centered(
-        area,
-        area.width.saturating_sub(2),
-        area.height.saturating_sub(2),
-    );
+    // Every row of the screen: at 80x24 the key map just fits in two columns.
+    let popup = centered(area, area.width.saturating_sub(2), area.height);
     frame.render_widget(Clear, popup);
     let block = Block::default().borders(Borders::ALL).title(Span::styled(
         " keys: [S]etup [O]ptimisation [W]orkspace [T]orque [E]xecution; ? or Esc closes ",

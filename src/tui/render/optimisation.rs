@@ -1,4 +1,5 @@
-//! Optimisation: the optimiser's progress, the convergence curve and a Pareto scatter.
+//! Optimisation: the optimiser's progress, the convergence curve, and the Pareto sweep as a
+//! scatter of max torque against max kappa (front and dominated optima apart).
 
 use super::{axis_labels, block, bounds, num, thin};
 use crate::console::State;
@@ -12,12 +13,18 @@ use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Chart, Dataset, GraphType, Paragraph};
 
-pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
+pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme: &Theme) {
     let c = &snap.console;
-    let [top, bottom] =
+    let [stats_area, bottom] =
         Layout::vertical([Constraint::Length(area.height.min(9)), Constraint::Min(0)]).areas(area);
-    let [stats_area, pareto_area] =
-        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(top);
+    // The Pareto scatter beside the convergence once a sweep has been asked for.
+    let (bottom, pareto_area) = if c.pareto.total > 0 {
+        let [l, r] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)])
+            .areas(bottom);
+        (l, Some(r))
+    } else {
+        (bottom, None)
+    };
 
     let mut lines = vec![Line::from(vec![
         Span::raw("state       "),
@@ -33,12 +40,32 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
             if c.state == State::Planning {
                 "  (c cancels)"
             } else {
-                "  (p optimises)"
+                "  (p optimises, P sweeps the Pareto front)"
             },
             theme.dim(),
         ),
     ])];
+    let sweep = &c.pareto;
     match &c.progress {
+        _ if sweep.running => {
+            lines.push(Line::from(format!(
+                "sweep       {} of {} weight pairs done",
+                sweep.points.len(),
+                sweep.total
+            )));
+            if let Some(p) = sweep.points.last() {
+                lines.push(Line::from(format!(
+                    "last        w1 {} w2 {}",
+                    num(p.w_torque, 2),
+                    num(p.w_kappa, 2)
+                )));
+                lines.push(Line::from(format!(
+                    "  max tau   {} N.m   kappa {}",
+                    num(p.max_torque_nm, 4),
+                    num(p.max_kappa, 3)
+                )));
+            }
+        }
         Some(p) => {
             lines.push(Line::from(format!("phase       {}", p.phase)));
             lines.push(Line::from(format!(
@@ -65,42 +92,8 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         stats_area,
     );
 
-    // Pareto: max kappa across, max torque up.
-    let pblock = block("Pareto: max tau vs max kappa", theme);
-    let pts: Vec<(f64, f64)> = app
-        .pareto
-        .iter()
-        .copied()
-        .filter(|(x, y)| x.is_finite() && y.is_finite())
-        .collect();
-    if pts.is_empty() || pareto_area.height < 5 || pareto_area.width < 16 {
-        frame.render_widget(
-            Paragraph::new(Line::styled("no front computed", theme.dim())).block(pblock),
-            pareto_area,
-        );
-    } else {
-        let xb = bounds(pts.iter().map(|p| p.0), 0.05);
-        let yb = bounds(pts.iter().map(|p| p.1), 0.05);
-        let ds = Dataset::default()
-            .marker(Marker::Dot)
-            .graph_type(GraphType::Scatter)
-            .style(theme.fg(Color::Yellow))
-            .data(&pts);
-        let chart = Chart::new(vec![ds])
-            .block(pblock)
-            .x_axis(
-                Axis::default()
-                    .title("kappa")
-                    .bounds(xb)
-                    .labels(axis_labels(xb, 2)),
-            )
-            .y_axis(
-                Axis::default()
-                    .title("N.m")
-                    .bounds(yb)
-                    .labels(axis_labels(yb, 3)),
-            );
-        frame.render_widget(chart, pareto_area);
+    if let Some(a) = pareto_area {
+        pareto(frame, a, snap, theme);
     }
 
     // Convergence: best cost against evaluations.
@@ -139,4 +132,72 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 .labels(axis_labels(yb, 3)),
         );
     frame.render_widget(chart, bottom);
+}
+
+/// The sweep's optima: max kappa across, max torque up; the front as dots, the dominated ones
+/// as fine braille (told apart without colour).
+fn pareto(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
+    let sweep = &snap.console.pareto;
+    let title = if sweep.total == 0 {
+        "Pareto: max tau vs max kappa".to_string()
+    } else {
+        format!(
+            "Pareto {}/{}: max tau vs max kappa",
+            sweep.points.len(),
+            sweep.total
+        )
+    };
+    let pblock = block(&title, theme);
+    let front = sweep.front();
+    let (mut on, mut off) = (Vec::new(), Vec::new());
+    for (p, f) in sweep.points.iter().zip(&front) {
+        if p.feasible() {
+            if *f { &mut on } else { &mut off }.push((p.max_kappa, p.max_torque_nm));
+        }
+    }
+    if on.is_empty() || area.height < 5 || area.width < 16 {
+        let text = if sweep.running {
+            "sweeping ..."
+        } else if sweep.total > 0 {
+            "no feasible optimum"
+        } else {
+            "no sweep yet (P sweeps)"
+        };
+        frame.render_widget(
+            Paragraph::new(Line::styled(text, theme.dim())).block(pblock),
+            area,
+        );
+        return;
+    }
+    let all = || on.iter().chain(&off);
+    // Room around the points: the axis titles sit in the chart's corners.
+    let xb = bounds(all().map(|p| p.0), 0.1);
+    let yb = bounds(all().map(|p| p.1), 0.25);
+    let datasets = vec![
+        Dataset::default()
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Scatter)
+            .style(theme.dim())
+            .data(&off),
+        Dataset::default()
+            .marker(Marker::Dot)
+            .graph_type(GraphType::Scatter)
+            .style(theme.fg(Color::Yellow))
+            .data(&on),
+    ];
+    let chart = Chart::new(datasets)
+        .block(pblock)
+        .x_axis(
+            Axis::default()
+                .title("max kappa")
+                .bounds(xb)
+                .labels(axis_labels(xb, 2)),
+        )
+        .y_axis(
+            Axis::default()
+                .title("max tau N.m")
+                .bounds(yb)
+                .labels(axis_labels(yb, 3)),
+        );
+    frame.render_widget(chart, area);
 }
