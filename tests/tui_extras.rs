@@ -141,12 +141,29 @@ fn readme_capture_is_current() {
     out.push_str("## Key map\n\n");
     out.push_str(&keymap::markdown_table());
     let path = Path::new("src/tui/README-capture.md");
-    if std::env::var_os("PKMCTL_UPDATE_README").is_some() {
+    let update = std::env::var_os("PKMCTL_UPDATE_README").is_some();
+    if update {
         std::fs::write(path, &out).unwrap();
     }
     let on_disk = std::fs::read_to_string(path).unwrap_or_default();
     assert!(
         on_disk == out,
         "src/tui/README-capture.md is stale: PKMCTL_UPDATE_README=1 cargo test --test tui_extras"
+    );
+    // README.md ends with the same screens and key map, from its `## Setup` on.
+    let screens = &out[out.find("## Setup\n").unwrap()..];
+    let readme_path = Path::new("README.md");
+    let mut readme = std::fs::read_to_string(readme_path).unwrap();
+    let at = readme
+        .find("\n## Setup\n")
+        .expect("README.md has the screens")
+        + 1;
+    if update {
+        readme = format!("{}{screens}", &readme[..at]);
+        std::fs::write(readme_path, &readme).unwrap();
+    }
+    assert!(
+        readme[at..].trim_end() == screens.trim_end(),
+        "README.md's screens are stale: PKMCTL_UPDATE_README=1 cargo test --test tui_extras"
     );
 }

@@ -382,6 +382,14 @@ fn execution_view_shows_following_errors_and_faults() {
         ],
     };
     c.faults.push("node 4: heartbeat lost".into());
+    c.last_execution = Some(pkmctl::console::Execution {
+        duration_s: 1.01,
+        measured_peak_nm: [0.2, 0.21, 0.1, 0.05, 0.0, 0.0],
+        predicted_peak_nm: [0.18, 0.19, 0.1, 0.05, 0.0, 0.0],
+        peak_following_error: [0.001; 6],
+    });
+    snap.log_path = Some("logs/20261214-211932-3PRRR.mcap".into());
+    snap.log_status = "recording (120 messages, 0 dropped)".into();
     snap.log_lines = vec![
         "> connect".into(),
         "connected".into(),
@@ -407,7 +415,11 @@ fn execution_view_shows_following_errors_and_faults() {
     assert!(row(&narrow, "theta3").contains("quick-stop"), "{narrow}");
     assert!(row(&narrow, "delta2").contains("sw-on-dis"), "{narrow}");
     assert!(row(&narrow, "delta3").contains("fault"), "{narrow}");
+    // The rig panel keeps what matters first: the last run before the bus and the log.
+    assert!(narrow.contains("last run  1.01 s, peak"), "{narrow}");
+    assert!(narrow.contains("0.210 N.m (pred 0.190)"), "{narrow}");
     let wide = capture(&app, &snap, 160, 48);
+    assert!(wide.contains("20261214-211932-3PRRR.mcap"), "{wide}");
     assert!(row(&wide, "theta1").contains("operation enabled"), "{wide}");
     assert!(
         row(&wide, "delta2").contains("switch on disabled"),

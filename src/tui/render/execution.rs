@@ -153,7 +153,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
             || p.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
         );
-        st.push(Line::from(format!("          {name}")));
+        st.push(Line::from(format!("file      {name}")));
     }
     st.push(Line::styled(
         "c connect  h home  g start  e execute  s stop  d disconnect",
