@@ -249,6 +249,10 @@ fn optimisation_view_shows_progress_and_convergence() {
 
 #[test]
 fn shift_p_starts_a_pareto_sweep_from_any_view_and_shows_the_optimisation_view() {
+    // The help says how many weight pairs the key asks for.
+    let b = pkmctl::tui::keymap::lookup(View::Setup, &ch('P')).unwrap();
+    let n = pkmctl::console::PARETO_POINTS;
+    assert!(b.help.contains(&format!("{n} weight pairs")), "{}", b.help);
     for view in View::ALL {
         let mut app = app();
         app.view = view;
