@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use pkmctl::can::{SimBus, TappedFrame};
 use pkmctl::canopen::cia402::State;
+use pkmctl::console::session::transfer_plan;
 use pkmctl::model::{Manipulator, Task, UnlockSet};
 use pkmctl::plan::Plan;
 use pkmctl::profile::{AxisKind, Profile, TaskFile};
@@ -127,19 +128,42 @@ async fn execute_the_paper_line_from_connect_to_done_on_the_simulated_rig() {
     execute_paper_line(3..6).await;
 }
 
-/// The revolute half of the torque comparison; fails today (see the known gap).
 #[tokio::test(start_paused = true)]
-#[ignore = "revolute measured torques on the sim differ from the plan by ~0.15 N.m"]
 async fn revolute_torques_follow_the_plan_on_the_simulated_rig() {
     execute_paper_line(0..3).await;
 }
 
+/// The paper line as the console runs it on the prototype: the profile's own homing (the
+/// fixture holds the platform at the line's start, carriages at mid-stroke) and PVT
+/// spacing, then the move to the plan's start as a plan through the inverse kinematics
+/// (a joint-space move would drive the chains through configurations that do not close:
+/// the simulated platform then comes back in another assembly mode, whose torques are
+/// not the plan's), then the plan.
 async fn execute_paper_line(torque_axes: std::ops::Range<usize>) {
     let torque_axes = || torque_axes.clone();
-    let s = setup(UnlockSet::ALL).await;
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let sim = SimRig::spawn_with(&base, &bus, SimOptions::from_profile(&base));
+    let rig = rig::connect(&base, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .unwrap();
+    let s = Setup {
+        bus,
+        sim,
+        rig,
+        profile: base,
+    };
     let plan = plan_3prrr(&s.profile);
     s.rig.home().await.unwrap();
-    s.rig.move_to(plan.start_position(), 5.0).await.unwrap();
+    let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
+    let transfer = transfer_plan(&s.profile, &plan, &from).unwrap();
+    s.rig.execute(&transfer).await.unwrap();
+    // The simulated platform stands at the plan's start pose (the same assembly).
+    let pose = s.sim.platform_pose().expect("the platform assembles");
+    let start = [-0.0208, 0.1182, 0.0];
+    for k in 0..3 {
+        assert!((pose[k] - start[k]).abs() < 1e-3, "platform at {pose:?}");
+    }
     let mut events = s.rig.subscribe();
     let report = s.rig.execute(&plan).await.unwrap();
     assert!(
@@ -197,9 +221,9 @@ async fn execute_paper_line(torque_axes: std::ops::Range<usize>) {
             worst_pos[j] = worst_pos[j].max(d.abs());
         }
     }
-    // Currents are noisy (the drive's PVT interpolation of rpm/qc-quantised records
-    // jerks the arms every record): compare torques averaged over 50 ms, as the
-    // drive's own averaged current 0x2027 would be.
+    // Currents are noisy (the drive's PVT spline through rpm/qc-integer records jerks the
+    // arms at every record, see rig::trajectory): compare torques averaged over 50 ms, as
+    // the drive's own averaged current 0x2027 would be.
     let peak = peak_pred.iter().copied().fold(0.0, f64::max);
     let mut worst_tau = [0.0f64; 6];
     for w in run.windows(5) {
@@ -220,9 +244,6 @@ async fn execute_paper_line(torque_axes: std::ops::Range<usize>) {
             worst_pos[j]
         );
     }
-    // KNOWN GAP: on the simulated rig the revolute axes' measured torques differ from
-    // the plan by ~0.15-0.19 N.m (50 ms average) while the prismatic ones agree within
-    // 3 %; only the prismatic axes are asserted (see the ignored test below).
     for j in torque_axes() {
         assert!(
             worst_tau[j] <= 0.1 * peak,
