@@ -16,6 +16,8 @@ pub enum BenchKind {
     Bus,
     /// Time to draw one TUI frame at 80x24 and 200x60.
     Tui,
+    /// The fault matrix on the simulated rig: one row per case, reaction times on the sim clock.
+    Faults,
 }
 
 #[derive(Args, Debug)]
@@ -52,6 +54,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
         BenchKind::Model => bench_model(&a),
         BenchKind::Study => bench_study(&a),
         BenchKind::Bus => bench_bus(&a),
+        BenchKind::Faults => bench_faults(&a),
         BenchKind::Tui => {
             for (w, h, d) in pkmctl::tui::bench::frame_times() {
                 println!(
@@ -184,4 +187,33 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         100.0 * frac
     );
     Ok(0)
+}
+
+fn bench_faults(a: &BenchArgs) -> anyhow::Result<i32> {
+    use pkmctl::faults::{Campaign, TABLE_HEADER, matrix, run_case_blocking};
+    let logs = std::env::temp_dir().join(format!("pkmctl-bench-faults-{}", std::process::id()));
+    let campaign = Campaign::new(&a.profile.profile, &logs)?;
+    let p = &campaign.profile;
+    println!(
+        "profile {}: reaction time {:.0} ms, drive heartbeat timeout {} ms; times on the sim clock \
+         (the slcan case in real time); logs in {}",
+        p.name,
+        p.limits.reaction_time_s * 1e3,
+        p.bus.heartbeat_timeout_ms,
+        logs.display()
+    );
+    println!();
+    println!("{TABLE_HEADER}");
+    let mut failed = 0;
+    let cases = matrix();
+    for case in &cases {
+        let out = run_case_blocking(&campaign, *case)?;
+        if !out.passed() {
+            failed += 1;
+        }
+        println!("{}", out.row());
+    }
+    println!();
+    println!("{} cases, {} passed, {failed} failed", cases.len(), cases.len() - failed);
+    Ok(if failed == 0 { 0 } else { 1 })
 }
