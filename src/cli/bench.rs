@@ -214,6 +214,10 @@ fn bench_faults(a: &BenchArgs) -> anyhow::Result<i32> {
         println!("{}", out.row());
     }
     println!();
-    println!("{} cases, {} passed, {failed} failed", cases.len(), cases.len() - failed);
+    println!(
+        "{} cases, {} passed, {failed} failed",
+        cases.len(),
+        cases.len() - failed
+    );
     Ok(if failed == 0 { 0 } else { 1 })
 }
