@@ -374,10 +374,10 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
     sim_opts.unlocked = crate::model::UnlockSet::ALL;
     let sim = SimRig::spawn_with(&profile, &bus, sim_opts);
     let drives = Drives::of(&sim);
-    if case.fault == Fault::SdoAbort {
-        if let Some(d) = drives.get(3) {
-            d.refuse_sdo(Some((0x1A01, 0x0604_0041)));
-        }
+    if case.fault == Fault::SdoAbort
+        && let Some(d) = drives.get(3)
+    {
+        d.refuse_sdo(Some((0x1A01, 0x0604_0041)));
     }
     let cap = Arc::new(AtomicU64::new(u64::MAX));
     let log_dir = if case.fault == Fault::LogUnwritable {
