@@ -51,7 +51,11 @@ impl ChainState {
 
 /// Solve eq. 1 for every chain at pose `x` with the prismatic axes at `d`, and fill the chain
 /// states (positions, rates, accelerations) and A of eq. 2 in `ws`. No allocation, no trigonometry
-/// but one sin_cos: link directions are built from unit vectors.
+/// but one sin_cos: link directions are built from unit vectors; one square root per chain.
+///
+/// The three chains are independent and each is a long chain of dependent operations, so they
+/// are computed in lockstep (every step for chains 1, 2, 3, then the next step): the processor
+/// overlaps the chains' latencies.
 #[inline]
 pub fn inverse_kinematics(
     m: &Manipulator,
@@ -60,11 +64,18 @@ pub fn inverse_kinematics(
     ws: &mut Workspace,
 ) -> Result<(), Unreachable> {
     let (l1, l2, h) = (m.l1, m.l2, m.h);
+    let (l1l1_m_l2l2, four_l1l1) = (l1 * l1 - l2 * l2, 4.0 * l1 * l1);
+    let (inv_2l1, inv_2l2, two_l2) = (0.5 / l1, 0.5 * m.inv_l2, 2.0 * l2);
     let (sa, ca) = x.x[2].sin_cos();
     let pos = [x.x[0], x.x[1]];
     let vel = [x.x_dot[0], x.x_dot[1]];
     let acc = [x.x_ddot[0], x.x_ddot[1]];
     let (ad, add_) = (x.x_dot[2], x.x_ddot[2]);
+    // Joint points and their rates; v = C - A and what eq. 1 needs of it.
+    let mut v = [[0.0; 2]; CHAINS];
+    let mut dist2 = [0.0; CHAINS];
+    let mut cn = [0.0; CHAINS];
+    let mut radicand = [0.0; CHAINS];
     for i in 0..CHAINS {
         let g = &m.chains[i];
         // e(alpha + eta_i) = R(alpha) e(eta_i)
@@ -84,55 +95,84 @@ pub fn inverse_kinematics(
         s.c_pt = sub(pos, scale(h, u));
         s.c_dot = sub(vel, scale(h * ad, nu));
         s.c_ddot = add(sub(acc, scale(h * add_, nu)), scale(h * ad * ad, u));
-
-        let v = sub(s.c_pt, s.a_pt);
-        let dist2 = dot(v, v);
-        let dist = dist2.sqrt();
-        let inv_d = 1.0 / dist;
-        let c = (dist2 + l1 * l1 - l2 * l2) * inv_d * m.inv_2l1;
-        if c.is_nan() || c.abs() > 1.0 {
+        // With d = |v|: 2 l1 d cos(acos c) = d^2 + l1^2 - l2^2 =: cn, and
+        // 2 l1 d sin(acos c) = m sqrt(4 l1^2 d^2 - cn^2) =: sq. Reachable iff the radicand is
+        // >= 0 (|c| <= 1).
+        v[i] = sub(s.c_pt, s.a_pt);
+        dist2[i] = dot(v[i], v[i]);
+        cn[i] = dist2[i] + l1l1_m_l2l2;
+        radicand[i] = four_l1l1 * dist2[i] - cn[i] * cn[i];
+    }
+    for i in 0..CHAINS {
+        if !(radicand[i] >= 0.0) {
             return Err(Unreachable {
                 chain: i + 1,
                 x_m: x.x[0],
                 y_m: x.x[1],
                 alpha_rad: x.x[2],
                 delta_m: d.delta_m[i],
-                distance_m: dist,
+                distance_m: dist2[i].sqrt(),
                 reach_min_m: (l1 - l2).abs(),
                 reach_max_m: l1 + l2,
             });
         }
-        // theta = atan2(v) + m acos(c): rotate v/|v| by the angle whose cosine is c.
-        let sn = g.mode * (1.0 - c * c).max(0.0).sqrt();
-        let ev = scale(inv_d, v);
-        s.e_theta = [ev[0] * c - ev[1] * sn, ev[0] * sn + ev[1] * c];
+    }
+    let mut inv_den = [0.0; CHAINS];
+    for i in 0..CHAINS {
+        let s = &mut ws.chains[i];
+        let sq = m.chains[i].mode * radicand[i].sqrt();
+        let inv_d2 = 1.0 / dist2[i];
+        // e(theta) = R(acos c) v / d = (cn v + sq n(v)) / (2 l1 d^2), and C - B = v - l1 e(theta)
+        // = ((2 d^2 - cn) v - sq n(v)) / (2 d^2), of length l2.
+        let (vi, nv) = (v[i], perp(v[i]));
+        let cm = 2.0 * dist2[i] - cn[i];
+        let kt = inv_d2 * inv_2l1;
+        let kb = inv_d2 * inv_2l2;
+        s.e_theta = [
+            (cn[i] * vi[0] + sq * nv[0]) * kt,
+            (cn[i] * vi[1] + sq * nv[1]) * kt,
+        ];
+        s.e_beta = [
+            (cm * vi[0] - sq * nv[0]) * kb,
+            (cm * vi[1] - sq * nv[1]) * kb,
+        ];
         s.b_pt = add(s.a_pt, scale(l1, s.e_theta));
-        let cb = sub(s.c_pt, s.b_pt);
-        s.e_beta = scale(m.inv_l2, cb);
-        s.sin_bt = cross(s.e_theta, s.e_beta);
-        s.cos_bt = dot(s.e_theta, s.e_beta);
-
+        // l2 sin(beta - theta) = cross(e(theta), v) = -sq / (2 l1), and
+        // l2 cos(beta - theta) = e(theta).v - l1 = cn / (2 l1) - l1 (the law of cosines).
+        s.sin_bt = -sq * inv_2l1 * m.inv_l2;
+        s.cos_bt = (cn[i] * inv_2l1 - l1) * m.inv_l2;
+        // 1 / (l1 sin(beta - theta)) = -2 l2 / sq
+        inv_den[i] = -two_l2 / sq;
+    }
+    for i in 0..CHAINS {
+        let s = &mut ws.chains[i];
         let n_theta = perp(s.e_theta);
         let n_beta = perp(s.e_beta);
-        let inv_den = 1.0 / (l1 * s.sin_bt);
-        s.theta_dot = dot(s.e_beta, sub(s.c_dot, s.a_dot)) * inv_den;
+        s.theta_dot = dot(s.e_beta, sub(s.c_dot, s.a_dot)) * inv_den[i];
         s.b_dot = add(s.a_dot, scale(l1 * s.theta_dot, n_theta));
         s.beta_dot = dot(n_beta, sub(s.c_dot, s.b_dot)) * m.inv_l2;
+    }
+    for i in 0..CHAINS {
+        let s = &mut ws.chains[i];
+        let n_theta = perp(s.e_theta);
+        let n_beta = perp(s.e_beta);
         s.theta_ddot = (dot(s.e_beta, sub(s.c_ddot, s.a_ddot))
             + l1 * s.theta_dot * s.theta_dot * s.cos_bt
             + l2 * s.beta_dot * s.beta_dot)
-            * inv_den;
+            * inv_den[i];
         s.b_ddot = sub(
             add(s.a_ddot, scale(l1 * s.theta_ddot, n_theta)),
             scale(l1 * s.theta_dot * s.theta_dot, s.e_theta),
         );
         s.beta_ddot = dot(n_beta, sub(s.c_ddot, s.b_ddot)) * m.inv_l2;
-
+    }
+    for i in 0..CHAINS {
+        let s = &ws.chains[i];
         // Row i of A (eq. 2): l2 [cos b, sin b, -h sin(b - eta - alpha)]; sin(b - (alpha+eta)) = cross(u, e_beta).
         ws.a[i] = [
             l2 * s.e_beta[0],
             l2 * s.e_beta[1],
-            -l2 * h * cross(u, s.e_beta),
+            -l2 * h * cross(ws.e_ae[i], s.e_beta),
         ];
     }
     let a = &ws.a;
