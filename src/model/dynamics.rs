@@ -39,11 +39,11 @@ pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) ->
                 + m.s2 * (s.beta_ddot * n_beta[1] - s.beta_dot * s.beta_dot * s.e_beta[1])),
         ];
         let t2 = m.m2 * m.s2 * dot(n_beta, s.b_ddot) + m.i2_pivot * s.beta_ddot;
-        let t2_l2 = t2 / m.l2;
+        let t2_l2 = t2 * m.inv_l2;
 
         // theta_i: link 1 turns with it; link 2's pivot B moves by l1 n(theta) per unit theta_dot,
-        // and beta_dot loses n(beta).(l1 n(theta))/l2 of it.
-        tau[i] += t1 + m.l1 * dot(n_theta, f2) - t2_l2 * m.l1 * dot(n_beta, n_theta);
+        // and beta_dot loses n(beta).(l1 n(theta))/l2 = l1 cos(beta - theta)/l2 of it.
+        tau[i] += t1 + m.l1 * dot(n_theta, f2) - t2_l2 * m.l1 * s.cos_bt;
         if let Some(col) = g.column {
             let e = g.e_gamma;
             tau[col] += m.m0 * dot(e, s.a_ddot) + dot(e, f1) + dot(e, f2) - t2_l2 * dot(n_beta, e);
@@ -63,9 +63,10 @@ pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) ->
     }
     let cof = cofactors(a);
     // A^-T = cof / det, so q_i = sum_k cof[i][k] W_k / det.
+    let inv_det = 1.0 / det;
     let mut q = [0.0; 3];
     for (i, qi) in q.iter_mut().enumerate() {
-        *qi = (cof[i][0] * w[0] + cof[i][1] * w[1] + cof[i][2] * w[2]) / det;
+        *qi = (cof[i][0] * w[0] + cof[i][1] * w[1] + cof[i][2] * w[2]) * inv_det;
     }
     for i in 0..CHAINS {
         let s = &ws.chains[i];

@@ -130,11 +130,12 @@ impl Scheme {
             SchemeKind::Ongoing => {
                 let t = self.duration_s;
                 let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s / t);
+                let (sdot, sddot) = (sd / t, sdd / (t * t));
                 for (k, c) in self.unlocked.chains().enumerate() {
                     let (d0, df) = (x[k], x[m + k]);
                     d.delta_m[c - 1] = d0 + (df - d0) * s;
-                    d.delta_dot[c - 1] = (df - d0) * sd / t;
-                    d.delta_ddot[c - 1] = (df - d0) * sdd / (t * t);
+                    d.delta_dot[c - 1] = (df - d0) * sdot;
+                    d.delta_ddot[c - 1] = (df - d0) * sddot;
                 }
             }
             SchemeKind::OngoingSpline { via } => {
