@@ -1,7 +1,8 @@
 //! Conditioning of the homogenised Jacobian A' (eq. 23-24).
 //!
 //! kappa = sigma_max / sigma_min of A' (A with its third column divided by Lc). Computed in
-//! closed form: the largest eigenvalue l1 of S = A'^T A' by the trigonometric method, then the
+//! closed form: the largest eigenvalue l1 of S = A'^T A' by the trigonometric method (its cosine
+//! of a third of an angle found as the root of a well-conditioned cubic, no libm call), then the
 //! other two from the trace and det(S) = det(A')^2, so the smallest is taken from the
 //! determinant (accurate near a singularity) rather than by cancellation.
 
@@ -18,93 +19,130 @@ pub struct KappaParts {
 /// kappa of the configuration in `ws`; +inf at a singularity of either type, never NaN.
 #[inline]
 pub fn kappa(m: &Manipulator, ws: &Workspace) -> f64 {
-    if ws.chains[..CHAINS].iter().any(|c| c.is_type_i_singular()) {
+    if type_i_singular(ws) {
         return f64::INFINITY;
     }
     kappa_of(&ws.a, m.lc).kappa
 }
 
+/// An arm of the configuration in `ws` stretched straight or folded (then kappa is +inf).
+#[inline]
+pub(crate) fn type_i_singular(ws: &Workspace) -> bool {
+    ws.chains[..CHAINS].iter().any(|c| c.is_type_i_singular())
+}
+
 /// kappa of A' for a given A and characteristic length.
 #[inline]
 pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
-    let mut h = *a;
-    for row in h.iter_mut() {
-        row[2] /= lc;
-    }
-    let det = h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1])
-        - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
-        + h[0][2] * (h[1][0] * h[2][1] - h[1][1] * h[2][0]);
-    // S = H^T H (symmetric).
-    let col = |j: usize, k: usize| h[0][j] * h[0][k] + h[1][j] * h[1][k] + h[2][j] * h[2][k];
-    let (s00, s11, s22) = (col(0, 0), col(1, 1), col(2, 2));
-    let (s01, s02, s12) = (col(0, 1), col(0, 2), col(1, 2));
-    let tr = s00 + s11 + s22;
-    // |det| at rounding level of the entries: a singular A' (kappa beyond ~1e13).
-    if !(det.is_finite() && tr.is_finite()) || tr == 0.0 || det.abs() <= 1e-13 * tr * tr.sqrt() {
-        return singular(tr);
-    }
-    let q = tr / 3.0;
-    let p1 = s01 * s01 + s02 * s02 + s12 * s12;
-    let p2 = (s00 - q).powi(2) + (s11 - q).powi(2) + (s22 - q).powi(2) + 2.0 * p1;
-    let lmax = if p2 <= f64::EPSILON * q * q * 1e-6 {
-        q
-    } else {
-        largest_root(
-            tr,
-            s00 * s11 - s01 * s01 + s00 * s22 - s02 * s02 + s11 * s22 - s12 * s12,
-            det * det,
-            q + 2.0 * (p2 / 6.0).sqrt(),
-        )
-        .unwrap_or_else(|| trig_largest(q, p2, [s00, s11, s22, s01, s02, s12]))
-    };
-    // The other two eigenvalues: sum = tr - lmax, product = det(S)/lmax.
-    let sum = (tr - lmax).max(0.0);
-    let prod = det * det / lmax;
-    let disc = (sum * sum - 4.0 * prod).max(0.0).sqrt();
-    let lmid = 0.5 * (sum + disc);
-    let lmin = if lmid > 0.0 { prod / lmid } else { 0.0 };
-    if lmin <= 0.0 || !lmin.is_finite() {
-        return singular(tr);
-    }
-    let sigma_max = lmax.sqrt();
-    let sigma_min = lmin.sqrt();
-    KappaParts {
-        sigma_max,
-        sigma_min,
-        kappa: (sigma_max / sigma_min).max(1.0),
-    }
+    let [k] = kappa_lanes([a], lc);
+    k
 }
 
-/// Largest root of x^3 - c1 x^2 + c2 x - c3 (three real roots) by Newton from an upper bound:
-/// monotone convergence on the convex right flank, no trigonometry. None if slow (a near-double
-/// largest root), then the trigonometric method decides.
-fn largest_root(c1: f64, c2: f64, c3: f64, upper: f64) -> Option<f64> {
-    let mut x = upper;
-    for _ in 0..16 {
-        let f = ((x - c1) * x + c2) * x - c3;
-        let df = (3.0 * x - 2.0 * c1) * x + c2;
-        if df <= 0.0 {
-            return None;
-        }
-        let step = f / df;
-        x -= step;
-        if step.abs() <= 1e-13 * x.abs() {
-            return Some(x);
-        }
-    }
-    None
+/// kappa of two configurations at once (two samples of a trajectory), each exactly as
+/// `kappa_of`: the two independent chains of operations run side by side.
+#[inline]
+pub(crate) fn kappa_of_pair(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3], lc: f64) -> [f64; 2] {
+    let [ka, kb] = kappa_lanes([a, b], lc);
+    [ka.kappa, kb.kappa]
 }
 
-/// Largest eigenvalue of the symmetric S by the trigonometric method (Smith 1961).
-fn trig_largest(q: f64, p2: f64, s: [f64; 6]) -> f64 {
-    let [s00, s11, s22, s01, s02, s12] = s;
-    let p = (p2 / 6.0).sqrt();
-    let (b00, b11, b22) = ((s00 - q) / p, (s11 - q) / p, (s22 - q) / p);
-    let (b01, b02, b12) = (s01 / p, s02 / p, s12 / p);
-    let det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
-        + b02 * (b01 * b12 - b11 * b02);
-    let r = (det_b / 2.0).clamp(-1.0, 1.0);
-    q + 2.0 * p * (r.acos() / 3.0).cos()
+/// kappa of N matrices, lane by lane in lockstep (one lane's kappa is a single long chain of
+/// dependent operations; lanes overlap). Branch-free until the end, where singular lanes are
+/// replaced. Written for latency: the divisions that do not depend on A (1/Lc) or come early
+/// (1/|det|) are off the chain.
+#[inline(always)]
+fn kappa_lanes<const N: usize>(a: [&[[f64; 3]; 3]; N], lc: f64) -> [KappaParts; N] {
+    let inv_lc = 1.0 / lc;
+    let h: [[[f64; 3]; 3]; N] =
+        std::array::from_fn(|l| a[l].map(|row| [row[0], row[1], row[2] * inv_lc]));
+    let det: [f64; N] = std::array::from_fn(|l| {
+        let h = &h[l];
+        h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1])
+            - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
+            + h[0][2] * (h[1][0] * h[2][1] - h[1][1] * h[2][0])
+    });
+    let inv_abs_det: [f64; N] = std::array::from_fn(|l| 1.0 / det[l].abs());
+    // S = H^T H (symmetric): [s00, s11, s22, s01, s02, s12].
+    let s: [[f64; 6]; N] = std::array::from_fn(|l| {
+        let h = &h[l];
+        let col = |j: usize, k: usize| h[0][j] * h[0][k] + h[1][j] * h[1][k] + h[2][j] * h[2][k];
+        [
+            col(0, 0),
+            col(1, 1),
+            col(2, 2),
+            col(0, 1),
+            col(0, 2),
+            col(1, 2),
+        ]
+    });
+    let tr: [f64; N] = std::array::from_fn(|l| s[l][0] + s[l][1] + s[l][2]);
+    let lmax: [f64; N] = std::array::from_fn(|l| {
+        let [s00, s11, s22, s01, s02, s12] = s[l];
+        let q = tr[l] * (1.0 / 3.0);
+        let p1 = s01 * s01 + s02 * s02 + s12 * s12;
+        let (c00, c11, c22) = (s00 - q, s11 - q, s22 - q);
+        let p2 = c00 * c00 + c11 * c11 + c22 * c22 + 2.0 * p1;
+        // det(S - q I), the shifted matrix's determinant (no scaling by p needed).
+        let det_c = c00 * (c11 * c22 - s12 * s12) - s01 * (s01 * c22 - s12 * s02)
+            + s02 * (s01 * s12 - c11 * s02);
+        let l = largest_eigenvalue(q, p2, det_c);
+        if p2 <= f64::EPSILON * q * q * 1e-6 {
+            q
+        } else {
+            l
+        }
+    });
+    // The other two eigenvalues: sum = tr - lmax, product = det(S)/lmax = det^2/lmax. With
+    // lmid the larger, X = lmax lmid = (u + sqrt(u^2 - 4 det^2 lmax)) / 2 where u = lmax sum, and
+    // lmin = det^2 / X, so kappa = sqrt(lmax / lmin) = sqrt(lmax X) / |det|: no division here.
+    let x: [f64; N] = std::array::from_fn(|l| {
+        let u = lmax[l] * (tr[l] - lmax[l]).max(0.0);
+        let d2 = det[l] * det[l];
+        0.5 * (u + (u * u - 4.0 * d2 * lmax[l]).max(0.0).sqrt())
+    });
+    std::array::from_fn(|l| {
+        let (det, tr, lmax) = (det[l], tr[l], lmax[l]);
+        let kappa = (lmax * x[l]).sqrt() * inv_abs_det[l];
+        // |det| at rounding level of the entries: a singular A' (kappa beyond ~1e13).
+        let singular_a = !(det.is_finite() && tr.is_finite())
+            || tr == 0.0
+            || det.abs() <= 1e-13 * tr * tr.sqrt();
+        if singular_a || !(x[l] > 0.0 && kappa.is_finite()) {
+            return singular(tr);
+        }
+        let sigma_max = lmax.sqrt();
+        KappaParts {
+            sigma_max,
+            sigma_min: sigma_max / kappa,
+            kappa: kappa.max(1.0),
+        }
+    })
+}
+
+/// Largest eigenvalue of the symmetric S = q I + p B with p = sqrt(p2 / 6), B = (S - q I) / p
+/// traceless, r = det(B) / 2 = det(S - q I) / (2 p^3) in [-1, 1]: lmax = q + 2 p cos(acos(r) / 3)
+/// (Smith 1961), without trigonometry. With t = cos(acos(r) / 2) = sqrt((1 + r) / 2) and
+/// c = cos(acos(r) / 6), cos(acos(r) / 3) = 2 c^2 - 1 and c is the largest root of 4 c^3 - 3 c = t
+/// (Chebyshev T3), in [cos(pi/6), 1] where the cubic's slope is at least 6: a polynomial in t
+/// (error < 7e-7) and one Halley step give c to rounding, for every r (a near-double largest
+/// eigenvalue included).
+#[inline]
+fn largest_eigenvalue(q: f64, p2: f64, det_c: f64) -> f64 {
+    let p_sq = p2 * (1.0 / 6.0);
+    let p = p_sq.sqrt();
+    let r = (0.5 * det_c / (p * p_sq)).clamp(-1.0, 1.0);
+    let t = (0.5 + 0.5 * r).sqrt();
+    // Chebyshev interpolant of cos(acos(t) / 3) on [0, 1], degree 5, in Estrin's form.
+    let t2 = t * t;
+    let c = (0.866_026_061_1 + 0.166_618_856_5 * t)
+        + t2 * (-0.047_525_013_9 + 0.021_899_627_3 * t)
+        + t2 * t2 * (-0.008_966_451_2 + 0.001_947_301_6 * t);
+    // Halley on g(c) = 4c^3 - 3c - t.
+    let c2 = c * c;
+    let g = (4.0 * c2 - 3.0) * c - t;
+    let dg = 12.0 * c2 - 3.0;
+    let c = c - 2.0 * g * dg / (2.0 * dg * dg - 24.0 * g * c);
+    q + 2.0 * p * (2.0 * c * c - 1.0)
 }
 
 fn singular(tr: f64) -> KappaParts {

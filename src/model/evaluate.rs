@@ -2,9 +2,10 @@
 //! the figures the cost and the preflight checks need. The per-sample loop allocates nothing
 //! unless a trace is asked for.
 
+use super::conditioning::{kappa_of_pair, type_i_singular};
 use super::{
     DeltaRates, MAX_JOINTS, Manipulator, TaskSamples, Unreachable, Workspace, generalised_forces,
-    inverse_kinematics, kappa, motor_torques,
+    inverse_kinematics, kappa_of, motor_torques,
 };
 
 /// A pose unreachable at a given sample of the task.
@@ -63,6 +64,20 @@ impl Evaluation {
     }
 }
 
+impl Evaluation {
+    /// Sample k's kappa: the running maximum, and a singularity if infinite.
+    #[inline]
+    fn note_kappa(&mut self, k: usize, kap: f64) {
+        if kap.is_infinite() {
+            self.singular = true;
+        }
+        if kap > self.max_kappa || kap.is_nan() {
+            self.max_kappa = if kap.is_nan() { f64::INFINITY } else { kap };
+            self.max_kappa_sample = k;
+        }
+    }
+}
+
 /// Per-sample arrays, for plans and the `--trace` output.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
@@ -110,6 +125,9 @@ where
     let mut ev = Evaluation::new();
     let mut prev_det = 0.0f64;
     let mut prev_power = 0.0;
+    // Motor torque of a prismatic axis back to its force (eq. 22 inverted).
+    let torque_to_force = 2.0 * std::f64::consts::PI / m.lead_m;
+    let mut held: Option<(usize, [[f64; 3]; 3], bool)> = None;
     for (k, x) in samples.points.iter().enumerate() {
         let d = deltas(k);
         inverse_kinematics(m, x, &d, ws).map_err(|inner| TrajectoryUnreachable {
@@ -119,14 +137,25 @@ where
         })?;
         let regular = generalised_forces(m, x, ws);
         motor_torques(m, ws);
-        let kap = kappa(m, ws);
-        if !regular || kap.is_infinite() || (k > 0 && prev_det * ws.det_a < 0.0) {
+        if !regular || (k > 0 && prev_det * ws.det_a < 0.0) {
             ev.singular = true;
         }
         prev_det = ws.det_a;
-        if kap > ev.max_kappa || kap.is_nan() {
-            ev.max_kappa = if kap.is_nan() { f64::INFINITY } else { kap };
-            ev.max_kappa_sample = k;
+        let type_i = type_i_singular(ws);
+        // kappa of every sample. With a trace, at once; without, two samples at a time (the
+        // held sample's A waits for the next one), which runs the two computations side by side.
+        let mut kap = f64::INFINITY;
+        if trace.is_some() {
+            if !type_i {
+                kap = kappa_of(&ws.a, m.lc).kappa;
+            }
+            ev.note_kappa(k, kap);
+        } else if let Some((k0, a0, type_i0)) = held.take() {
+            let [ka, kb] = kappa_of_pair(&a0, &ws.a, m.lc);
+            ev.note_kappa(k0, if type_i0 { f64::INFINITY } else { ka });
+            ev.note_kappa(k, if type_i { f64::INFINITY } else { kb });
+        } else {
+            held = Some((k, ws.a, type_i));
         }
         let mut power = 0.0;
         for j in 0..n_theta {
@@ -151,7 +180,7 @@ where
             let force = if j < 3 {
                 ws.tau_g[j]
             } else {
-                ws.tau_nm[j] * 2.0 * std::f64::consts::PI / m.lead_m
+                ws.tau_nm[j] * torque_to_force
             };
             power += (force * ws.theta_dot[j]).abs();
         }
@@ -180,6 +209,14 @@ where
             t.tau_nm.push(ws.tau_nm);
             t.kappa.push(kap);
         }
+    }
+    if let Some((k0, a0, type_i0)) = held {
+        let kap = if type_i0 {
+            f64::INFINITY
+        } else {
+            kappa_of(&a0, m.lc).kappa
+        };
+        ev.note_kappa(k0, kap);
     }
     if ev.singular {
         ev.max_kappa = f64::INFINITY;
