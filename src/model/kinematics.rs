@@ -148,23 +148,30 @@ pub fn inverse_kinematics(
         let s = &mut ws.chains[i];
         let n_theta = perp(s.e_theta);
         let n_beta = perp(s.e_beta);
-        s.theta_dot = dot(s.e_beta, sub(s.c_dot, s.a_dot)) * inv_den[i];
+        let w = sub(s.c_dot, s.a_dot);
+        s.theta_dot = dot(s.e_beta, w) * inv_den[i];
         s.b_dot = add(s.a_dot, scale(l1 * s.theta_dot, n_theta));
-        s.beta_dot = dot(n_beta, sub(s.c_dot, s.b_dot)) * m.inv_l2;
+        // n(beta).(C_dot - B_dot) with B_dot - A_dot = l1 theta_dot n(theta) and
+        // n(beta).n(theta) = cos(beta - theta): beta_dot without waiting for B_dot.
+        s.beta_dot = (dot(n_beta, w) - l1 * s.theta_dot * s.cos_bt) * m.inv_l2;
     }
     for i in 0..CHAINS {
         let s = &mut ws.chains[i];
         let n_theta = perp(s.e_theta);
         let n_beta = perp(s.e_beta);
-        s.theta_ddot = (dot(s.e_beta, sub(s.c_ddot, s.a_ddot))
-            + l1 * s.theta_dot * s.theta_dot * s.cos_bt
-            + l2 * s.beta_dot * s.beta_dot)
-            * inv_den[i];
+        let wd = sub(s.c_ddot, s.a_ddot);
+        let l1_theta_dot2 = l1 * s.theta_dot * s.theta_dot;
+        s.theta_ddot =
+            (dot(s.e_beta, wd) + l1_theta_dot2 * s.cos_bt + l2 * s.beta_dot * s.beta_dot)
+                * inv_den[i];
         s.b_ddot = sub(
             add(s.a_ddot, scale(l1 * s.theta_ddot, n_theta)),
-            scale(l1 * s.theta_dot * s.theta_dot, s.e_theta),
+            scale(l1_theta_dot2, s.e_theta),
         );
-        s.beta_ddot = dot(n_beta, sub(s.c_ddot, s.b_ddot)) * m.inv_l2;
+        // n(beta).(C_ddot - B_ddot), B_ddot - A_ddot = l1 theta_ddot n(theta) - l1 theta_dot^2
+        // e(theta), n(beta).e(theta) = -sin(beta - theta): again without waiting for B_ddot.
+        s.beta_ddot =
+            (dot(n_beta, wd) - l1 * s.theta_ddot * s.cos_bt - l1_theta_dot2 * s.sin_bt) * m.inv_l2;
     }
     for i in 0..CHAINS {
         let s = &ws.chains[i];
