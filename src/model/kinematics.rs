@@ -104,7 +104,8 @@ pub fn inverse_kinematics(
         radicand[i] = four_l1l1 * dist2[i] - cn[i] * cn[i];
     }
     for i in 0..CHAINS {
-        if !(radicand[i] >= 0.0) {
+        // Negative, or NaN (a pose or delta that is not finite).
+        if radicand[i].is_nan() || radicand[i] < 0.0 {
             return Err(Unreachable {
                 chain: i + 1,
                 x_m: x.x[0],
@@ -144,26 +145,23 @@ pub fn inverse_kinematics(
         // 1 / (l1 sin(beta - theta)) = -2 l2 / sq
         inv_den[i] = -two_l2 / sq;
     }
-    for i in 0..CHAINS {
-        let s = &mut ws.chains[i];
+    for (s, &inv_den) in ws.chains.iter_mut().zip(&inv_den) {
         let n_theta = perp(s.e_theta);
         let n_beta = perp(s.e_beta);
         let w = sub(s.c_dot, s.a_dot);
-        s.theta_dot = dot(s.e_beta, w) * inv_den[i];
+        s.theta_dot = dot(s.e_beta, w) * inv_den;
         s.b_dot = add(s.a_dot, scale(l1 * s.theta_dot, n_theta));
         // n(beta).(C_dot - B_dot) with B_dot - A_dot = l1 theta_dot n(theta) and
         // n(beta).n(theta) = cos(beta - theta): beta_dot without waiting for B_dot.
         s.beta_dot = (dot(n_beta, w) - l1 * s.theta_dot * s.cos_bt) * m.inv_l2;
     }
-    for i in 0..CHAINS {
-        let s = &mut ws.chains[i];
+    for (s, &inv_den) in ws.chains.iter_mut().zip(&inv_den) {
         let n_theta = perp(s.e_theta);
         let n_beta = perp(s.e_beta);
         let wd = sub(s.c_ddot, s.a_ddot);
         let l1_theta_dot2 = l1 * s.theta_dot * s.theta_dot;
         s.theta_ddot =
-            (dot(s.e_beta, wd) + l1_theta_dot2 * s.cos_bt + l2 * s.beta_dot * s.beta_dot)
-                * inv_den[i];
+            (dot(s.e_beta, wd) + l1_theta_dot2 * s.cos_bt + l2 * s.beta_dot * s.beta_dot) * inv_den;
         s.b_ddot = sub(
             add(s.a_ddot, scale(l1 * s.theta_ddot, n_theta)),
             scale(l1_theta_dot2, s.e_theta),
