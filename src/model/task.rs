@@ -17,6 +17,7 @@ pub enum TimeLaw {
 
 impl TimeLaw {
     /// (s, ds/du, d2s/du2) at u (clamped to [0, 1]).
+    #[inline]
     pub fn eval(&self, u: f64) -> (f64, f64, f64) {
         let u = u.clamp(0.0, 1.0);
         match *self {

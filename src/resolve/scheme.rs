@@ -114,6 +114,7 @@ impl Scheme {
 
     /// The delta of every chain (locked ones fixed) at time t for decision variables x.
     /// x is laid out as in `var_names`: points major, unlocked chains minor.
+    #[inline]
     pub fn deltas(&self, x: &[f64], t_s: f64) -> DeltaRates {
         let mut d = DeltaRates {
             delta_m: self.locked_delta_m,
@@ -128,9 +129,10 @@ impl Scheme {
                 }
             }
             SchemeKind::Ongoing => {
-                let t = self.duration_s;
-                let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s / t);
-                let (sdot, sddot) = (sd / t, sdd / (t * t));
+                // 1/T does not change from sample to sample: inlined in a loop, it is hoisted.
+                let inv_t = 1.0 / self.duration_s;
+                let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s * inv_t);
+                let (sdot, sddot) = (sd * inv_t, sdd * (inv_t * inv_t));
                 for (k, c) in self.unlocked.chains().enumerate() {
                     let (d0, df) = (x[k], x[m + k]);
                     d.delta_m[c - 1] = d0 + (df - d0) * s;
