@@ -938,15 +938,21 @@ impl Driver {
     }
 }
 
-/// Load the task and optimise the selection (on this std thread), reporting progress at most
-/// every 50 ms.
-pub fn plan_selection(
+/// The selection's task and its three samplings (51, 101 and the plan's), with the optimiser's
+/// options: what `optimise` and the Pareto sweep both run on.
+pub(crate) struct Samplings {
+    pub task: Task,
+    pub coarse: Problem,
+    pub mid: Problem,
+    pub fine: Problem,
+    pub opts: OptimiseOptions,
+}
+
+pub(crate) fn samplings(
     profile: &Profile,
     tasks_dir: &std::path::Path,
     sel: &Selection,
-    cancel: &AtomicBool,
-    ev: &mpsc::UnboundedSender<Event>,
-) -> Result<Plan, String> {
+) -> Result<Samplings, String> {
     let path = TaskFile::resolve_path(&sel.task, tasks_dir);
     let file = TaskFile::load(&path).map_err(|e| e.to_string())?;
     let task = Task::from_file(&file);
@@ -965,6 +971,31 @@ pub fn plan_selection(
         seed: sel.seed,
         ..OptimiseOptions::default()
     };
+    Ok(Samplings {
+        task,
+        coarse,
+        mid,
+        fine,
+        opts,
+    })
+}
+
+/// Load the task and optimise the selection (on this std thread), reporting progress at most
+/// every 50 ms.
+pub fn plan_selection(
+    profile: &Profile,
+    tasks_dir: &std::path::Path,
+    sel: &Selection,
+    cancel: &AtomicBool,
+    ev: &mpsc::UnboundedSender<Event>,
+) -> Result<Plan, String> {
+    let Samplings {
+        task,
+        coarse,
+        mid,
+        fine,
+        opts,
+    } = samplings(profile, tasks_dir, sel)?;
     let mut last = std::time::Instant::now() - Duration::from_secs(1);
     let r = optimise(&coarse, &mid, &fine, &opts, cancel, &mut |p| {
         if p.phase != Phase::Global || last.elapsed() >= Duration::from_millis(50) {

@@ -2,11 +2,8 @@
 //! for N weight pairs one after the other on a std thread, each optimum reported as it is found.
 
 use super::{Event, Selection};
-use crate::model::Task;
-use crate::plan::PLAN_SAMPLES;
-use crate::profile::{Profile, TaskFile};
+use crate::profile::Profile;
 use crate::resolve::pareto::{sweep_point, weight_of};
-use crate::resolve::{OptimiseOptions, Problem};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use tokio::sync::mpsc;
@@ -35,26 +32,15 @@ fn sweep(
     cancel: &AtomicBool,
     on_point: &mut dyn FnMut(crate::resolve::ParetoPoint),
 ) -> Result<(), String> {
-    let path = TaskFile::resolve_path(&sel.task, tasks_dir);
-    let file = TaskFile::load(&path).map_err(|e| e.to_string())?;
-    let task = Task::from_file(&file);
     // The samplings of `session::plan_selection`: the sweep's optima are the plans `optimise`
     // would find at those weights.
-    let coarse = Problem::new(
-        profile,
-        &task,
-        sel.unlocked,
-        sel.scheme,
-        sel.objective,
-        sel.weights,
-        51,
-    );
-    let mid = coarse.resampled(task.sample(101));
-    let fine = coarse.resampled(task.sample(PLAN_SAMPLES));
-    let opts = OptimiseOptions {
-        seed: sel.seed,
-        ..OptimiseOptions::default()
-    };
+    let super::session::Samplings {
+        task: _,
+        coarse,
+        mid,
+        fine,
+        opts,
+    } = super::session::samplings(profile, tasks_dir, sel)?;
     for k in 0..points {
         if cancel.load(Ordering::SeqCst) {
             return Err("cancelled".into());
