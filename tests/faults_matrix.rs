@@ -87,7 +87,6 @@ cases! {
     limit_switch_during_homing: LimitSwitch, Homing;
     bus_off_during_homing: BusOff, Homing;
     error_passive_during_homing: ErrorPassive, Homing;
-    #[ignore = "a lost statusword TPDO (event-driven, no event timer) leaves the homing waiting for its 120 s timeout; issue #7 note"]
     loss_1_during_homing: FrameLoss(1), Homing;
     loss_10_during_homing: FrameLoss(10), Homing;
     loss_50_during_homing: FrameLoss(50), Homing;

@@ -169,8 +169,9 @@ async fn an_operator_goes_from_the_machine_to_a_finished_execution_and_a_log_by_
     op.until(State::Connected).await;
     op.press(ch('h')).await;
     op.until(State::Ready).await;
-    // Each axis row shows its drive's CiA 402 state: at rest after homing, the rig has
-    // switched the drives off (ready to switch on).
+    // Each axis row shows its drive's CiA 402 state: after homing the rig holds every axis
+    // enabled at its position (the statusword TPDO's event timer keeps the rows current).
+    tokio::time::sleep(std::time::Duration::from_millis(150)).await;
     let exec = op.screen(80, 24);
     let row = |text: &str, axis: &str| -> String {
         let l = text.lines().find(|l| l.contains(&format!(" {axis} ")));
@@ -178,7 +179,7 @@ async fn an_operator_goes_from_the_machine_to_a_finished_execution_and_a_log_by_
             .to_string()
     };
     for axis in ["theta1", "theta2", "theta3", "delta1", "delta2", "delta3"] {
-        assert!(row(&exec, axis).contains("ready-swon"), "{axis}:\n{exec}");
+        assert!(row(&exec, axis).contains("op-enabled"), "{axis}:\n{exec}");
     }
     op.press(ch('g')).await;
     op.until(State::Ready).await;

@@ -608,7 +608,14 @@ impl Run {
             }
             return Some((at, deadline));
         }
-        if !self.connect_home().await {
+        // The homing phase homes from where the rig powered up (carriages mid-stroke); the
+        // others home on the fixture first.
+        let ready = if case.phase == Phase::Homing {
+            self.cmd(Command::Connect).await && self.settle(State::Connected).await
+        } else {
+            self.connect_home().await
+        };
+        if !ready {
             return None;
         }
         if matches!(case.fault, Fault::Sighup | Fault::Sigterm | Fault::TuiPanic) {
@@ -653,9 +660,9 @@ impl Run {
             Phase::Connect | Phase::Planning => {}
         }
         let st = self.handle.snapshot().console.state;
-        if !st.is_motion() {
+        if !st.is_motion() || self.drives.all_at_rest() {
             self.fail(format!(
-                "not moving when the fault was injected ({st}: {})",
+                "no axis moving when the fault was injected ({st}: {})",
                 self.handle.snapshot().console.reason
             ));
         }

@@ -39,6 +39,8 @@ const ENABLE_TIMEOUT: Duration = Duration::from_millis(1000);
 const CONTROLWORD_RETRY: Duration = Duration::from_millis(100);
 /// Margin added to the computed quick-stop ramp before the disable controlword.
 const DISABLE_MARGIN: Duration = Duration::from_millis(20);
+/// A statusword younger than this after a command may predate it.
+const STATUS_SETTLE: Duration = Duration::from_millis(2);
 /// After a trip, stop commands are repeated this often to drives still powered...
 const STOP_RESEND: Duration = Duration::from_millis(10);
 /// ... for at most this long (the drives' own heartbeat watchdog takes over after it).
@@ -74,6 +76,8 @@ struct AxisRt {
     statusword: Option<u16>,
     /// Counts TPDO1s, so an operation can wait for a statusword newer than its command.
     status_seq: u64,
+    /// When the last statusword arrived (the rig's clock).
+    status_at: Duration,
     buffer: Option<BufferStatus>,
     mode: Mode,
     last_cw: u16,
@@ -202,6 +206,7 @@ impl Core {
             rebooted: false,
             statusword: None,
             status_seq: 0,
+            status_at: Duration::ZERO,
             buffer: None,
             mode: Mode::ProfilePosition,
             last_cw: 0,
@@ -774,9 +779,11 @@ impl Core {
             return;
         };
         let before = drive_state(self.axes[i].statusword);
+        let now = self.now();
         let a = &mut self.axes[i];
         a.statusword = Some(sw);
         a.status_seq += 1;
+        a.status_at = now;
         a.buffer = buffer.map(BufferStatus);
         let mode = a.mode;
         let now_state = drive_state(Some(sw));
@@ -1411,7 +1418,12 @@ impl Core {
         let act = active.clone();
         // Done when every axis reports attained (or any an error) in a statusword
         // newer than its start command.
-        let fresh = move |c: &Core, i: usize| c.axes[i].status_seq > seq[i];
+        // A statusword sent in the same millisecond as the start may predate it (the drive's
+        // periodic TPDO): only later ones tell whether the homing is done.
+        let started = self.now();
+        let fresh = move |c: &Core, i: usize| {
+            c.axes[i].status_seq > seq[i] && c.axes[i].status_at >= started + STATUS_SETTLE
+        };
         let res = self
             .wait_for(
                 Duration::from_millis(HOMING_TIMEOUT_MS),

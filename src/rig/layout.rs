@@ -13,6 +13,8 @@ use crate::profile::DriveModel;
 
 /// TPDO1 inhibit time: 1 ms (in 100 µs), so a burst of buffer-status changes cannot flood the bus.
 const TPDO1_INHIBIT_100US: u16 = 10;
+/// TPDO1 event timer, ms.
+const TPDO1_EVENT_TIMER_MS: u16 = 100;
 
 /// COB-IDs and mappings of one drive.
 #[derive(Clone, Debug)]
@@ -46,9 +48,9 @@ impl PdoLayout {
             cob_id: cob(pdo, node),
             transmission_type: ty,
             inhibit_time_100us: inhibit,
-            // No event timer yet: the homing wait would take a periodic statusword sent
-            // before the drive saw the start for "attained" (see the fault campaign).
-            event_timer_ms: None,
+            // The statusword TPDO also goes out every 100 ms: a lost change (homing
+            // attained, a fault) is seen again instead of waited for.
+            event_timer_ms: (pdo == PdoId::tpdo(1)).then_some(TPDO1_EVENT_TIMER_MS),
             mapping: m,
         };
         let ev = transmission::EVENT_PROFILE;
