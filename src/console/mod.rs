@@ -337,8 +337,22 @@ impl Console {
         }
     }
 
+    /// The last messages only: a session that runs for days must not grow.
+    fn trim_messages(&mut self) {
+        const KEEP: usize = 100;
+        if self.messages.len() > KEEP {
+            self.messages.drain(..self.messages.len() - KEEP);
+        }
+    }
+
     /// Apply an operator command.
     pub fn command(&mut self, cmd: &Command) -> Result<Vec<Effect>, Refusal> {
+        let r = self.command_inner(cmd);
+        self.trim_messages();
+        r
+    }
+
+    fn command_inner(&mut self, cmd: &Command) -> Result<Vec<Effect>, Refusal> {
         let mut fx = Vec::new();
         let name = cmd.name();
         let st = self.state;
@@ -696,6 +710,12 @@ impl Console {
 
     /// Apply an outcome from the driver.
     pub fn event(&mut self, ev: Event) -> Vec<Effect> {
+        let fx = self.event_inner(ev);
+        self.trim_messages();
+        fx
+    }
+
+    fn event_inner(&mut self, ev: Event) -> Vec<Effect> {
         let mut fx = Vec::new();
         match ev {
             Event::Progress(p) => {
