@@ -45,11 +45,13 @@ macro_rules! cases {
         /// Every case of the matrix has its test above.
         #[test]
         fn every_case_of_the_matrix_has_a_test() {
+            // The slcan case runs in real time, alone in its binary (tests/faults_slcan.rs).
+            let elsewhere = [Case { fault: SlcanClosed, phase: Execution }];
             let tested = [$(Case { fault: $fault, phase: $phase }),*];
             for c in matrix() {
-                assert!(tested.contains(&c), "no test for {}", c.id());
+                assert!(tested.contains(&c) || elsewhere.contains(&c), "no test for {}", c.id());
             }
-            assert_eq!(tested.len(), matrix().len());
+            assert_eq!(tested.len() + elsewhere.len(), matrix().len());
         }
     };
 }
@@ -94,7 +96,6 @@ cases! {
     sdo_timeout_at_connect: SdoTimeout, Connect;
     sdo_abort_at_connect: SdoAbort, Connect;
     log_unwritable_at_connect: LogUnwritable, Connect;
-    slcan_closed_during_execution: SlcanClosed, Execution;
     sighup_during_execution: Sighup, Execution;
     sigterm_during_execution: Sigterm, Execution;
     tui_panic_during_execution: TuiPanic, Execution;

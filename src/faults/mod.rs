@@ -1049,11 +1049,11 @@ pub async fn run_slcan_case(c: &Campaign) -> Outcome {
         Ok(h) => h,
         Err(e) => return fail_early(format!("slcan hub: {e}")),
     };
-    // Real time on a shared machine: heartbeats with more slack than the rig's 150 ms, so a
-    // busy scheduler is not taken for a lost drive before the fault is injected.
+    // Real time on a shared machine: heartbeats with more slack than the rig's 150 ms (600 ms
+    // timeout), so a busy scheduler is not taken for a lost drive before the fault.
     let mut profile = c.profile.clone();
     profile.bus.heartbeat_period_ms = 100;
-    profile.bus.heartbeat_timeout_ms = 400;
+    profile.bus.heartbeat_timeout_ms = 600;
     let bus = SimBus::new();
     let mut opts = crate::sim::SimOptions::from_profile(&profile);
     opts.unlocked = crate::model::UnlockSet::ALL;
