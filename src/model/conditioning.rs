@@ -129,8 +129,10 @@ fn kappa_lanes<const N: usize>(a: [&[[f64; 3]; 3]; N], lc: f64) -> [KappaParts; 
 #[inline]
 fn largest_eigenvalue(q: f64, p2: f64, det_c: f64) -> f64 {
     let p_sq = p2 * (1.0 / 6.0);
+    // 1 / p^3 = p / p_sq^2: the square root and the division run side by side.
     let p = p_sq.sqrt();
-    let r = (0.5 * det_c / (p * p_sq)).clamp(-1.0, 1.0);
+    let inv_p_sq = 1.0 / p_sq;
+    let r = (0.5 * det_c * (inv_p_sq * inv_p_sq) * p).clamp(-1.0, 1.0);
     let t = (0.5 + 0.5 * r).sqrt();
     // Chebyshev interpolant of cos(acos(t) / 3) on [0, 1], degree 5, in Estrin's form.
     let t2 = t * t;

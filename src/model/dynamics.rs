@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 
 /// Fill `ws.tau_g` (eq. 14, Theta order) from the chain states of `inverse_kinematics`.
 /// Returns false where A is singular (then tau_g is +inf).
-#[inline]
+#[inline(always)]
 pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) -> bool {
     let mut tau = [0.0; MAX_JOINTS];
     // Platform wrench W = p_e + the platform-side part of every link-2 term.
@@ -81,7 +81,7 @@ pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) ->
 
 /// Friction (eq. 21) and the force-to-torque conversion of the prismatic axes (eq. 22):
 /// fills `ws.tau_nm` from `ws.tau_g`.
-#[inline]
+#[inline(always)]
 pub fn motor_torques(m: &Manipulator, ws: &mut Workspace) {
     let k = m.lead_m / (2.0 * std::f64::consts::PI);
     ws.tau_nm = ws.tau_g;

@@ -118,7 +118,7 @@ pub fn evaluate_trajectory<F>(
 where
     F: FnMut(usize) -> DeltaRates,
 {
-    let n_theta = m.n_theta();
+    let n_theta = m.n_theta().min(MAX_JOINTS);
     if let Some(t) = trace.as_deref_mut() {
         t.clear(samples.len(), n_theta);
     }
@@ -157,8 +157,9 @@ where
         } else {
             held = Some((k, ws.a, type_i));
         }
+        // Theta's revolute joints, always counted in the maximum, then its prismatic axes.
         let mut power = 0.0;
-        for j in 0..n_theta {
+        for j in 0..3 {
             let tau = ws.tau_nm[j].abs();
             let rate = ws.theta_dot[j].abs();
             if tau > ev.peak_torque_nm[j] {
@@ -167,7 +168,24 @@ where
             if rate > ev.peak_rate[j] {
                 ev.peak_rate[j] = rate;
             }
-            if j < 3 || input.count_prismatic {
+            if tau > ev.max_torque_nm {
+                ev.max_torque_nm = tau;
+                ev.max_torque_joint = j;
+                ev.max_torque_sample = k;
+            }
+            // Mechanical power at the joint: generalised force (with friction) times rate.
+            power += (ws.tau_g[j] * ws.theta_dot[j]).abs();
+        }
+        for j in 3..n_theta {
+            let tau = ws.tau_nm[j].abs();
+            let rate = ws.theta_dot[j].abs();
+            if tau > ev.peak_torque_nm[j] {
+                ev.peak_torque_nm[j] = tau;
+            }
+            if rate > ev.peak_rate[j] {
+                ev.peak_rate[j] = rate;
+            }
+            if input.count_prismatic {
                 if tau > ev.max_torque_nm {
                     ev.max_torque_nm = tau;
                     ev.max_torque_joint = j;
@@ -176,13 +194,7 @@ where
             } else if tau > ev.max_hold_nm {
                 ev.max_hold_nm = tau;
             }
-            // Mechanical power at the joint: generalised force (with friction) times rate.
-            let force = if j < 3 {
-                ws.tau_g[j]
-            } else {
-                ws.tau_nm[j] * torque_to_force
-            };
-            power += (force * ws.theta_dot[j]).abs();
+            power += (ws.tau_nm[j] * torque_to_force * ws.theta_dot[j]).abs();
         }
         if k > 0 {
             let dt = samples.t_s[k] - samples.t_s[k - 1];

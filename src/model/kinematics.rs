@@ -56,7 +56,7 @@ impl ChainState {
 /// The three chains are independent and each is a long chain of dependent operations, so they
 /// are computed in lockstep (every step for chains 1, 2, 3, then the next step): the processor
 /// overlaps the chains' latencies.
-#[inline]
+#[inline(always)]
 pub fn inverse_kinematics(
     m: &Manipulator,
     x: &PoseRates,

@@ -11,4 +11,4 @@ pub mod study;
 pub use objective::{CostEval, Objective, Problem, Weights};
 pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, optimise};
 pub use pareto::ParetoPoint;
-pub use scheme::{Scheme, SchemeKind, SchemeParseError};
+pub use scheme::{DeltaSampler, SamplerKind, Scheme, SchemeKind, SchemeParseError, ongoing_deltas};

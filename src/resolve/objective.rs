@@ -1,7 +1,7 @@
 //! Objectives (eq. 26/31 and more) and the optimisation problem: a machine, a sampled task, a
 //! scheme and an objective, scored at given decision variables.
 
-use super::scheme::Scheme;
+use super::scheme::{SamplerKind, Scheme, ongoing_deltas};
 use crate::model::{
     Evaluation, Manipulator, TaskSamples, TrajectoryInput, TrajectoryUnreachable, Workspace,
     evaluate_trajectory,
@@ -120,25 +120,51 @@ impl Problem {
         x: &[f64],
         ws: &mut Workspace,
     ) -> Result<(Evaluation, f64), TrajectoryUnreachable> {
-        let stroke = self.scheme.stroke_m;
+        let sampler = self.scheme.sampler(x);
+        let t_s = &self.samples.t_s;
+        let input = TrajectoryInput {
+            count_prismatic: self.scheme.moves_prismatic(),
+        };
         let mut violation: f64 = 0.0;
-        let ev = evaluate_trajectory(
-            &self.manipulator,
-            &self.samples,
-            |k| {
-                let d = self.scheme.deltas(x, self.samples.t_s[k]);
-                for c in self.scheme.unlocked.chains() {
-                    let v = d.delta_m[c - 1];
-                    violation = violation.max(stroke[0] - v).max(v - stroke[1]);
-                }
-                d
-            },
-            TrajectoryInput {
-                count_prismatic: self.scheme.moves_prismatic(),
-            },
-            ws,
-            None,
-        )?;
+        let m = &self.manipulator;
+        // One loop per kind of sampler, each with its delta computation inlined.
+        let ev = match *sampler.kind() {
+            SamplerKind::Fixed(d) => evaluate_trajectory(
+                m,
+                &self.samples,
+                |_| {
+                    violation = violation.max(sampler.stroke_violation(&d));
+                    d
+                },
+                input,
+                ws,
+                None,
+            ),
+            SamplerKind::Ongoing { inv_t, d0, span } => evaluate_trajectory(
+                m,
+                &self.samples,
+                |k| {
+                    let d = ongoing_deltas(inv_t, &d0, &span, t_s[k]);
+                    violation = violation.max(sampler.stroke_violation(&d));
+                    d
+                },
+                input,
+                ws,
+                None,
+            ),
+            SamplerKind::General => evaluate_trajectory(
+                m,
+                &self.samples,
+                |k| {
+                    let d = sampler.at(t_s[k]);
+                    violation = violation.max(sampler.stroke_violation(&d));
+                    d
+                },
+                input,
+                ws,
+                None,
+            ),
+        }?;
         Ok((ev, violation))
     }
 

@@ -160,9 +160,111 @@ impl Scheme {
         d
     }
 
+    /// `deltas` for one x with everything that does not change from sample to sample worked out
+    /// once (for a whole trajectory): then only the time law is evaluated per sample.
+    pub fn sampler<'a>(&'a self, x: &'a [f64]) -> DeltaSampler<'a> {
+        let m = self.unlocked.len();
+        let mut lo = [f64::NEG_INFINITY; 3];
+        let mut hi = [f64::INFINITY; 3];
+        for c in self.unlocked.chains() {
+            [lo[c - 1], hi[c - 1]] = self.stroke_m;
+        }
+        let kind = match self.kind {
+            SchemeKind::None | SchemeKind::Prepositioning => {
+                SamplerKind::Fixed(self.deltas(x, 0.0))
+            }
+            SchemeKind::Ongoing if self.duration_s > 0.0 && self.duration_s.is_finite() => {
+                let mut d0 = self.locked_delta_m;
+                let mut span = [0.0; 3];
+                for (k, c) in self.unlocked.chains().enumerate() {
+                    d0[c - 1] = x[k];
+                    span[c - 1] = x[m + k] - x[k];
+                }
+                SamplerKind::Ongoing {
+                    inv_t: 1.0 / self.duration_s,
+                    d0,
+                    span,
+                }
+            }
+            _ => SamplerKind::General,
+        };
+        DeltaSampler {
+            scheme: self,
+            x,
+            kind,
+            lo,
+            hi,
+        }
+    }
+
     /// An initial guess: every variable at `delta`.
     pub fn constant(&self, delta: f64) -> Vec<f64> {
         vec![delta; self.n_vars()]
+    }
+}
+
+/// `Scheme::deltas` for one x, prepared for a whole trajectory (`Scheme::sampler`).
+#[derive(Debug, Clone, Copy)]
+pub struct DeltaSampler<'a> {
+    scheme: &'a Scheme,
+    x: &'a [f64],
+    kind: SamplerKind,
+    /// The stroke of the unlocked axes; -inf/+inf for the locked ones.
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+#[derive(Debug, Clone, Copy)]
+pub enum SamplerKind {
+    /// Nothing depends on t (none, prepositioning).
+    Fixed(DeltaRates),
+    /// delta = d0 + span s(t/T), locked axes with span 0.
+    Ongoing {
+        inv_t: f64,
+        d0: [f64; 3],
+        span: [f64; 3],
+    },
+    /// Through `Scheme::deltas`.
+    General,
+}
+
+impl DeltaSampler<'_> {
+    pub fn kind(&self) -> &SamplerKind {
+        &self.kind
+    }
+
+    /// The same as `Scheme::deltas(x, t_s)`.
+    #[inline(always)]
+    pub fn at(&self, t_s: f64) -> DeltaRates {
+        match self.kind {
+            SamplerKind::Fixed(d) => d,
+            SamplerKind::Ongoing { inv_t, d0, span } => ongoing_deltas(inv_t, &d0, &span, t_s),
+            SamplerKind::General => self.scheme.deltas(self.x, t_s),
+        }
+    }
+
+    /// The largest excursion of d's unlocked axes beyond the stroke (negative when within).
+    #[inline(always)]
+    pub fn stroke_violation(&self, d: &DeltaRates) -> f64 {
+        let v = d.delta_m;
+        let mut out = f64::NEG_INFINITY;
+        for i in 0..3 {
+            out = out.max(self.lo[i] - v[i]).max(v[i] - self.hi[i]);
+        }
+        out
+    }
+}
+
+/// The ongoing scheme's deltas at t_s: delta = d0 + span s(t/T) with the quintic s (eq. 27-31),
+/// the same operations in the same order as `Scheme::deltas`.
+#[inline(always)]
+pub fn ongoing_deltas(inv_t: f64, d0: &[f64; 3], span: &[f64; 3], t_s: f64) -> DeltaRates {
+    let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s * inv_t);
+    let (sdot, sddot) = (sd * inv_t, sdd * (inv_t * inv_t));
+    DeltaRates {
+        delta_m: std::array::from_fn(|i| d0[i] + span[i] * s),
+        delta_dot: std::array::from_fn(|i| span[i] * sdot),
+        delta_ddot: std::array::from_fn(|i| span[i] * sddot),
     }
 }
 
