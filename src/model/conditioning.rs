@@ -38,12 +38,11 @@ pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
     k
 }
 
-/// kappa of two configurations at once (two samples of a trajectory), each exactly as
-/// `kappa_of`: the two independent chains of operations run side by side.
+/// kappa of four configurations at once (four samples of a trajectory), each exactly as
+/// `kappa_of`: the four independent chains of operations run side by side.
 #[inline]
-pub(crate) fn kappa_of_pair(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3], lc: f64) -> [f64; 2] {
-    let [ka, kb] = kappa_lanes([a, b], lc);
-    [ka.kappa, kb.kappa]
+pub(crate) fn kappa_of_quad(a: [&[[f64; 3]; 3]; 4], lc: f64) -> [f64; 4] {
+    kappa_lanes(a, lc).map(|k| k.kappa)
 }
 
 /// kappa of N matrices, lane by lane in lockstep (one lane's kappa is a single long chain of

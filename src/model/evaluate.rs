@@ -2,7 +2,7 @@
 //! the figures the cost and the preflight checks need. The per-sample loop allocates nothing
 //! unless a trace is asked for.
 
-use super::conditioning::{kappa_of_pair, type_i_singular};
+use super::conditioning::{kappa_of_quad, type_i_singular};
 use super::{
     DeltaRates, MAX_JOINTS, Manipulator, TaskSamples, Unreachable, Workspace, generalised_forces,
     inverse_kinematics, kappa_of, motor_torques,
@@ -127,7 +127,9 @@ where
     let mut prev_power = 0.0;
     // Motor torque of a prismatic axis back to its force (eq. 22 inverted).
     let torque_to_force = 2.0 * std::f64::consts::PI / m.lead_m;
-    let mut held: Option<(usize, [[f64; 3]; 3], bool)> = None;
+    // Samples whose kappa waits for the next ones: (k, A, Type-I singular).
+    let mut held = [(0usize, [[0.0f64; 3]; 3], false); 3];
+    let mut n_held = 0usize;
     for (k, x) in samples.points.iter().enumerate() {
         let d = deltas(k);
         inverse_kinematics(m, x, &d, ws).map_err(|inner| TrajectoryUnreachable {
@@ -142,20 +144,25 @@ where
         }
         prev_det = ws.det_a;
         let type_i = type_i_singular(ws);
-        // kappa of every sample. With a trace, at once; without, two samples at a time (the
-        // held sample's A waits for the next one), which runs the two computations side by side.
+        // kappa of every sample. With a trace, at once; without, four samples at a time (the
+        // held samples' A wait for the fourth), which runs the four computations side by side:
+        // each is a long chain of dependent operations.
         let mut kap = f64::INFINITY;
         if trace.is_some() {
             if !type_i {
                 kap = kappa_of(&ws.a, m.lc).kappa;
             }
             ev.note_kappa(k, kap);
-        } else if let Some((k0, a0, type_i0)) = held.take() {
-            let [ka, kb] = kappa_of_pair(&a0, &ws.a, m.lc);
-            ev.note_kappa(k0, if type_i0 { f64::INFINITY } else { ka });
-            ev.note_kappa(k, if type_i { f64::INFINITY } else { kb });
+        } else if n_held == 3 {
+            let ks = kappa_of_quad([&held[0].1, &held[1].1, &held[2].1, &ws.a], m.lc);
+            for (&(k0, _, type_i0), &ka) in held.iter().zip(&ks) {
+                ev.note_kappa(k0, if type_i0 { f64::INFINITY } else { ka });
+            }
+            ev.note_kappa(k, if type_i { f64::INFINITY } else { ks[3] });
+            n_held = 0;
         } else {
-            held = Some((k, ws.a, type_i));
+            held[n_held] = (k, ws.a, type_i);
+            n_held += 1;
         }
         // Theta's revolute joints, always counted in the maximum, then its prismatic axes.
         let mut power = 0.0;
@@ -222,7 +229,7 @@ where
             t.kappa.push(kap);
         }
     }
-    if let Some((k0, a0, type_i0)) = held {
+    for &(k0, a0, type_i0) in &held[..n_held] {
         let kap = if type_i0 {
             f64::INFINITY
         } else {
