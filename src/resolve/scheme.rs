@@ -246,10 +246,9 @@ impl DeltaSampler<'_> {
     /// The largest excursion of d's unlocked axes beyond the stroke (negative when within).
     #[inline(always)]
     pub fn stroke_violation(&self, d: &DeltaRates) -> f64 {
-        let v = d.delta_m;
         let mut out = f64::NEG_INFINITY;
-        for i in 0..3 {
-            out = out.max(self.lo[i] - v[i]).max(v[i] - self.hi[i]);
+        for ((&v, &lo), &hi) in d.delta_m.iter().zip(&self.lo).zip(&self.hi) {
+            out = out.max(lo - v).max(v - hi);
         }
         out
     }
@@ -365,6 +364,52 @@ mod tests {
                 (s.deltas(&x, t + e).delta_dot[1] - s.deltas(&x, t - e).delta_dot[1]) / (2.0 * e);
             assert!((d.delta_dot[1] - fd).abs() < 1e-7, "rate at {t}");
             assert!((d.delta_ddot[1] - fdd).abs() < 1e-5, "acceleration at {t}");
+        }
+    }
+
+    #[test]
+    fn sampler_gives_the_same_deltas_and_stroke_excursion() {
+        let cases: [(SchemeKind, &[u8], &[f64]); 5] = [
+            (SchemeKind::None, &[1, 2, 3], &[]),
+            (SchemeKind::Prepositioning, &[2], &[0.12]),
+            (SchemeKind::Ongoing, &[1, 3], &[0.1, -0.2, -0.1, 0.35]),
+            (
+                SchemeKind::Ongoing,
+                &[1, 2, 3],
+                &[0.1, 0.0, -0.2, -0.1, 0.2, 0.05],
+            ),
+            (
+                SchemeKind::OngoingSpline { via: 1 },
+                &[3],
+                &[0.0, 0.1, -0.05],
+            ),
+        ];
+        for (kind, chains, x) in cases {
+            let mut s = scheme(kind, chains);
+            s.locked_delta_m = [0.01, -0.02, 0.03];
+            s.duration_s = 1.7;
+            let sampler = s.sampler(x);
+            for k in 0..=20 {
+                let t = 1.7 * f64::from(k) / 20.0;
+                let (d, e) = (sampler.at(t), s.deltas(x, t));
+                assert_eq!(d.delta_m, e.delta_m, "{kind} at {t}");
+                for i in 0..3 {
+                    assert!(
+                        (d.delta_dot[i] - e.delta_dot[i]).abs() < 1e-15,
+                        "{kind} at {t}"
+                    );
+                    assert!(
+                        (d.delta_ddot[i] - e.delta_ddot[i]).abs() < 1e-15,
+                        "{kind} at {t}"
+                    );
+                }
+                let mut excursion = f64::NEG_INFINITY;
+                for c in s.unlocked.chains() {
+                    let v = e.delta_m[c - 1];
+                    excursion = excursion.max(s.stroke_m[0] - v).max(v - s.stroke_m[1]);
+                }
+                assert_eq!(sampler.stroke_violation(&d), excursion, "{kind} at {t}");
+            }
         }
     }
 
