@@ -38,12 +38,11 @@ pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
     k
 }
 
-/// kappa of two configurations at once (two samples of a trajectory), each exactly as
-/// `kappa_of`: the two independent chains of operations run side by side.
+/// kappa of four configurations at once (four samples of a trajectory), each exactly as
+/// `kappa_of`: the four independent chains of operations run side by side.
 #[inline]
-pub(crate) fn kappa_of_pair(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3], lc: f64) -> [f64; 2] {
-    let [ka, kb] = kappa_lanes([a, b], lc);
-    [ka.kappa, kb.kappa]
+pub(crate) fn kappa_of_quad(a: [&[[f64; 3]; 3]; 4], lc: f64) -> [f64; 4] {
+    kappa_lanes(a, lc).map(|k| k.kappa)
 }
 
 /// kappa of N matrices, lane by lane in lockstep (one lane's kappa is a single long chain of
@@ -129,8 +128,10 @@ fn kappa_lanes<const N: usize>(a: [&[[f64; 3]; 3]; N], lc: f64) -> [KappaParts; 
 #[inline]
 fn largest_eigenvalue(q: f64, p2: f64, det_c: f64) -> f64 {
     let p_sq = p2 * (1.0 / 6.0);
+    // 1 / p^3 = p / p_sq^2: the square root and the division run side by side.
     let p = p_sq.sqrt();
-    let r = (0.5 * det_c / (p * p_sq)).clamp(-1.0, 1.0);
+    let inv_p_sq = 1.0 / p_sq;
+    let r = (0.5 * det_c * (inv_p_sq * inv_p_sq) * p).clamp(-1.0, 1.0);
     let t = (0.5 + 0.5 * r).sqrt();
     // Chebyshev interpolant of cos(acos(t) / 3) on [0, 1], degree 5, in Estrin's form.
     let t2 = t * t;

@@ -2,7 +2,7 @@
 //! the figures the cost and the preflight checks need. The per-sample loop allocates nothing
 //! unless a trace is asked for.
 
-use super::conditioning::{kappa_of_pair, type_i_singular};
+use super::conditioning::{kappa_of_quad, type_i_singular};
 use super::{
     DeltaRates, MAX_JOINTS, Manipulator, TaskSamples, Unreachable, Workspace, generalised_forces,
     inverse_kinematics, kappa_of, motor_torques,
@@ -118,7 +118,7 @@ pub fn evaluate_trajectory<F>(
 where
     F: FnMut(usize) -> DeltaRates,
 {
-    let n_theta = m.n_theta();
+    let n_theta = m.n_theta().min(MAX_JOINTS);
     if let Some(t) = trace.as_deref_mut() {
         t.clear(samples.len(), n_theta);
     }
@@ -127,7 +127,9 @@ where
     let mut prev_power = 0.0;
     // Motor torque of a prismatic axis back to its force (eq. 22 inverted).
     let torque_to_force = 2.0 * std::f64::consts::PI / m.lead_m;
-    let mut held: Option<(usize, [[f64; 3]; 3], bool)> = None;
+    // Samples whose kappa waits for the next ones: (k, A, Type-I singular).
+    let mut held = [(0usize, [[0.0f64; 3]; 3], false); 3];
+    let mut n_held = 0usize;
     for (k, x) in samples.points.iter().enumerate() {
         let d = deltas(k);
         inverse_kinematics(m, x, &d, ws).map_err(|inner| TrajectoryUnreachable {
@@ -142,23 +144,29 @@ where
         }
         prev_det = ws.det_a;
         let type_i = type_i_singular(ws);
-        // kappa of every sample. With a trace, at once; without, two samples at a time (the
-        // held sample's A waits for the next one), which runs the two computations side by side.
+        // kappa of every sample. With a trace, at once; without, four samples at a time (the
+        // held samples' A wait for the fourth), which runs the four computations side by side:
+        // each is a long chain of dependent operations.
         let mut kap = f64::INFINITY;
         if trace.is_some() {
             if !type_i {
                 kap = kappa_of(&ws.a, m.lc).kappa;
             }
             ev.note_kappa(k, kap);
-        } else if let Some((k0, a0, type_i0)) = held.take() {
-            let [ka, kb] = kappa_of_pair(&a0, &ws.a, m.lc);
-            ev.note_kappa(k0, if type_i0 { f64::INFINITY } else { ka });
-            ev.note_kappa(k, if type_i { f64::INFINITY } else { kb });
+        } else if n_held == 3 {
+            let ks = kappa_of_quad([&held[0].1, &held[1].1, &held[2].1, &ws.a], m.lc);
+            for (&(k0, _, type_i0), &ka) in held.iter().zip(&ks) {
+                ev.note_kappa(k0, if type_i0 { f64::INFINITY } else { ka });
+            }
+            ev.note_kappa(k, if type_i { f64::INFINITY } else { ks[3] });
+            n_held = 0;
         } else {
-            held = Some((k, ws.a, type_i));
+            held[n_held] = (k, ws.a, type_i);
+            n_held += 1;
         }
+        // Theta's revolute joints, always counted in the maximum, then its prismatic axes.
         let mut power = 0.0;
-        for j in 0..n_theta {
+        for j in 0..3 {
             let tau = ws.tau_nm[j].abs();
             let rate = ws.theta_dot[j].abs();
             if tau > ev.peak_torque_nm[j] {
@@ -167,7 +175,24 @@ where
             if rate > ev.peak_rate[j] {
                 ev.peak_rate[j] = rate;
             }
-            if j < 3 || input.count_prismatic {
+            if tau > ev.max_torque_nm {
+                ev.max_torque_nm = tau;
+                ev.max_torque_joint = j;
+                ev.max_torque_sample = k;
+            }
+            // Mechanical power at the joint: generalised force (with friction) times rate.
+            power += (ws.tau_g[j] * ws.theta_dot[j]).abs();
+        }
+        for j in 3..n_theta {
+            let tau = ws.tau_nm[j].abs();
+            let rate = ws.theta_dot[j].abs();
+            if tau > ev.peak_torque_nm[j] {
+                ev.peak_torque_nm[j] = tau;
+            }
+            if rate > ev.peak_rate[j] {
+                ev.peak_rate[j] = rate;
+            }
+            if input.count_prismatic {
                 if tau > ev.max_torque_nm {
                     ev.max_torque_nm = tau;
                     ev.max_torque_joint = j;
@@ -176,13 +201,7 @@ where
             } else if tau > ev.max_hold_nm {
                 ev.max_hold_nm = tau;
             }
-            // Mechanical power at the joint: generalised force (with friction) times rate.
-            let force = if j < 3 {
-                ws.tau_g[j]
-            } else {
-                ws.tau_nm[j] * torque_to_force
-            };
-            power += (force * ws.theta_dot[j]).abs();
+            power += (ws.tau_nm[j] * torque_to_force * ws.theta_dot[j]).abs();
         }
         if k > 0 {
             let dt = samples.t_s[k] - samples.t_s[k - 1];
@@ -210,7 +229,7 @@ where
             t.kappa.push(kap);
         }
     }
-    if let Some((k0, a0, type_i0)) = held {
+    for &(k0, a0, type_i0) in &held[..n_held] {
         let kap = if type_i0 {
             f64::INFINITY
         } else {
