@@ -62,9 +62,7 @@ pub fn default_profile() -> PathBuf {
 
 /// The tasks folder beside a profile.
 pub fn tasks_dir(profile: &Path) -> PathBuf {
-    profile
-        .parent()
-        .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"))
+    pkmctl::console::session::tasks_dir_of(profile)
 }
 
 pub fn load_profile(path: &Path) -> anyhow::Result<Profile> {

@@ -907,11 +907,7 @@ impl Driver {
         self.cancel = cancel.clone();
         let ev = self.ev_tx.clone();
         let profile = self.opts.profile.clone();
-        let tasks_dir = self
-            .opts
-            .profile_path
-            .parent()
-            .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"));
+        let tasks_dir = tasks_dir_of(&self.opts.profile_path);
         std::thread::spawn(move || {
             super::sweep::run_pareto(&profile, &tasks_dir, &sel, points, id, &cancel, &ev)
         });
@@ -922,11 +918,7 @@ impl Driver {
         self.cancel = cancel.clone();
         let ev = self.ev_tx.clone();
         let profile = self.opts.profile.clone();
-        let tasks_dir = self
-            .opts
-            .profile_path
-            .parent()
-            .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"));
+        let tasks_dir = tasks_dir_of(&self.opts.profile_path);
         let planner = self.hooks.planner.clone();
         std::thread::spawn(move || {
             let result = match planner {
@@ -936,6 +928,13 @@ impl Driver {
             let _ = ev.send(Event::Planned(result.map(Box::new)));
         });
     }
+}
+
+/// Where a profile's tasks live: `tasks/` beside it.
+pub fn tasks_dir_of(profile_path: &std::path::Path) -> PathBuf {
+    profile_path
+        .parent()
+        .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"))
 }
 
 /// The selection's task and its three samplings (51, 101 and the plan's), with the optimiser's

@@ -298,10 +298,7 @@ impl Campaign {
     fn planner(&self) -> session::Planner {
         let cache = self.plan.clone();
         let profile = self.profile.clone();
-        let tasks = self
-            .profile_path
-            .parent()
-            .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"));
+        let tasks = session::tasks_dir_of(&self.profile_path);
         Arc::new(move |sel: &Selection| {
             cache
                 .get_or_init(|| {

@@ -64,9 +64,7 @@ pub fn frame_times() -> Vec<(u16, u16, Duration)> {
     let Ok(profile) = Profile::load(&path) else {
         return Vec::new();
     };
-    let tasks_dir = path
-        .parent()
-        .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"));
+    let tasks_dir = crate::console::session::tasks_dir_of(&path);
     let Some(snap) = demo_snapshot(&profile, &tasks_dir) else {
         return Vec::new();
     };

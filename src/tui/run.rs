@@ -34,9 +34,7 @@ impl TuiOptions {
     /// The tasks beside a profile, logs in `logs/`.
     pub fn for_profile(profile_path: &Path) -> TuiOptions {
         TuiOptions {
-            tasks_dir: profile_path
-                .parent()
-                .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks")),
+            tasks_dir: crate::console::session::tasks_dir_of(profile_path),
             log_dir: PathBuf::from("logs"),
         }
     }
