@@ -3,49 +3,18 @@
 //! every message up to the last flush: the execution's start, joint states during it, and
 //! nothing more than about a second older than the kill.
 
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+#[path = "interop/pkmctl_run.rs"]
+mod pkmctl_run;
 #[path = "interop/python.rs"]
 mod python;
 
-// The 3RRR (nothing to optimise: the debug binary would spend its time in the optimiser).
-const SCRIPT: &str = "optimise
-connect
-home
-start
-execute
-";
-
 #[test]
 fn kill_9_during_execution_leaves_a_log_read_back_to_the_last_flush() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pkmctl-kill9-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let script = dir.join("run.pkm");
-    std::fs::write(&script, SCRIPT).unwrap();
-    let logs = dir.join("logs");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pkmctl"))
-        .args(["run", "--json", "--log-dir"])
-        .arg(&logs)
-        .arg(&script)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let out = BufReader::new(child.stdout.take().unwrap());
-    let mut seen_start = false;
-    for line in out.lines() {
-        let line = line.unwrap();
-        if line.contains("\"command\":\"start\"") {
-            assert!(line.contains("\"ok\":true"), "{line}");
-            seen_start = true;
-            break;
-        }
-    }
-    assert!(seen_start, "the script never reached its start step");
+    let dir = pkmctl_run::temp_dir("kill9");
+    let mut child = pkmctl_run::run_until_start(&dir, Stdio::null());
     // The execute command follows at once; the paper line takes 1 s. Kill in its middle.
     std::thread::sleep(Duration::from_millis(500));
     let killed_ns = SystemTime::now()
@@ -57,11 +26,7 @@ fn kill_9_during_execution_leaves_a_log_read_back_to_the_last_flush() {
     let status = child.wait().unwrap();
     assert!(!status.success());
 
-    let file = std::fs::read_dir(&logs)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .expect("a session log");
+    let file = pkmctl_run::session_log(&dir);
     let s = pkmctl::record::read_log(&file).unwrap();
     assert!(
         !s.complete,

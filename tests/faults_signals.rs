@@ -2,53 +2,22 @@
 //! execution on the simulated rig: pkmctl e-stops naming the signal, closes its log (complete,
 //! with the e-stop in it) and exits with a failure.
 
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
-const SCRIPT: &str = "optimise
-connect
-home
-start
-execute
-";
+#[path = "interop/pkmctl_run.rs"]
+mod pkmctl_run;
 
 fn signal_during_execution(signal: i32, name: &str) {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pkmctl-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let script = dir.join("run.pkm");
-    std::fs::write(&script, SCRIPT).unwrap();
-    let logs = dir.join("logs");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pkmctl"))
-        .args(["run", "--json", "--log-dir"])
-        .arg(&logs)
-        .arg(&script)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = BufReader::new(child.stdout.take().unwrap());
-    let mut reached = false;
-    for line in out.lines() {
-        if line.unwrap().contains("\"command\":\"start\"") {
-            reached = true;
-            break;
-        }
-    }
-    assert!(reached, "the script never reached its start step");
+    let dir = pkmctl_run::temp_dir(name);
+    let child = pkmctl_run::run_until_start(&dir, Stdio::piped());
     std::thread::sleep(Duration::from_millis(400));
     unsafe { libc::kill(child.id() as i32, signal) };
     let out = child.wait_with_output().unwrap();
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains(name), "{stderr}");
-    let file = std::fs::read_dir(&logs)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .expect("a session log");
+    let file = pkmctl_run::session_log(&dir);
     let s = pkmctl::record::read_log(&file).unwrap();
     assert!(
         s.complete,

@@ -39,12 +39,8 @@ pub enum LockError {
 pub fn lock_path(dir: &Path, uri: &str) -> PathBuf {
     let canonical = match uri.split_once(':') {
         Some(("slcan", rest)) => {
-            let (dev, rate) = match rest.split_once('@') {
-                Some((d, r)) => (d, Some(r)),
-                None => (rest, None),
-            };
             // The bitrate does not make it another bus.
-            let _ = rate;
+            let dev = rest.split_once('@').map_or(rest, |(d, _)| d);
             let dev = std::fs::canonicalize(dev)
                 .map(|p| p.display().to_string())
                 .unwrap_or_else(|_| dev.to_string());

@@ -51,16 +51,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
         let rep: &mut dyn Reporter = if a.json { &mut json } else { &mut text };
         // SIGHUP (the SSH session dropped) or SIGTERM: e-stop with the signal as reason, then
         // leave as after any failure (quit stops motion and closes the log).
-        let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let signals = pkmctl::tui::terminal_signals()?;
         let result = tokio::select! {
             r = run_script(&lines, &a.file, &handle, rep) => r,
-            why = async {
-                tokio::select! {
-                    _ = hup.recv() => "SIGHUP (the terminal hung up)",
-                    _ = term.recv() => "SIGTERM (asked to terminate)",
-                }
-            } => {
+            why = signals => {
                 let reason = format!("operator terminal lost: {why}");
                 handle.estop_because(&reason);
                 let _ = handle

@@ -406,21 +406,7 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
         },
         hooks,
     );
-    let mut run = Run {
-        handle,
-        drives,
-        bus,
-        profile,
-        case,
-        failures: Vec::new(),
-        note: String::new(),
-        cap,
-        tui: None,
-        tui_inputs: None,
-        panic_now: Arc::new(tokio::sync::Notify::new()),
-        faulted_state: None,
-        faulted_reason: None,
-    };
+    let mut run = Run::new(handle, drives, bus, profile, case, cap);
     let parts = run.go().await;
     let _ = run.handle.submit(Command::Quit).await;
     if let Some(t) = run.tui.take() {
@@ -458,6 +444,31 @@ struct Run {
 const STEP: Duration = Duration::from_secs(30);
 
 impl Run {
+    fn new(
+        handle: SessionHandle,
+        drives: Drives,
+        bus: SimBus,
+        profile: Profile,
+        case: Case,
+        cap: Arc<AtomicU64>,
+    ) -> Run {
+        Run {
+            handle,
+            drives,
+            bus,
+            profile,
+            case,
+            failures: Vec::new(),
+            note: String::new(),
+            cap,
+            tui: None,
+            tui_inputs: None,
+            panic_now: Arc::new(tokio::sync::Notify::new()),
+            faulted_state: None,
+            faulted_reason: None,
+        }
+    }
+
     fn fail(&mut self, what: impl Into<String>) {
         self.failures.push(what.into());
     }
@@ -529,7 +540,7 @@ impl Run {
             Some(x) => x,
             None => return (None, None, 0.0, None),
         };
-        let (detected, stopped) = self.watch(injected, deadline_s).await;
+        let (detected, stopped) = self.watch(injected).await;
         if matches!(case.fault, Fault::FrameLoss(_)) && detected.is_none() {
             // Riding through the losses: let the motion end as it would.
             let _ = self.wait_not_transient().await;
@@ -589,15 +600,13 @@ impl Run {
         }
         if case.phase == Phase::Connect {
             let at = Instant::now();
-            match case.fault {
-                Fault::SdoTimeout => self.bus.set_faults(Faults {
+            // The SDO abort is armed on the drive and the unwritable log dir made at setup.
+            if case.fault == Fault::SdoTimeout {
+                self.bus.set_faults(Faults {
                     drop_fraction: 1.0,
                     ids: Some(0x583..=0x583),
                     ..Faults::default()
-                }),
-                Fault::SdoAbort => {} // armed in the rig hook
-                Fault::LogUnwritable => {}
-                _ => {}
+                });
             }
             // A refusal is this phase's outcome, not a failure of the campaign.
             if let Err(r) = self.handle.submit(Command::Connect).await {
@@ -664,13 +673,6 @@ impl Run {
             ));
         }
         let at = Instant::now();
-        if std::env::var_os("PKMCTL_FAULTS_DEBUG").is_some() {
-            for n in 1..=6u8 {
-                let d = self.drive(n);
-                let (_, v, _) = d.with_drive(|s| s.motor_state());
-                eprintln!("node {n}: {:.0} rpm, {}", v / (4096.0) * 60.0, d.state());
-            }
-        }
         self.inject();
         Some((at, deadline))
     }
@@ -694,12 +696,9 @@ impl Run {
             Fault::ErrorPassive => self.bus.set_error_passive(),
             Fault::FrameLoss(p) => self.bus.set_drop_fraction(f64::from(p) / 100.0),
             Fault::DriveReboot => self.drive(4).reboot(),
-            Fault::Sighup => self.tui_input(crate::tui::Input::Lost(
-                "SIGHUP (the terminal hung up)".into(),
-            )),
-            Fault::Sigterm => self.tui_input(crate::tui::Input::Lost(
-                "SIGTERM (asked to terminate)".into(),
-            )),
+            // What the TUI's signal forwarder sends on these signals.
+            Fault::Sighup => self.tui_input(crate::tui::Input::Lost(crate::tui::SIGHUP.into())),
+            Fault::Sigterm => self.tui_input(crate::tui::Input::Lost(crate::tui::SIGTERM.into())),
             Fault::TuiPanic => self.panic_now.notify_one(),
             // The disk is full from now on.
             Fault::LogDiskFull => self.cap.store(0, Ordering::SeqCst),
@@ -712,69 +711,30 @@ impl Run {
     }
 
     /// Polls every millisecond of sim time: when the console reached faulted or e-stopped,
-    /// when every axis was at rest and off.
-    async fn watch(
-        &self,
-        injected: Instant,
-        deadline_s: f64,
-    ) -> (Option<Instant>, Option<Instant>) {
+    /// when every axis was at rest and off. Ends early if the motion ends without a fault.
+    async fn watch(&self, injected: Instant) -> (Option<Instant>, Option<Instant>) {
         let mut detected = None;
         let mut stopped = None;
-        let mut rest_since: Option<Instant> = None;
+        let loss = matches!(self.case.fault, Fault::FrameLoss(_));
         // Losses may strike late: a homing runs for seconds.
-        let horizon = injected
-            + if matches!(self.case.fault, Fault::FrameLoss(_)) {
-                STEP
-            } else {
-                Duration::from_secs(3)
-            };
+        let horizon = injected + if loss { STEP } else { Duration::from_secs(3) };
         let expects_stop = !matches!(self.case.phase, Phase::Connect | Phase::Planning);
-        let _ = deadline_s;
         while Instant::now() < horizon {
             let st = self.handle.snapshot().console.state;
-            if std::env::var_os("PKMCTL_FAULTS_STATES").is_some() {
-                eprintln!("{:>6} ms {st}", (Instant::now() - injected).as_millis());
-            }
-            if detected.is_none() && matches!(st, State::Faulted | State::EStopped) {
+            let faulted = matches!(st, State::Faulted | State::EStopped);
+            if detected.is_none() && faulted {
                 detected = Some(Instant::now());
-            }
-            if std::env::var_os("PKMCTL_FAULTS_DEBUG").is_some() {
-                let v = self.drives.0.lock().unwrap_or_else(|e| e.into_inner());
-                let line: Vec<String> = v
-                    .iter()
-                    .map(|d| {
-                        d.with_drive(|s| {
-                            format!(
-                                "{}:{:.0}:{}",
-                                u8::from(s.is_power_enabled()),
-                                s.motor_state().1 / 4096.0 * 60.0,
-                                s.state()
-                            )
-                        })
-                    })
-                    .collect();
-                eprintln!(
-                    "{:>4} ms {}",
-                    (Instant::now() - injected).as_millis(),
-                    line.join(" ")
-                );
             }
             if stopped.is_none() && expects_stop && self.drives.all_stopped() {
                 stopped = Some(Instant::now());
             }
-            let at_rest = !st.is_transient() && !matches!(st, State::Faulted | State::EStopped);
-            if !at_rest {
-                rest_since = None;
-            } else if rest_since.is_none() {
-                rest_since = Some(Instant::now());
-            }
             if detected.is_some() && (stopped.is_some() || !expects_stop) {
                 break;
             }
-            if rest_since.is_some() {
+            if !st.is_transient() && !faulted {
                 // The motion ended without a fault: the losses end with the phase they
                 // were injected into.
-                if matches!(self.case.fault, Fault::FrameLoss(_)) {
+                if loss {
                     self.bus.set_drop_fraction(0.0);
                 }
                 break;
@@ -1098,21 +1058,8 @@ pub async fn run_slcan_case(c: &Campaign) -> Outcome {
             ..SessionHooks::default()
         },
     );
-    let mut run = Run {
-        handle,
-        drives,
-        bus,
-        profile: profile.clone(),
-        case,
-        failures: Vec::new(),
-        note: String::new(),
-        cap: Arc::new(AtomicU64::new(u64::MAX)),
-        tui: None,
-        tui_inputs: None,
-        panic_now: Arc::new(tokio::sync::Notify::new()),
-        faulted_state: None,
-        faulted_reason: None,
-    };
+    let no_quota = Arc::new(AtomicU64::new(u64::MAX));
+    let mut run = Run::new(handle, drives, bus, profile.clone(), case, no_quota);
     let mut hub = Some(hub);
     let parts = async {
         let reaction = run.profile.limits.reaction_time_s;
@@ -1128,7 +1075,7 @@ pub async fn run_slcan_case(c: &Campaign) -> Outcome {
         tokio::time::sleep(Duration::from_millis(400)).await;
         let injected = Instant::now();
         drop(hub.take());
-        let (detected, stopped) = run.watch(injected, deadline_s).await;
+        let (detected, stopped) = run.watch(injected).await;
         tokio::time::sleep(Duration::from_millis(300)).await;
         let snap = run.handle.snapshot();
         run.faulted_state = Some(snap.console.state);

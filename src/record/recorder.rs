@@ -393,7 +393,6 @@ type McapWriter = mcap::Writer<BufWriter<LogFile>>;
 struct LogFile {
     file: File,
     cap: Option<Arc<AtomicU64>>,
-    pos: u64,
 }
 
 impl io::Write for LogFile {
@@ -407,7 +406,6 @@ impl io::Write for LogFile {
         }
         let n = buf.len().min(usize::try_from(room).unwrap_or(usize::MAX));
         let n = self.file.write(&buf[..n])?;
-        self.pos += n as u64;
         if let Some(cap) = &self.cap {
             let _ = cap.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |c| {
                 Some(c.saturating_sub(n as u64))
@@ -422,8 +420,7 @@ impl io::Write for LogFile {
 
 impl io::Seek for LogFile {
     fn seek(&mut self, to: io::SeekFrom) -> io::Result<u64> {
-        self.pos = self.file.seek(to)?;
-        Ok(self.pos)
+        self.file.seek(to)
     }
 }
 
@@ -471,7 +468,6 @@ impl Session {
             .create(BufWriter::new(LogFile {
                 file,
                 cap: options.quota_bytes.clone(),
-                pos: 0,
             }))
             .map_err(|e| fail(&e))?;
         let mut channels = BTreeMap::new();

@@ -626,12 +626,11 @@ impl Core {
             let state = self.axes[i]
                 .statusword
                 .and_then(|sw| State::from_statusword(sw).ok());
+            // Unknown counts as on; a fault reaction is the drive's own stop.
             let on = match state {
-                Some(State::OperationEnabled) => true,
+                Some(State::OperationEnabled) | None => true,
                 Some(State::QuickStopActive | State::SwitchedOn) => !ramping,
-                Some(State::FaultReactionActive) => false,
                 Some(_) => false,
-                None => true,
             };
             if !on {
                 continue;

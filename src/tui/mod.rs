@@ -16,5 +16,7 @@ pub use app::{App, CommandLine, JOG_DEADMAN_S, JOG_TARGETS, JogHold, JogTarget, 
 pub use capture::{buffer_text, capture};
 pub use geometry::{Configuration, KappaRegion, RegionKey, configuration, forward_kinematics};
 pub use render::draw;
-pub use run::{Exit, Input, TuiOptions, drive, guard, leave, run};
+pub use run::{
+    Exit, Input, SIGHUP, SIGTERM, TuiOptions, drive, guard, leave, run, terminal_signals,
+};
 pub use widgets::SignedGauge;

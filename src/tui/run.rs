@@ -238,16 +238,28 @@ fn spawn_input_thread(tx: mpsc::UnboundedSender<Input>, stop: Arc<AtomicBool>) {
     });
 }
 
-fn spawn_signal_forwarder(tx: mpsc::UnboundedSender<Input>) -> anyhow::Result<()> {
+/// What the operator's console reports when it gets these signals.
+pub const SIGHUP: &str = "SIGHUP (the terminal hung up)";
+pub const SIGTERM: &str = "SIGTERM (asked to terminate)";
+
+/// Listens for SIGHUP and SIGTERM from now on; the future ends with the first, named as
+/// [`SIGHUP`] or [`SIGTERM`]. The TUI and the script mode both stop on it.
+pub fn terminal_signals() -> std::io::Result<impl Future<Output = &'static str> + Send> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut hup = signal(SignalKind::hangup())?;
     let mut term = signal(SignalKind::terminate())?;
+    Ok(async move {
+        tokio::select! {
+            _ = hup.recv() => SIGHUP,
+            _ = term.recv() => SIGTERM,
+        }
+    })
+}
+
+fn spawn_signal_forwarder(tx: mpsc::UnboundedSender<Input>) -> anyhow::Result<()> {
+    let signals = terminal_signals()?;
     tokio::spawn(async move {
-        let why = tokio::select! {
-            _ = hup.recv() => "SIGHUP (the terminal hung up)",
-            _ = term.recv() => "SIGTERM (asked to terminate)",
-        };
-        let _ = tx.send(Input::Lost(why.into()));
+        let _ = tx.send(Input::Lost(signals.await.into()));
     });
     Ok(())
 }
