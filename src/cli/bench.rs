@@ -81,7 +81,8 @@ fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
         ),
     ];
     println!(
-        "full evaluation (inverse kinematics, rates, generalised forces, friction, kappa) at 1001 samples, single thread:"
+        "full evaluation (inverse kinematics, rates, generalised forces, friction, kappa) at 1001 samples, single thread, {}:",
+        pkmctl::model::batched_evaluation()
     );
     for (name, unlocked, kind, x) in cases {
         let p = Problem::new(

@@ -6,14 +6,15 @@
 //! other two from the trace and det(S) = det(A')^2, so the smallest is taken from the
 //! determinant (accurate near a singularity) rather than by cancellation.
 
+use super::real::Real;
 use super::{CHAINS, Manipulator, Workspace};
 
 /// The pieces of kappa, for inspection.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct KappaParts {
-    pub sigma_max: f64,
-    pub sigma_min: f64,
-    pub kappa: f64,
+pub struct KappaParts<T = f64> {
+    pub sigma_max: T,
+    pub sigma_min: T,
+    pub kappa: T,
 }
 
 /// kappa of the configuration in `ws`; +inf at a singularity of either type, never NaN.
@@ -34,88 +35,79 @@ pub(crate) fn type_i_singular(ws: &Workspace) -> bool {
 /// kappa of A' for a given A and characteristic length.
 #[inline]
 pub fn kappa_of(a: &[[f64; 3]; 3], lc: f64) -> KappaParts {
-    let [k] = kappa_lanes([a], lc);
-    k
+    kappa_lanes(a, lc)
 }
 
-/// kappa of four configurations at once (four samples of a trajectory), each exactly as
-/// `kappa_of`: the four independent chains of operations run side by side.
-#[inline]
-pub(crate) fn kappa_of_quad(a: [&[[f64; 3]; 3]; 4], lc: f64) -> [f64; 4] {
-    kappa_lanes(a, lc).map(|k| k.kappa)
-}
-
-/// kappa of N matrices, lane by lane in lockstep (one lane's kappa is a single long chain of
-/// dependent operations; lanes overlap). Branch-free until the end, where singular lanes are
-/// replaced. Written for latency: the divisions that do not depend on A (1/Lc) or come early
-/// (1/|det|) are off the chain.
+/// kappa of one A or of several side by side (a lane's kappa is a single long chain of dependent
+/// operations; lanes overlap). Branch-free until the end, where singular lanes are replaced.
+/// Written for latency: the divisions that do not depend on A (1/Lc) or come early (1/|det|)
+/// are off the chain.
 #[inline(always)]
-fn kappa_lanes<const N: usize>(a: [&[[f64; 3]; 3]; N], lc: f64) -> [KappaParts; N] {
-    let inv_lc = 1.0 / lc;
-    let h: [[[f64; 3]; 3]; N] =
-        std::array::from_fn(|l| a[l].map(|row| [row[0], row[1], row[2] * inv_lc]));
-    let det: [f64; N] = std::array::from_fn(|l| {
-        let h = &h[l];
-        h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1])
-            - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
-            + h[0][2] * (h[1][0] * h[2][1] - h[1][1] * h[2][0])
-    });
-    let inv_abs_det: [f64; N] = std::array::from_fn(|l| 1.0 / det[l].abs());
-    // S = H^T H (symmetric): [s00, s11, s22, s01, s02, s12].
-    let s: [[f64; 6]; N] = std::array::from_fn(|l| {
-        let h = &h[l];
-        let col = |j: usize, k: usize| h[0][j] * h[0][k] + h[1][j] * h[1][k] + h[2][j] * h[2][k];
-        [
-            col(0, 0),
-            col(1, 1),
-            col(2, 2),
-            col(0, 1),
-            col(0, 2),
-            col(1, 2),
-        ]
-    });
-    let tr: [f64; N] = std::array::from_fn(|l| s[l][0] + s[l][1] + s[l][2]);
-    let lmax: [f64; N] = std::array::from_fn(|l| {
-        let [s00, s11, s22, s01, s02, s12] = s[l];
-        let q = tr[l] * (1.0 / 3.0);
-        let p1 = s01 * s01 + s02 * s02 + s12 * s12;
-        let (c00, c11, c22) = (s00 - q, s11 - q, s22 - q);
-        let p2 = c00 * c00 + c11 * c11 + c22 * c22 + 2.0 * p1;
-        // det(S - q I), the shifted matrix's determinant (no scaling by p needed).
-        let det_c = c00 * (c11 * c22 - s12 * s12) - s01 * (s01 * c22 - s12 * s02)
-            + s02 * (s01 * s12 - c11 * s02);
-        let l = largest_eigenvalue(q, p2, det_c);
+pub(crate) fn kappa_lanes<T: Real>(a: &[[T; 3]; 3], lc: f64) -> KappaParts<T> {
+    let inv_lc = T::splat(1.0 / lc);
+    let h = a.map(|row| [row[0], row[1], row[2] * inv_lc]);
+    let det = h[0][0] * (h[1][1] * h[2][2] - h[1][2] * h[2][1])
+        - h[0][1] * (h[1][0] * h[2][2] - h[1][2] * h[2][0])
+        + h[0][2] * (h[1][0] * h[2][1] - h[1][1] * h[2][0]);
+    let inv_abs_det = T::splat(1.0) / det.abs();
+    // S = H^T H (symmetric).
+    let col = |j: usize, k: usize| h[0][j] * h[0][k] + h[1][j] * h[1][k] + h[2][j] * h[2][k];
+    let (s00, s11, s22, s01, s02, s12) = (
+        col(0, 0),
+        col(1, 1),
+        col(2, 2),
+        col(0, 1),
+        col(0, 2),
+        col(1, 2),
+    );
+    let tr = s00 + s11 + s22;
+    let q = tr * T::splat(1.0 / 3.0);
+    let p1 = s01 * s01 + s02 * s02 + s12 * s12;
+    let (c00, c11, c22) = (s00 - q, s11 - q, s22 - q);
+    let p2 = c00 * c00 + c11 * c11 + c22 * c22 + T::splat(2.0) * p1;
+    // det(S - q I), the shifted matrix's determinant (no scaling by p needed).
+    let det_c = c00 * (c11 * c22 - s12 * s12) - s01 * (s01 * c22 - s12 * s02)
+        + s02 * (s01 * s12 - c11 * s02);
+    let mut lmax = largest_eigenvalue(q, p2, det_c);
+    // S = q I (to rounding): all three eigenvalues are q.
+    for ((l, &p2), &q) in lmax.lanes_mut().iter_mut().zip(p2.lanes()).zip(q.lanes()) {
         if p2 <= f64::EPSILON * q * q * 1e-6 {
-            q
-        } else {
-            l
+            *l = q;
         }
-    });
+    }
     // The other two eigenvalues: sum = tr - lmax, product = det(S)/lmax = det^2/lmax. With
     // lmid the larger, X = lmax lmid = (u + sqrt(u^2 - 4 det^2 lmax)) / 2 where u = lmax sum, and
     // lmin = det^2 / X, so kappa = sqrt(lmax / lmin) = sqrt(lmax X) / |det|: no division here.
-    let x: [f64; N] = std::array::from_fn(|l| {
-        let u = lmax[l] * (tr[l] - lmax[l]).max(0.0);
-        let d2 = det[l] * det[l];
-        0.5 * (u + (u * u - 4.0 * d2 * lmax[l]).max(0.0).sqrt())
-    });
-    std::array::from_fn(|l| {
-        let (det, tr, lmax) = (det[l], tr[l], lmax[l]);
-        let kappa = (lmax * x[l]).sqrt() * inv_abs_det[l];
+    let zero = T::splat(0.0);
+    let u = lmax * (tr - lmax).max(zero);
+    let d2 = det * det;
+    let x = T::splat(0.5) * (u + (u * u - T::splat(4.0) * d2 * lmax).max(zero).sqrt());
+    let kappa = (lmax * x).sqrt() * inv_abs_det;
+    let sigma_max = lmax.sqrt();
+    let mut parts = KappaParts {
+        sigma_max,
+        sigma_min: sigma_max / kappa,
+        kappa: kappa.max(T::splat(1.0)),
+    };
+    for lane in 0..det.lanes().len() {
+        let (det, tr, x, kappa) = (
+            det.lanes()[lane],
+            tr.lanes()[lane],
+            x.lanes()[lane],
+            kappa.lanes()[lane],
+        );
         // |det| at rounding level of the entries: a singular A' (kappa beyond ~1e13).
         let singular_a = !(det.is_finite() && tr.is_finite())
             || tr == 0.0
             || det.abs() <= 1e-13 * tr * tr.sqrt();
-        if singular_a || !(x[l] > 0.0 && kappa.is_finite()) {
-            return singular(tr);
+        if singular_a || !(x > 0.0 && kappa.is_finite()) {
+            let s = singular(tr);
+            parts.sigma_max.lanes_mut()[lane] = s.sigma_max;
+            parts.sigma_min.lanes_mut()[lane] = s.sigma_min;
+            parts.kappa.lanes_mut()[lane] = s.kappa;
         }
-        let sigma_max = lmax.sqrt();
-        KappaParts {
-            sigma_max,
-            sigma_min: sigma_max / kappa,
-            kappa: kappa.max(1.0),
-        }
-    })
+    }
+    parts
 }
 
 /// Largest eigenvalue of the symmetric S = q I + p B with p = sqrt(p2 / 6), B = (S - q I) / p
@@ -125,25 +117,28 @@ fn kappa_lanes<const N: usize>(a: [&[[f64; 3]; 3]; N], lc: f64) -> [KappaParts; 
 /// (Chebyshev T3), in [cos(pi/6), 1] where the cubic's slope is at least 6: a polynomial in t
 /// (error < 7e-7) and one Halley step give c to rounding, for every r (a near-double largest
 /// eigenvalue included).
-#[inline]
-fn largest_eigenvalue(q: f64, p2: f64, det_c: f64) -> f64 {
-    let p_sq = p2 * (1.0 / 6.0);
+#[inline(always)]
+fn largest_eigenvalue<T: Real>(q: T, p2: T, det_c: T) -> T {
+    let k = |v: f64| T::splat(v);
+    let p_sq = p2 * k(1.0 / 6.0);
     // 1 / p^3 = p / p_sq^2: the square root and the division run side by side.
     let p = p_sq.sqrt();
-    let inv_p_sq = 1.0 / p_sq;
-    let r = (0.5 * det_c * (inv_p_sq * inv_p_sq) * p).clamp(-1.0, 1.0);
-    let t = (0.5 + 0.5 * r).sqrt();
+    let inv_p_sq = k(1.0) / p_sq;
+    let r = (k(0.5) * det_c * (inv_p_sq * inv_p_sq) * p)
+        .max(k(-1.0))
+        .min(k(1.0));
+    let t = (k(0.5) + k(0.5) * r).sqrt();
     // Chebyshev interpolant of cos(acos(t) / 3) on [0, 1], degree 5, in Estrin's form.
     let t2 = t * t;
-    let c = (0.866_026_061_1 + 0.166_618_856_5 * t)
-        + t2 * (-0.047_525_013_9 + 0.021_899_627_3 * t)
-        + t2 * t2 * (-0.008_966_451_2 + 0.001_947_301_6 * t);
+    let c = (k(0.866_026_061_1) + k(0.166_618_856_5) * t)
+        + t2 * (k(-0.047_525_013_9) + k(0.021_899_627_3) * t)
+        + t2 * t2 * (k(-0.008_966_451_2) + k(0.001_947_301_6) * t);
     // Halley on g(c) = 4c^3 - 3c - t.
     let c2 = c * c;
-    let g = (4.0 * c2 - 3.0) * c - t;
-    let dg = 12.0 * c2 - 3.0;
-    let c = c - 2.0 * g * dg / (2.0 * dg * dg - 24.0 * g * c);
-    q + 2.0 * p * (2.0 * c * c - 1.0)
+    let g = (k(4.0) * c2 - k(3.0)) * c - t;
+    let dg = k(12.0) * c2 - k(3.0);
+    let c = c - k(2.0) * g * dg / (k(2.0) * dg * dg - k(24.0) * g * c);
+    q + k(2.0) * p * (k(2.0) * c * c - k(1.0))
 }
 
 fn singular(tr: f64) -> KappaParts {

@@ -5,7 +5,8 @@
 //! through the platform, so the platform-side terms are gathered into one wrench W and mapped
 //! once, J^T W = B^T (A^-T W), with a single 3x3 solve per sample.
 
-use super::vec2::{dot, perp};
+use super::real::Real;
+use super::vec2::{dot, perp, splat2};
 use super::{CHAINS, MAX_JOINTS, Manipulator, PoseRates, Workspace};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
@@ -13,9 +14,31 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 /// Returns false where A is singular (then tau_g is +inf).
 #[inline(always)]
 pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) -> bool {
-    let mut tau = [0.0; MAX_JOINTS];
+    forces(m, x, ws);
+    regular(ws.det_a)
+}
+
+/// A is regular: the platform wrench maps to the joints.
+#[inline(always)]
+pub(crate) fn regular(det_a: f64) -> bool {
+    det_a != 0.0 && det_a.is_finite()
+}
+
+/// `generalised_forces` for one sample or several side by side.
+#[inline(always)]
+pub(crate) fn forces<T: Real>(m: &Manipulator, x: &PoseRates<T>, ws: &mut Workspace<T>) {
+    let c = |v: f64| T::splat(v);
+    let (l1, l2, h, inv_l2) = (c(m.l1), c(m.l2), c(m.h), c(m.inv_l2));
+    let (m0, m1, m2, s1, s2) = (c(m.m0), c(m.m1), c(m.m2), c(m.s1), c(m.s2));
+    let (m1s1, m2s2) = (c(m.m1 * m.s1), c(m.m2 * m.s2));
+    let (i1, i2) = (c(m.i1_pivot), c(m.i2_pivot));
+    let mut tau = [T::default(); MAX_JOINTS];
     // Platform wrench W = p_e + the platform-side part of every link-2 term.
-    let mut w = [m.me * x.x_ddot[0], m.me * x.x_ddot[1], m.ie * x.x_ddot[2]];
+    let mut w = [
+        c(m.me) * x.x_ddot[0],
+        c(m.me) * x.x_ddot[1],
+        c(m.ie) * x.x_ddot[2],
+    ];
     for i in 0..CHAINS {
         let s = &ws.chains[i];
         let g = &m.chains[i];
@@ -25,80 +48,89 @@ pub fn generalised_forces(m: &Manipulator, x: &PoseRates, ws: &mut Workspace) ->
         // j = 0: the carriage, a point mass at A_i (only on an unlocked axis).
         // j = 1: link A_iB_i, pivot A_i, phi = theta_i (eq. 12).
         let f1 = [
-            m.m1 * (s.a_ddot[0]
-                + m.s1 * (s.theta_ddot * n_theta[0] - s.theta_dot * s.theta_dot * s.e_theta[0])),
-            m.m1 * (s.a_ddot[1]
-                + m.s1 * (s.theta_ddot * n_theta[1] - s.theta_dot * s.theta_dot * s.e_theta[1])),
+            m1 * (s.a_ddot[0]
+                + s1 * (s.theta_ddot * n_theta[0] - s.theta_dot * s.theta_dot * s.e_theta[0])),
+            m1 * (s.a_ddot[1]
+                + s1 * (s.theta_ddot * n_theta[1] - s.theta_dot * s.theta_dot * s.e_theta[1])),
         ];
-        let t1 = m.m1 * m.s1 * dot(n_theta, s.a_ddot) + m.i1_pivot * s.theta_ddot;
+        let t1 = m1s1 * dot(n_theta, s.a_ddot) + i1 * s.theta_ddot;
         // j = 2: link B_iC_i, pivot B_i, phi = beta_i.
         let f2 = [
-            m.m2 * (s.b_ddot[0]
-                + m.s2 * (s.beta_ddot * n_beta[0] - s.beta_dot * s.beta_dot * s.e_beta[0])),
-            m.m2 * (s.b_ddot[1]
-                + m.s2 * (s.beta_ddot * n_beta[1] - s.beta_dot * s.beta_dot * s.e_beta[1])),
+            m2 * (s.b_ddot[0]
+                + s2 * (s.beta_ddot * n_beta[0] - s.beta_dot * s.beta_dot * s.e_beta[0])),
+            m2 * (s.b_ddot[1]
+                + s2 * (s.beta_ddot * n_beta[1] - s.beta_dot * s.beta_dot * s.e_beta[1])),
         ];
-        let t2 = m.m2 * m.s2 * dot(n_beta, s.b_ddot) + m.i2_pivot * s.beta_ddot;
-        let t2_l2 = t2 * m.inv_l2;
+        let t2 = m2s2 * dot(n_beta, s.b_ddot) + i2 * s.beta_ddot;
+        let t2_l2 = t2 * inv_l2;
 
         // theta_i: link 1 turns with it; link 2's pivot B moves by l1 n(theta) per unit theta_dot,
         // and beta_dot loses n(beta).(l1 n(theta))/l2 = l1 cos(beta - theta)/l2 of it.
-        tau[i] += t1 + m.l1 * dot(n_theta, f2) - t2_l2 * m.l1 * s.cos_bt;
+        tau[i] = tau[i] + (t1 + l1 * dot(n_theta, f2) - t2_l2 * l1 * s.cos_bt);
         if let Some(col) = g.column {
-            let e = g.e_gamma;
-            tau[col] += m.m0 * dot(e, s.a_ddot) + dot(e, f1) + dot(e, f2) - t2_l2 * dot(n_beta, e);
+            let e = splat2(g.e_gamma);
+            tau[col] = tau[col]
+                + (m0 * dot(e, s.a_ddot) + dot(e, f1) + dot(e, f2) - t2_l2 * dot(n_beta, e));
         }
         // beta_dot = n(beta).(C_dot - B_dot)/l2 with C_dot = D_dot - h alpha_dot n(alpha + eta).
         let n_ae = perp(ws.e_ae[i]);
-        w[0] += t2_l2 * n_beta[0];
-        w[1] += t2_l2 * n_beta[1];
-        w[2] -= t2_l2 * m.h * dot(n_ae, n_beta);
+        w[0] = w[0] + t2_l2 * n_beta[0];
+        w[1] = w[1] + t2_l2 * n_beta[1];
+        w[2] = w[2] - t2_l2 * h * dot(n_ae, n_beta);
     }
     // J^T W = B^T A^-T W: solve A^T q = W by the adjugate.
-    let a = &ws.a;
-    let det = ws.det_a;
-    if det == 0.0 || !det.is_finite() {
-        ws.tau_g = [f64::INFINITY; MAX_JOINTS];
-        return false;
-    }
-    let cof = cofactors(a);
+    let cof = cofactors(&ws.a);
     // A^-T = cof / det, so q_i = sum_k cof[i][k] W_k / det.
-    let inv_det = 1.0 / det;
-    let mut q = [0.0; 3];
+    let inv_det = c(1.0) / ws.det_a;
+    let mut q = [T::default(); 3];
     for (i, qi) in q.iter_mut().enumerate() {
         *qi = (cof[i][0] * w[0] + cof[i][1] * w[1] + cof[i][2] * w[2]) * inv_det;
     }
+    let l1l2 = c(m.l1 * m.l2);
     for i in 0..CHAINS {
         let s = &ws.chains[i];
-        tau[i] += m.l1 * m.l2 * s.sin_bt * q[i];
+        tau[i] = tau[i] + l1l2 * s.sin_bt * q[i];
         if let Some(col) = m.chains[i].column {
-            tau[col] += m.l2 * dot(s.e_beta, m.chains[i].e_gamma) * q[i];
+            tau[col] = tau[col] + l2 * dot(s.e_beta, splat2(m.chains[i].e_gamma)) * q[i];
+        }
+    }
+    // Where A is singular, +inf.
+    for (lane, &det) in ws.det_a.lanes().iter().enumerate() {
+        if !regular(det) {
+            for t in &mut tau {
+                t.lanes_mut()[lane] = f64::INFINITY;
+            }
         }
     }
     ws.tau_g = tau;
-    true
 }
 
 /// Friction (eq. 21) and the force-to-torque conversion of the prismatic axes (eq. 22):
 /// fills `ws.tau_nm` from `ws.tau_g`.
 #[inline(always)]
 pub fn motor_torques(m: &Manipulator, ws: &mut Workspace) {
-    let k = m.lead_m / (2.0 * std::f64::consts::PI);
+    torques(m, ws)
+}
+
+/// `motor_torques` for one sample or several side by side.
+#[inline(always)]
+pub(crate) fn torques<T: Real>(m: &Manipulator, ws: &mut Workspace<T>) {
+    let k = T::splat(m.lead_m / (2.0 * std::f64::consts::PI));
+    let mu = T::splat(m.mu);
     ws.tau_nm = ws.tau_g;
     for i in 0..CHAINS {
         if let Some(col) = m.chains[i].column {
-            ws.tau_nm[col] = k * (ws.tau_g[col] + m.mu * ws.chains[i].delta_dot);
+            ws.tau_nm[col] = k * (ws.tau_g[col] + mu * ws.chains[i].delta_dot);
         }
     }
     for t in ws.tau_nm.iter_mut() {
-        if t.is_nan() {
-            *t = f64::INFINITY;
-        }
+        t.set_where(f64::is_nan, f64::INFINITY);
     }
 }
 
 /// cof[i][j] = cofactor of a[i][j].
-fn cofactors(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+#[inline(always)]
+fn cofactors<T: Real>(a: &[[T; 3]; 3]) -> [[T; 3]; 3] {
     [
         [
             a[1][1] * a[2][2] - a[1][2] * a[2][1],

@@ -2,11 +2,11 @@
 //! the figures the cost and the preflight checks need. The per-sample loop allocates nothing
 //! unless a trace is asked for.
 
-use super::conditioning::{kappa_of_quad, type_i_singular};
-use super::{
-    DeltaRates, MAX_JOINTS, Manipulator, TaskSamples, Unreachable, Workspace, generalised_forces,
-    inverse_kinematics, kappa_of, motor_torques,
-};
+use super::conditioning::kappa_lanes;
+use super::dynamics::{forces, regular, torques};
+use super::kinematics::{TYPE_I_SIN, solve_chains};
+use super::real::{Lanes, Real};
+use super::{DeltaRates, MAX_JOINTS, Manipulator, PoseRates, TaskSamples, Unreachable, Workspace};
 
 /// A pose unreachable at a given sample of the task.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -106,69 +106,51 @@ impl Trace {
     }
 }
 
-/// Evaluate the task with the prismatic axes at `deltas(k)` for sample k.
-pub fn evaluate_trajectory<F>(
-    m: &Manipulator,
-    samples: &TaskSamples,
-    mut deltas: F,
-    input: TrajectoryInput,
-    ws: &mut Workspace,
-    mut trace: Option<&mut Trace>,
-) -> Result<Evaluation, TrajectoryUnreachable>
-where
-    F: FnMut(usize) -> DeltaRates,
-{
-    let n_theta = m.n_theta().min(MAX_JOINTS);
-    if let Some(t) = trace.as_deref_mut() {
-        t.clear(samples.len(), n_theta);
+/// What one sample adds to an `Evaluation`.
+struct SampleFigures<'a> {
+    tau_nm: &'a [f64; MAX_JOINTS],
+    tau_g: &'a [f64; MAX_JOINTS],
+    theta_dot: &'a [f64; MAX_JOINTS],
+    det_a: f64,
+    kappa: f64,
+}
+
+/// The running reduction of the samples, in sample order.
+struct Reduction {
+    ev: Evaluation,
+    n_theta: usize,
+    count_prismatic: bool,
+    /// Motor torque of a prismatic axis back to its force (eq. 22 inverted).
+    torque_to_force: f64,
+    prev_det: f64,
+    prev_power: f64,
+}
+
+impl Reduction {
+    fn new(m: &Manipulator, input: TrajectoryInput) -> Reduction {
+        Reduction {
+            ev: Evaluation::new(),
+            n_theta: m.n_theta().min(MAX_JOINTS),
+            count_prismatic: input.count_prismatic,
+            torque_to_force: 2.0 * std::f64::consts::PI / m.lead_m,
+            prev_det: 0.0,
+            prev_power: 0.0,
+        }
     }
-    let mut ev = Evaluation::new();
-    let mut prev_det = 0.0f64;
-    let mut prev_power = 0.0;
-    // Motor torque of a prismatic axis back to its force (eq. 22 inverted).
-    let torque_to_force = 2.0 * std::f64::consts::PI / m.lead_m;
-    // Samples whose kappa waits for the next ones: (k, A, Type-I singular).
-    let mut held = [(0usize, [[0.0f64; 3]; 3], false); 3];
-    let mut n_held = 0usize;
-    for (k, x) in samples.points.iter().enumerate() {
-        let d = deltas(k);
-        inverse_kinematics(m, x, &d, ws).map_err(|inner| TrajectoryUnreachable {
-            sample: k,
-            t_s: samples.t_s[k],
-            inner,
-        })?;
-        let regular = generalised_forces(m, x, ws);
-        motor_torques(m, ws);
-        if !regular || (k > 0 && prev_det * ws.det_a < 0.0) {
+
+    #[inline(always)]
+    fn add(&mut self, k: usize, samples: &TaskSamples, f: SampleFigures) {
+        let ev = &mut self.ev;
+        if !regular(f.det_a) || (k > 0 && self.prev_det * f.det_a < 0.0) {
             ev.singular = true;
         }
-        prev_det = ws.det_a;
-        let type_i = type_i_singular(ws);
-        // kappa of every sample. With a trace, at once; without, four samples at a time (the
-        // held samples' A wait for the fourth), which runs the four computations side by side:
-        // each is a long chain of dependent operations.
-        let mut kap = f64::INFINITY;
-        if trace.is_some() {
-            if !type_i {
-                kap = kappa_of(&ws.a, m.lc).kappa;
-            }
-            ev.note_kappa(k, kap);
-        } else if n_held == 3 {
-            let ks = kappa_of_quad([&held[0].1, &held[1].1, &held[2].1, &ws.a], m.lc);
-            for (&(k0, _, type_i0), &ka) in held.iter().zip(&ks) {
-                ev.note_kappa(k0, if type_i0 { f64::INFINITY } else { ka });
-            }
-            ev.note_kappa(k, if type_i { f64::INFINITY } else { ks[3] });
-            n_held = 0;
-        } else {
-            held[n_held] = (k, ws.a, type_i);
-            n_held += 1;
-        }
+        self.prev_det = f.det_a;
+        ev.note_kappa(k, f.kappa);
         // Theta's revolute joints, always counted in the maximum, then its prismatic axes.
         let mut power = 0.0;
         for j in 0..3 {
-            let tau = ws.tau_nm[j].abs();
-            let rate = ws.theta_dot[j].abs();
+            let tau = f.tau_nm[j].abs();
+            let rate = f.theta_dot[j].abs();
             if tau > ev.peak_torque_nm[j] {
                 ev.peak_torque_nm[j] = tau;
             }
@@ -181,18 +163,18 @@ where
                 ev.max_torque_sample = k;
             }
             // Mechanical power at the joint: generalised force (with friction) times rate.
-            power += (ws.tau_g[j] * ws.theta_dot[j]).abs();
+            power += (f.tau_g[j] * f.theta_dot[j]).abs();
         }
-        for j in 3..n_theta {
-            let tau = ws.tau_nm[j].abs();
-            let rate = ws.theta_dot[j].abs();
+        for j in 3..self.n_theta {
+            let tau = f.tau_nm[j].abs();
+            let rate = f.theta_dot[j].abs();
             if tau > ev.peak_torque_nm[j] {
                 ev.peak_torque_nm[j] = tau;
             }
             if rate > ev.peak_rate[j] {
                 ev.peak_rate[j] = rate;
             }
-            if input.count_prismatic {
+            if self.count_prismatic {
                 if tau > ev.max_torque_nm {
                     ev.max_torque_nm = tau;
                     ev.max_torque_joint = j;
@@ -201,50 +183,312 @@ where
             } else if tau > ev.max_hold_nm {
                 ev.max_hold_nm = tau;
             }
-            power += (ws.tau_nm[j] * torque_to_force * ws.theta_dot[j]).abs();
+            power += (f.tau_nm[j] * self.torque_to_force * f.theta_dot[j]).abs();
         }
         if k > 0 {
             let dt = samples.t_s[k] - samples.t_s[k - 1];
-            ev.energy_j += 0.5 * (power + prev_power) * dt;
+            ev.energy_j += 0.5 * (power + self.prev_power) * dt;
         }
-        prev_power = power;
-        if let Some(t) = trace.as_deref_mut() {
-            t.t_s.push(samples.t_s[k]);
-            let c = &ws.chains;
-            let mut th = [c[0].theta_rad(), c[1].theta_rad(), c[2].theta_rad()];
-            // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
-            if let Some(prev) = t.theta_rad.last() {
-                for i in 0..3 {
-                    let d = th[i] - prev[i];
-                    th[i] = prev[i] + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                        - std::f64::consts::PI;
-                }
-            }
-            t.theta_rad.push(th);
-            t.theta_dot
-                .push([c[0].theta_dot, c[1].theta_dot, c[2].theta_dot]);
-            t.delta_m.push(d.delta_m);
-            t.delta_dot.push(d.delta_dot);
-            t.tau_nm.push(ws.tau_nm);
-            t.kappa.push(kap);
+        self.prev_power = power;
+    }
+
+    fn finish(self) -> Evaluation {
+        let mut ev = self.ev;
+        if ev.singular {
+            ev.max_kappa = f64::INFINITY;
         }
-    }
-    for &(k0, a0, type_i0) in &held[..n_held] {
-        let kap = if type_i0 {
-            f64::INFINITY
-        } else {
-            kappa_of(&a0, m.lc).kappa
-        };
-        ev.note_kappa(k0, kap);
-    }
-    if ev.singular {
-        ev.max_kappa = f64::INFINITY;
-        if !ev.max_torque_nm.is_finite() || ev.max_torque_nm.is_nan() {
+        if ev.max_torque_nm.is_nan() {
             ev.max_torque_nm = f64::INFINITY;
         }
+        ev
     }
-    if ev.max_torque_nm.is_nan() {
-        ev.max_torque_nm = f64::INFINITY;
+}
+
+/// kappa of lane `lane` of a configuration: +inf where an arm is stretched or folded.
+#[inline(always)]
+fn lane_kappa<T: Real>(ws: &Workspace<T>, kappa: &T, lane: usize) -> f64 {
+    let type_i = ws
+        .chains
+        .iter()
+        .any(|c| c.sin_bt.lanes()[lane].abs() < TYPE_I_SIN);
+    if type_i {
+        f64::INFINITY
+    } else {
+        kappa.lanes()[lane]
     }
-    Ok(ev)
+}
+
+/// Evaluate the task with the prismatic axes at `deltas(k)` for sample k (called once per
+/// sample, in order).
+///
+/// Without a trace, LANES samples are computed side by side, as vector instructions (AVX2 where
+/// the processor has it, chosen at run time). With a trace, one sample at a time. Both run the
+/// same generic code, so they agree to the bit.
+pub fn evaluate_trajectory<F>(
+    m: &Manipulator,
+    samples: &TaskSamples,
+    deltas: F,
+    input: TrajectoryInput,
+    ws: &mut Workspace,
+    trace: Option<&mut Trace>,
+) -> Result<Evaluation, TrajectoryUnreachable>
+where
+    F: FnMut(usize) -> DeltaRates,
+{
+    match trace {
+        Some(trace) => evaluate_traced(m, samples, deltas, input, ws, trace),
+        None => {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor has AVX2, checked just above.
+                return unsafe { evaluate_batched_avx2(m, samples, deltas, input) };
+            }
+            evaluate_batched(m, samples, deltas, input)
+        }
+    }
+}
+
+/// Samples computed side by side by `evaluate_batched`.
+const LANES: usize = 4;
+
+/// How the batched evaluation runs on this processor, for the benchmarks.
+pub fn batched_evaluation() -> String {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        return format!("{LANES} samples side by side, AVX2");
+    }
+    format!("{LANES} samples side by side, portable (no AVX2 found)")
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn evaluate_batched_avx2<F>(
+    m: &Manipulator,
+    samples: &TaskSamples,
+    deltas: F,
+    input: TrajectoryInput,
+) -> Result<Evaluation, TrajectoryUnreachable>
+where
+    F: FnMut(usize) -> DeltaRates,
+{
+    evaluate_batched(m, samples, deltas, input)
+}
+
+#[inline(always)]
+fn evaluate_batched<F>(
+    m: &Manipulator,
+    samples: &TaskSamples,
+    mut deltas: F,
+    input: TrajectoryInput,
+) -> Result<Evaluation, TrajectoryUnreachable>
+where
+    F: FnMut(usize) -> DeltaRates,
+{
+    type L = Lanes<LANES>;
+    let mut red = Reduction::new(m, input);
+    let mut ws = Workspace::<L>::default();
+    let n = samples.len();
+    let mut k0 = 0;
+    while k0 < n {
+        let valid = (n - k0).min(LANES);
+        // Gather LANES samples; a short last batch repeats its last sample.
+        let mut x = PoseRates::<L>::default();
+        let mut d = DeltaRates::<L>::default();
+        for lane in 0..LANES {
+            let k = k0 + lane.min(valid - 1);
+            let p = &samples.points[k];
+            let dk = if lane < valid {
+                deltas(k)
+            } else {
+                DeltaRates {
+                    delta_m: d.delta_m.map(|v| v.0[valid - 1]),
+                    delta_dot: d.delta_dot.map(|v| v.0[valid - 1]),
+                    delta_ddot: d.delta_ddot.map(|v| v.0[valid - 1]),
+                }
+            };
+            for j in 0..3 {
+                x.x[j].0[lane] = p.x[j];
+                x.x_dot[j].0[lane] = p.x_dot[j];
+                x.x_ddot[j].0[lane] = p.x_ddot[j];
+                d.delta_m[j].0[lane] = dk.delta_m[j];
+                d.delta_dot[j].0[lane] = dk.delta_dot[j];
+                d.delta_ddot[j].0[lane] = dk.delta_ddot[j];
+            }
+        }
+        solve_chains(m, &x, &d, &mut ws).map_err(|(lane, inner)| TrajectoryUnreachable {
+            sample: k0 + lane,
+            t_s: samples.t_s[k0 + lane],
+            inner,
+        })?;
+        forces(m, &x, &mut ws);
+        torques(m, &mut ws);
+        let kappa = kappa_lanes(&ws.a, m.lc).kappa;
+        for lane in 0..valid {
+            let pick = |v: &[L; MAX_JOINTS]| v.map(|l| l.0[lane]);
+            red.add(
+                k0 + lane,
+                samples,
+                SampleFigures {
+                    tau_nm: &pick(&ws.tau_nm),
+                    tau_g: &pick(&ws.tau_g),
+                    theta_dot: &pick(&ws.theta_dot),
+                    det_a: ws.det_a.0[lane],
+                    kappa: lane_kappa(&ws, &kappa, lane),
+                },
+            );
+        }
+        k0 += valid;
+    }
+    Ok(red.finish())
+}
+
+fn evaluate_traced<F>(
+    m: &Manipulator,
+    samples: &TaskSamples,
+    mut deltas: F,
+    input: TrajectoryInput,
+    ws: &mut Workspace,
+    t: &mut Trace,
+) -> Result<Evaluation, TrajectoryUnreachable>
+where
+    F: FnMut(usize) -> DeltaRates,
+{
+    t.clear(samples.len(), m.n_theta().min(MAX_JOINTS));
+    let mut red = Reduction::new(m, input);
+    for (k, x) in samples.points.iter().enumerate() {
+        let d = deltas(k);
+        solve_chains(m, x, &d, ws).map_err(|(_, inner)| TrajectoryUnreachable {
+            sample: k,
+            t_s: samples.t_s[k],
+            inner,
+        })?;
+        forces(m, x, ws);
+        torques(m, ws);
+        let kap = lane_kappa(ws, &kappa_lanes(&ws.a, m.lc).kappa, 0);
+        red.add(
+            k,
+            samples,
+            SampleFigures {
+                tau_nm: &ws.tau_nm,
+                tau_g: &ws.tau_g,
+                theta_dot: &ws.theta_dot,
+                det_a: ws.det_a,
+                kappa: kap,
+            },
+        );
+        t.t_s.push(samples.t_s[k]);
+        let c = &ws.chains;
+        let mut th = [c[0].theta_rad(), c[1].theta_rad(), c[2].theta_rad()];
+        // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
+        if let Some(prev) = t.theta_rad.last() {
+            for i in 0..3 {
+                let d = th[i] - prev[i];
+                th[i] = prev[i] + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+            }
+        }
+        t.theta_rad.push(th);
+        t.theta_dot
+            .push([c[0].theta_dot, c[1].theta_dot, c[2].theta_dot]);
+        t.delta_m.push(d.delta_m);
+        t.delta_dot.push(d.delta_dot);
+        t.tau_nm.push(ws.tau_nm);
+        t.kappa.push(kap);
+    }
+    Ok(red.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{TimeLaw, UnlockSet, task::Task};
+    use crate::profile::{Profile, TaskFile};
+    use std::path::Path;
+
+    fn fixture(n: usize) -> (Profile, TaskSamples) {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles");
+        let p = Profile::load(&dir.join("usp-3prrr.toml")).unwrap();
+        let task = Task::from_file(&TaskFile::load(&dir.join("tasks/paper-line.toml")).unwrap());
+        (p, task.sample(n))
+    }
+
+    /// The deltas of an ongoing scheme: every axis moves (a locked one is not read).
+    fn moving(samples: &TaskSamples, k: usize) -> DeltaRates {
+        let (d0, df) = ([0.036, 0.142, 0.29], [0.0876, 0.0905, 0.25]);
+        let big_t = samples.duration_s();
+        let (s, sd, sdd) = TimeLaw::Quintic.eval(samples.t_s[k] / big_t);
+        let mut d = DeltaRates::default();
+        for i in 0..3 {
+            let span = df[i] - d0[i];
+            d.delta_m[i] = d0[i] + span * s;
+            d.delta_dot[i] = span * sd / big_t;
+            d.delta_ddot[i] = span * sdd / (big_t * big_t);
+        }
+        d
+    }
+
+    #[test]
+    fn batched_and_traced_evaluations_agree_to_the_bit_for_every_unlock_set_and_length() {
+        for n in [2, 3, 4, 5, 6, 7, 1001, 1002, 1003] {
+            let (p, samples) = fixture(n);
+            for unlocked in UnlockSet::all_subsets() {
+                let m = Manipulator::new(&p, unlocked);
+                let input = TrajectoryInput {
+                    count_prismatic: unlocked.len() % 2 == 1,
+                };
+                let deltas = |k| {
+                    let mut d = moving(&samples, k);
+                    for i in 0..3 {
+                        if !unlocked.contains(i + 1) {
+                            d.delta_m[i] = m.locked_delta_m()[i];
+                            d.delta_dot[i] = 0.0;
+                            d.delta_ddot[i] = 0.0;
+                        }
+                    }
+                    d
+                };
+                let mut ws = Workspace::new();
+                let mut trace = Trace::default();
+                let traced =
+                    evaluate_trajectory(&m, &samples, deltas, input, &mut ws, Some(&mut trace))
+                        .unwrap();
+                let dispatched =
+                    evaluate_trajectory(&m, &samples, deltas, input, &mut ws, None).unwrap();
+                // The portable (SSE2) body, whatever the processor.
+                let portable = evaluate_batched(&m, &samples, deltas, input).unwrap();
+                assert_eq!(traced, dispatched, "{unlocked:?} at {n} samples");
+                assert_eq!(traced, portable, "{unlocked:?} at {n} samples");
+                assert_eq!(trace.kappa.len(), samples.len());
+                // A real trajectory: it moves and stays regular (two samples are its two rests).
+                if n > 2 {
+                    assert!(traced.max_torque_nm > 0.0, "{unlocked:?} at {n} samples");
+                }
+                assert!(traced.max_kappa.is_finite(), "{unlocked:?} at {n} samples");
+            }
+        }
+    }
+
+    #[test]
+    fn batched_evaluation_names_the_first_unreachable_sample_inside_a_batch() {
+        let (p, samples) = fixture(101);
+        let m = Manipulator::new(&p, UnlockSet::ALL);
+        let input = TrajectoryInput {
+            count_prismatic: true,
+        };
+        // From sample 6 (the third of the second batch of four) chain 2's carriage is far away.
+        let deltas = |k| {
+            let mut d = moving(&samples, k);
+            if k >= 6 {
+                d.delta_m[1] = 5.0;
+            }
+            d
+        };
+        let mut ws = Workspace::new();
+        let mut trace = Trace::default();
+        let traced = evaluate_trajectory(&m, &samples, deltas, input, &mut ws, Some(&mut trace))
+            .unwrap_err();
+        let batched = evaluate_trajectory(&m, &samples, deltas, input, &mut ws, None).unwrap_err();
+        assert_eq!(traced, batched);
+        assert_eq!((batched.sample, batched.inner.chain), (6, 2));
+    }
 }

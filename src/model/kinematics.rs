@@ -1,38 +1,40 @@
 //! Inverse kinematics (eq. 1) with rates and accelerations computed analytically
 //! (MODEL.md: differentiate |C_i - B_i| = l2), and the matrix A of eq. 2.
 
-use super::vec2::{add, cross, dot, perp, scale, sub};
+use super::real::Real;
+use super::vec2::{add, cross, dot, perp, scale, splat2, sub};
 use super::{CHAINS, DeltaRates, Manipulator, PoseRates, Unreachable, Workspace};
 
 /// |sin(beta_i - theta_i)| below this is a Type-I singularity (arm stretched or folded).
 pub(crate) const TYPE_I_SIN: f64 = 1e-9;
 
-/// One chain at one sample: points, link directions, and their rates.
+/// One chain at one sample (or, with `T = Lanes<N>`, at N samples): points, link directions,
+/// and their rates.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct ChainState {
-    pub delta_m: f64,
-    pub delta_dot: f64,
-    pub delta_ddot: f64,
+pub struct ChainState<T = f64> {
+    pub delta_m: T,
+    pub delta_dot: T,
+    pub delta_ddot: T,
     /// Joint points A_i (motor), B_i (elbow), C_i (platform).
-    pub a_pt: [f64; 2],
-    pub b_pt: [f64; 2],
-    pub c_pt: [f64; 2],
+    pub a_pt: [T; 2],
+    pub b_pt: [T; 2],
+    pub c_pt: [T; 2],
     /// e(theta_i), e(beta_i): unit vectors of links A_iB_i and B_iC_i.
-    pub e_theta: [f64; 2],
-    pub e_beta: [f64; 2],
+    pub e_theta: [T; 2],
+    pub e_beta: [T; 2],
     /// sin and cos of beta_i - theta_i.
-    pub sin_bt: f64,
-    pub cos_bt: f64,
-    pub theta_dot: f64,
-    pub theta_ddot: f64,
-    pub beta_dot: f64,
-    pub beta_ddot: f64,
-    pub a_dot: [f64; 2],
-    pub a_ddot: [f64; 2],
-    pub b_dot: [f64; 2],
-    pub b_ddot: [f64; 2],
-    pub c_dot: [f64; 2],
-    pub c_ddot: [f64; 2],
+    pub sin_bt: T,
+    pub cos_bt: T,
+    pub theta_dot: T,
+    pub theta_ddot: T,
+    pub beta_dot: T,
+    pub beta_ddot: T,
+    pub a_dot: [T; 2],
+    pub a_ddot: [T; 2],
+    pub b_dot: [T; 2],
+    pub b_ddot: [T; 2],
+    pub c_dot: [T; 2],
+    pub c_ddot: [T; 2],
 }
 
 impl ChainState {
@@ -52,10 +54,6 @@ impl ChainState {
 /// Solve eq. 1 for every chain at pose `x` with the prismatic axes at `d`, and fill the chain
 /// states (positions, rates, accelerations) and A of eq. 2 in `ws`. No allocation, no trigonometry
 /// but one sin_cos: link directions are built from unit vectors; one square root per chain.
-///
-/// The three chains are independent and each is a long chain of dependent operations, so they
-/// are computed in lockstep (every step for chains 1, 2, 3, then the next step): the processor
-/// overlaps the chains' latencies.
 #[inline(always)]
 pub fn inverse_kinematics(
     m: &Manipulator,
@@ -63,35 +61,54 @@ pub fn inverse_kinematics(
     d: &DeltaRates,
     ws: &mut Workspace,
 ) -> Result<(), Unreachable> {
-    let (l1, l2, h) = (m.l1, m.l2, m.h);
-    let (l1l1_m_l2l2, four_l1l1) = (l1 * l1 - l2 * l2, 4.0 * l1 * l1);
-    let (inv_2l1, inv_2l2, two_l2) = (0.5 / l1, 0.5 * m.inv_l2, 2.0 * l2);
+    solve_chains(m, x, d, ws).map_err(|(_, e)| e)
+}
+
+/// `inverse_kinematics` for one sample or several side by side; an unreachable pose names the
+/// first lane (sample) where a chain fails.
+///
+/// The three chains are independent and each is a long chain of dependent operations, so they
+/// are computed in lockstep (every step for chains 1, 2, 3, then the next step): the processor
+/// overlaps the chains' latencies.
+#[inline(always)]
+pub(crate) fn solve_chains<T: Real>(
+    m: &Manipulator,
+    x: &PoseRates<T>,
+    d: &DeltaRates<T>,
+    ws: &mut Workspace<T>,
+) -> Result<(), (usize, Unreachable)> {
+    let (l1, l2, h) = (T::splat(m.l1), T::splat(m.l2), T::splat(m.h));
+    let inv_l2 = T::splat(m.inv_l2);
+    let l1l1_m_l2l2 = T::splat(m.l1 * m.l1 - m.l2 * m.l2);
+    let four_l1l1 = T::splat(4.0 * m.l1 * m.l1);
+    let (inv_2l1, inv_2l2) = (T::splat(0.5 / m.l1), T::splat(0.5 * m.inv_l2));
+    let minus_two_l2 = T::splat(-(2.0 * m.l2));
+    let (one, two) = (T::splat(1.0), T::splat(2.0));
     let (sa, ca) = x.x[2].sin_cos();
     let pos = [x.x[0], x.x[1]];
     let vel = [x.x_dot[0], x.x_dot[1]];
     let acc = [x.x_ddot[0], x.x_ddot[1]];
     let (ad, add_) = (x.x_dot[2], x.x_ddot[2]);
     // Joint points and their rates; v = C - A and what eq. 1 needs of it.
-    let mut v = [[0.0; 2]; CHAINS];
-    let mut dist2 = [0.0; CHAINS];
-    let mut cn = [0.0; CHAINS];
-    let mut radicand = [0.0; CHAINS];
+    let mut v = [[T::default(); 2]; CHAINS];
+    let mut dist2 = [T::default(); CHAINS];
+    let mut cn = [T::default(); CHAINS];
+    let mut radicand = [T::default(); CHAINS];
     for i in 0..CHAINS {
         let g = &m.chains[i];
+        let e_eta: [T; 2] = splat2(g.e_eta);
+        let e_gamma: [T; 2] = splat2(g.e_gamma);
         // e(alpha + eta_i) = R(alpha) e(eta_i)
-        let u = [
-            ca * g.e_eta[0] - sa * g.e_eta[1],
-            sa * g.e_eta[0] + ca * g.e_eta[1],
-        ];
+        let u = [ca * e_eta[0] - sa * e_eta[1], sa * e_eta[0] + ca * e_eta[1]];
         let nu = perp(u);
         ws.e_ae[i] = u;
         let s = &mut ws.chains[i];
         s.delta_m = d.delta_m[i];
         s.delta_dot = d.delta_dot[i];
         s.delta_ddot = d.delta_ddot[i];
-        s.a_pt = add(g.guide_origin, scale(d.delta_m[i], g.e_gamma));
-        s.a_dot = scale(d.delta_dot[i], g.e_gamma);
-        s.a_ddot = scale(d.delta_ddot[i], g.e_gamma);
+        s.a_pt = add(splat2(g.guide_origin), scale(d.delta_m[i], e_gamma));
+        s.a_dot = scale(d.delta_dot[i], e_gamma);
+        s.a_ddot = scale(d.delta_ddot[i], e_gamma);
         s.c_pt = sub(pos, scale(h, u));
         s.c_dot = sub(vel, scale(h * ad, nu));
         s.c_ddot = add(sub(acc, scale(h * add_, nu)), scale(h * ad * ad, u));
@@ -103,30 +120,36 @@ pub fn inverse_kinematics(
         cn[i] = dist2[i] + l1l1_m_l2l2;
         radicand[i] = four_l1l1 * dist2[i] - cn[i] * cn[i];
     }
-    for i in 0..CHAINS {
-        // Negative, or NaN (a pose or delta that is not finite).
-        if radicand[i].is_nan() || radicand[i] < 0.0 {
-            return Err(Unreachable {
-                chain: i + 1,
-                x_m: x.x[0],
-                y_m: x.x[1],
-                alpha_rad: x.x[2],
-                delta_m: d.delta_m[i],
-                distance_m: dist2[i].sqrt(),
-                reach_min_m: (l1 - l2).abs(),
-                reach_max_m: l1 + l2,
-            });
+    for lane in 0..radicand[0].lanes().len() {
+        for i in 0..CHAINS {
+            // Negative, or NaN (a pose or delta that is not finite).
+            let r = radicand[i].lanes()[lane];
+            if r.is_nan() || r < 0.0 {
+                return Err((
+                    lane,
+                    Unreachable {
+                        chain: i + 1,
+                        x_m: x.x[0].lanes()[lane],
+                        y_m: x.x[1].lanes()[lane],
+                        alpha_rad: x.x[2].lanes()[lane],
+                        delta_m: d.delta_m[i].lanes()[lane],
+                        distance_m: dist2[i].lanes()[lane].sqrt(),
+                        reach_min_m: (m.l1 - m.l2).abs(),
+                        reach_max_m: m.l1 + m.l2,
+                    },
+                ));
+            }
         }
     }
-    let mut inv_den = [0.0; CHAINS];
+    let mut inv_den = [T::default(); CHAINS];
     for i in 0..CHAINS {
         let s = &mut ws.chains[i];
-        let sq = m.chains[i].mode * radicand[i].sqrt();
-        let inv_d2 = 1.0 / dist2[i];
+        let sq = T::splat(m.chains[i].mode) * radicand[i].sqrt();
+        let inv_d2 = one / dist2[i];
         // e(theta) = R(acos c) v / d = (cn v + sq n(v)) / (2 l1 d^2), and C - B = v - l1 e(theta)
         // = ((2 d^2 - cn) v - sq n(v)) / (2 d^2), of length l2.
         let (vi, nv) = (v[i], perp(v[i]));
-        let cm = 2.0 * dist2[i] - cn[i];
+        let cm = two * dist2[i] - cn[i];
         let kt = inv_d2 * inv_2l1;
         let kb = inv_d2 * inv_2l2;
         s.e_theta = [
@@ -140,10 +163,10 @@ pub fn inverse_kinematics(
         s.b_pt = add(s.a_pt, scale(l1, s.e_theta));
         // l2 sin(beta - theta) = cross(e(theta), v) = -sq / (2 l1), and
         // l2 cos(beta - theta) = e(theta).v - l1 = cn / (2 l1) - l1 (the law of cosines).
-        s.sin_bt = -sq * inv_2l1 * m.inv_l2;
-        s.cos_bt = (cn[i] * inv_2l1 - l1) * m.inv_l2;
+        s.sin_bt = -sq * inv_2l1 * inv_l2;
+        s.cos_bt = (cn[i] * inv_2l1 - l1) * inv_l2;
         // 1 / (l1 sin(beta - theta)) = -2 l2 / sq
-        inv_den[i] = -two_l2 / sq;
+        inv_den[i] = minus_two_l2 / sq;
     }
     for (s, &inv_den) in ws.chains.iter_mut().zip(&inv_den) {
         let n_theta = perp(s.e_theta);
@@ -153,7 +176,7 @@ pub fn inverse_kinematics(
         s.b_dot = add(s.a_dot, scale(l1 * s.theta_dot, n_theta));
         // n(beta).(C_dot - B_dot) with B_dot - A_dot = l1 theta_dot n(theta) and
         // n(beta).n(theta) = cos(beta - theta): beta_dot without waiting for B_dot.
-        s.beta_dot = (dot(n_beta, w) - l1 * s.theta_dot * s.cos_bt) * m.inv_l2;
+        s.beta_dot = (dot(n_beta, w) - l1 * s.theta_dot * s.cos_bt) * inv_l2;
     }
     for (s, &inv_den) in ws.chains.iter_mut().zip(&inv_den) {
         let n_theta = perp(s.e_theta);
@@ -169,15 +192,16 @@ pub fn inverse_kinematics(
         // n(beta).(C_ddot - B_ddot), B_ddot - A_ddot = l1 theta_ddot n(theta) - l1 theta_dot^2
         // e(theta), n(beta).e(theta) = -sin(beta - theta): again without waiting for B_ddot.
         s.beta_ddot =
-            (dot(n_beta, wd) - l1 * s.theta_ddot * s.cos_bt - l1_theta_dot2 * s.sin_bt) * m.inv_l2;
+            (dot(n_beta, wd) - l1 * s.theta_ddot * s.cos_bt - l1_theta_dot2 * s.sin_bt) * inv_l2;
     }
+    let minus_l2_h = T::splat(-m.l2 * m.h);
     for i in 0..CHAINS {
         let s = &ws.chains[i];
         // Row i of A (eq. 2): l2 [cos b, sin b, -h sin(b - eta - alpha)]; sin(b - (alpha+eta)) = cross(u, e_beta).
         ws.a[i] = [
             l2 * s.e_beta[0],
             l2 * s.e_beta[1],
-            -l2 * h * cross(ws.e_ae[i], s.e_beta),
+            minus_l2_h * cross(ws.e_ae[i], s.e_beta),
         ];
     }
     let a = &ws.a;
@@ -185,7 +209,7 @@ pub fn inverse_kinematics(
         - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
         + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
     // Theta_dot in Theta order.
-    ws.theta_dot = [0.0; super::MAX_JOINTS];
+    ws.theta_dot = [T::default(); super::MAX_JOINTS];
     for i in 0..CHAINS {
         ws.theta_dot[i] = ws.chains[i].theta_dot;
         if let Some(col) = m.chains[i].column {

@@ -9,6 +9,7 @@ mod dynamics;
 mod evaluate;
 mod forward;
 mod kinematics;
+mod real;
 pub mod task;
 mod unlock;
 mod vec2;
@@ -18,7 +19,8 @@ pub use dynamics::{
     BodyJacobians, Jacobians, generalised_forces, jacobians, kinetic_energy_rate, motor_torques,
 };
 pub use evaluate::{
-    Evaluation, Trace, TrajectoryInput, TrajectoryUnreachable, evaluate_trajectory,
+    Evaluation, Trace, TrajectoryInput, TrajectoryUnreachable, batched_evaluation,
+    evaluate_trajectory,
 };
 pub use forward::{FORWARD_MAX_ITERATIONS, FORWARD_TOLERANCE, ForwardError, forward_kinematics};
 pub use kinematics::{ChainState, inverse_kinematics};
@@ -34,18 +36,18 @@ pub const MAX_JOINTS: usize = 6;
 
 /// A pose X = [x, y, alpha] (m, m, rad) with its first and second time derivatives.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct PoseRates {
-    pub x: [f64; 3],
-    pub x_dot: [f64; 3],
-    pub x_ddot: [f64; 3],
+pub struct PoseRates<T = f64> {
+    pub x: [T; 3],
+    pub x_dot: [T; 3],
+    pub x_ddot: [T; 3],
 }
 
 /// Where the three prismatic axes stand and move (locked ones at their fixed delta, at rest).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct DeltaRates {
-    pub delta_m: [f64; 3],
-    pub delta_dot: [f64; 3],
-    pub delta_ddot: [f64; 3],
+pub struct DeltaRates<T = f64> {
+    pub delta_m: [T; 3],
+    pub delta_dot: [T; 3],
+    pub delta_ddot: [T; 3],
 }
 
 /// A pose no working mode of a chain reaches.
@@ -214,21 +216,22 @@ impl Manipulator {
 }
 
 /// Per-call buffers: the chain states of one sample and the matrices derived from them.
-/// One per thread; nothing allocates after `Workspace::new`.
+/// One per thread; nothing allocates after `Workspace::new`. The batched evaluation keeps a
+/// `Workspace<Lanes<N>>` of N samples on its stack.
 #[derive(Debug, Clone, Default)]
-pub struct Workspace {
-    pub chains: [ChainState; CHAINS],
+pub struct Workspace<T = f64> {
+    pub chains: [ChainState<T>; CHAINS],
     /// e(alpha + eta_i) and n(alpha + eta_i) for the current pose.
-    pub(crate) e_ae: [[f64; 2]; CHAINS],
+    pub(crate) e_ae: [[T; 2]; CHAINS],
     /// A of eq. 2 (row i: chain i).
-    pub a: [[f64; 3]; 3],
+    pub a: [[T; 3]; 3],
     /// det(A).
-    pub det_a: f64,
+    pub det_a: T,
     /// tau_g of eq. 14 (generalised forces), then tau of eq. 22 (motor torques), Theta order.
-    pub tau_g: [f64; MAX_JOINTS],
-    pub tau_nm: [f64; MAX_JOINTS],
+    pub tau_g: [T; MAX_JOINTS],
+    pub tau_nm: [T; MAX_JOINTS],
     /// Theta_dot in Theta order.
-    pub theta_dot: [f64; MAX_JOINTS],
+    pub theta_dot: [T; MAX_JOINTS],
 }
 
 impl Workspace {
