@@ -137,6 +137,27 @@ async fn a_failed_expectation_names_file_and_line() {
 }
 
 #[tokio::test(start_paused = true)]
+async fn a_failed_planning_fails_its_optimise_line_and_says_why() {
+    let dir = tmp("plan-fail");
+    let script = dir.join("bad-task.pkm");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(&script, "task no-such-task\noptimise\nexpect state idle\n").unwrap();
+    let (r, lines, _) = run(script.to_str().unwrap(), &dir).await;
+    let e = r.unwrap_err();
+    assert_eq!(e.line, 2, "{e}");
+    assert!(
+        e.message.contains("planning failed") && e.message.contains("no-such-task.toml"),
+        "{e}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("2 optimise false [idle] planning failed")),
+        "{lines:?}"
+    );
+}
+
+#[tokio::test(start_paused = true)]
 async fn a_script_runs_a_pareto_sweep_and_keeps_the_plan() {
     let path = std::env::temp_dir().join(format!("pkmctl-pareto-{}.pkm", std::process::id()));
     std::fs::write(

@@ -95,12 +95,52 @@ pub fn main() -> i32 {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("pkmctl: {e:#}");
+            eprintln!("pkmctl: {}", error_text(&e));
             if e.downcast_ref::<pkmctl::profile::ConfigError>().is_some() {
                 2
             } else {
                 1
             }
         }
+    }
+}
+
+/// An error and its causes, `: `-separated, each said once: an error whose message already
+/// ends with its cause's (`cannot read F: Is a directory`) does not repeat it.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.ends_with(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_text;
+    use anyhow::Context;
+
+    #[test]
+    fn a_cause_already_in_its_error_message_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::IsADirectory, "Is a directory");
+        #[derive(Debug, thiserror::Error)]
+        #[error("cannot read /etc: {source}")]
+        struct Read {
+            source: std::io::Error,
+        }
+        let e = anyhow::Error::new(Read { source: io }).context("reading log /etc");
+        assert_eq!(
+            error_text(&e),
+            "reading log /etc: cannot read /etc: Is a directory"
+        );
+        let plain: anyhow::Result<()> = Err(anyhow::anyhow!("root cause")).context("outer");
+        assert_eq!(error_text(&plain.unwrap_err()), "outer: root cause");
     }
 }

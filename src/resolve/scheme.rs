@@ -19,7 +19,7 @@ pub enum SchemeKind {
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "scheme `{0}`: expected none, prepositioning, ongoing or ongoing-spline[:K] (K via-points, default 2)"
+    "scheme `{0}`: expected none, prepositioning, ongoing or ongoing-spline[:K] (K = 1..8 via-points, default 2)"
 )]
 pub struct SchemeParseError(pub String);
 

@@ -398,6 +398,15 @@ pub async fn run_script(
                         s.console.state
                     ))
                 })?;
+                // Planning runs after the command is accepted: its failure fails the line
+                // (the console is back where it was, so the state alone would not show it).
+                if let Some(Command::Optimise) = cmds.last()
+                    && snap.console.reason.starts_with("planning failed")
+                {
+                    let reason = snap.console.reason.clone();
+                    rep.step(l, false, &reason, &snap);
+                    return Err(fail(reason));
+                }
                 if let (Some(Command::Optimise), Some(p)) = (cmds.last(), &snap.console.plan) {
                     detail = format!(
                         "cost {:.4}, max |tau| {:.4} N.m, max kappa {:.4}",
