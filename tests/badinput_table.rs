@@ -52,13 +52,31 @@ const CASES: &[Case] = &[
         P,
         "profile-unknown-key.toml",
         "an unknown key (`limits.jerk_limit`)",
-        "tests/badinput/profile-unknown-key.toml:46:1: field `jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`",
+        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`",
     ),
     case(
         P,
         "profile-units-key.toml",
         "a wrong units key (`link1_mm = 191.0` for `link1_m`)",
-        "tests/badinput/profile-units-key.toml:10:1: field `link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
+        "tests/badinput/profile-units-key.toml:10:1: field `geometry.link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
+    ),
+    case(
+        P,
+        "profile-ipm-record.toml",
+        "a PVT record time beyond the EPOS2's byte (`ipm_record_ms = 300`)",
+        "tests/badinput/profile-ipm-record.toml:72:1: field `bus.ipm_record_ms`: expected a PVT record time in 1..=255 ms (EPOS2 0x20C1's time byte), got 300",
+    ),
+    case(
+        P,
+        "profile-wrong-type.toml",
+        "a value of the wrong type (`heartbeat_period_ms = \"50\"`)",
+        "tests/badinput/profile-wrong-type.toml:68:23: field `bus.heartbeat_period_ms`: invalid type: string \"50\", expected u16",
+    ),
+    case(
+        P,
+        "profile-huge-number.toml",
+        "a number too long to print (`current_noise = 1e300`)",
+        "tests/badinput/profile-huge-number.toml:150:1: field `sim.current_noise`: expected a value in [0, 1], got 1e300",
     ),
     case(
         P,
@@ -112,7 +130,7 @@ const CASES: &[Case] = &[
         T,
         "task-unknown-kind.toml",
         "an unknown path kind (`spiral`)",
-        "tests/badinput/task-unknown-kind.toml:7:8: unknown variant `spiral`, expected one of `line`, `arc`, `waypoints`",
+        "tests/badinput/task-unknown-kind.toml:7:8: field `path.kind`: unknown variant `spiral`, expected one of `line`, `arc`, `waypoints`",
     ),
     case(
         T,
@@ -125,6 +143,12 @@ const CASES: &[Case] = &[
         "task-accel-quintic.toml",
         "`accel_fraction` on a quintic law",
         "tests/badinput/task-accel-quintic.toml:6:1: field `accel_fraction`: only the trapezoidal time law takes accel_fraction",
+    ),
+    case(
+        T,
+        "task-tiny-duration.toml",
+        "a duration of a nanosecond",
+        "tests/badinput/task-tiny-duration.toml:4:1: field `duration_s`: expected a duration in [0.001, 86400] s, got 1e-9",
     ),
     case(
         T,
@@ -277,7 +301,7 @@ const CLI: &[Cli] = &[
         ],
         what: "a bad profile on the command line",
         code: 2,
-        expected: "pkmctl: tests/badinput/profile-units-key.toml:10:1: field `link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
+        expected: "pkmctl: tests/badinput/profile-units-key.toml:10:1: field `geometry.link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
     },
 ];
 

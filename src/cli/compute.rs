@@ -160,12 +160,7 @@ fn decision_vars(a: &EvaluateArgs, s: &Setup) -> anyhow::Result<Vec<f64>> {
     let x = decision_vars_unchecked(a, s)?;
     let [lo, hi] = s.profile.geometry.stroke_m;
     if let Some(v) = x.iter().find(|v| !(lo..=hi).contains(*v)) {
-        // A number as typed, unless it is too long to read.
-        let v = if v.abs() < 1e6 {
-            format!("{v}")
-        } else {
-            format!("{v:e}")
-        };
+        let v = pkmctl::profile::readable(*v);
         bail!("decision variable {v} m is outside the stroke [{lo}, {hi}] m (geometry.stroke_m)");
     }
     Ok(x)

@@ -24,17 +24,11 @@ pub fn line_col(src: &str, offset: usize) -> Location {
 
 pub(crate) fn from_toml_error(src: &str, file: &Path, e: &toml::de::Error) -> ConfigError {
     let (loc, field) = match e.span() {
-        Some(span) => {
-            let loc = line_col(src, span.start);
-            // The span covers the offending key or value; a key is the field's name.
-            let text = src.get(span.clone()).unwrap_or("").trim();
-            let field = if text.chars().all(|c| c.is_alphanumeric() || c == '_') {
-                text.to_string()
-            } else {
-                String::new()
-            };
-            (loc, field)
-        }
+        Some(span) => (
+            line_col(src, span.start),
+            // The span covers the offending key, value or table: name it by its whole path.
+            path_at(src, span.start).unwrap_or_default(),
+        ),
         None => (Location { line: 1, column: 1 }, String::new()),
     };
     ConfigError {
@@ -44,6 +38,50 @@ pub(crate) fn from_toml_error(src: &str, file: &Path, e: &toml::de::Error) -> Co
         field,
         message: e.message().trim().replace('\n', " "),
     }
+}
+
+/// The dotted path (`bus.ipm_record_ms`, `axis[3].direction`, `geometry.stroke_m[1]`) of the
+/// key or value at byte `offset` of `src`.
+fn path_at(src: &str, offset: usize) -> Option<String> {
+    let doc = toml_edit::Document::parse(src).ok()?;
+    path_in_table(doc.as_table(), offset, "")
+}
+
+fn path_in_table(t: &toml_edit::Table, offset: usize, prefix: &str) -> Option<String> {
+    let hit = |span: Option<std::ops::Range<usize>>| span.is_some_and(|s| s.contains(&offset));
+    for (key, item) in t.iter() {
+        let path = if prefix.is_empty() {
+            key.to_string()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        if hit(t.key(key).and_then(|k| k.span())) {
+            return Some(path);
+        }
+        let found = match item {
+            toml_edit::Item::Table(t) => path_in_table(t, offset, &path),
+            toml_edit::Item::ArrayOfTables(a) => a.iter().enumerate().find_map(|(i, t)| {
+                let path = format!("{path}[{i}]");
+                if hit(t.span()) {
+                    Some(path)
+                } else {
+                    path_in_table(t, offset, &path)
+                }
+            }),
+            toml_edit::Item::Value(v) if hit(v.span()) => Some(match v {
+                toml_edit::Value::Array(a) => a
+                    .iter()
+                    .position(|e| hit(e.span()))
+                    .map_or(path.clone(), |i| format!("{path}[{i}]")),
+                _ => path,
+            }),
+            _ => None,
+        };
+        if found.is_some() {
+            return found;
+        }
+    }
+    None
 }
 
 /// Locate a dotted field path such as `geometry.stroke_m[1]` or `axis[2].node_id`.

@@ -92,12 +92,24 @@ pub(crate) fn read_file(file: &Path) -> Result<String, ConfigError> {
     })
 }
 
+/// A number as typed, unless it is too long to read in full (then in scientific form).
+pub fn readable(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-6..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Checks shared by profile and task validation.
 pub(crate) fn finite(field: &str, v: f64) -> Result<(), Invalid> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(invalid(field, format!("expected a finite number, got {v}")))
+        Err(invalid(
+            field,
+            format!("expected a finite number, got {}", readable(v)),
+        ))
     }
 }
 
@@ -108,7 +120,7 @@ pub(crate) fn positive(field: &str, v: f64) -> Result<(), Invalid> {
     } else {
         Err(invalid(
             field,
-            format!("expected a positive number, got {v}"),
+            format!("expected a positive number, got {}", readable(v)),
         ))
     }
 }
@@ -118,7 +130,10 @@ pub(crate) fn non_negative(field: &str, v: f64) -> Result<(), Invalid> {
     if v >= 0.0 {
         Ok(())
     } else {
-        Err(invalid(field, format!("expected a number >= 0, got {v}")))
+        Err(invalid(
+            field,
+            format!("expected a number >= 0, got {}", readable(v)),
+        ))
     }
 }
 
@@ -129,7 +144,7 @@ pub(crate) fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), Inva
     } else {
         Err(invalid(
             field,
-            format!("expected a value in [{lo}, {hi}], got {v}"),
+            format!("expected a value in [{lo}, {hi}], got {}", readable(v)),
         ))
     }
 }

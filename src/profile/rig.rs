@@ -162,7 +162,7 @@ pub struct Bus {
     pub sdo_timeout_ms: u16,
     /// SYNC period (EPOS4 CSP) and PVT record spacing (EPOS2 IPM).
     pub sync_period_ms: u16,
-    pub ipm_record_ms: u8,
+    pub ipm_record_ms: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -321,7 +321,10 @@ impl Profile {
         if !(l.kappa_limit.is_finite() && l.kappa_limit >= 1.0) {
             return Err(invalid(
                 "limits.kappa_limit",
-                format!("expected a finite number >= 1, got {}", l.kappa_limit),
+                format!(
+                    "expected a finite number >= 1, got {}",
+                    super::readable(l.kappa_limit)
+                ),
             ));
         }
         positive("limits.torque_limit_nm", l.torque_limit_nm)?;
@@ -390,10 +393,13 @@ impl Profile {
                 ),
             ));
         }
-        if b.ipm_record_ms == 0 {
+        if !(1..=255).contains(&b.ipm_record_ms) {
             return Err(invalid(
                 "bus.ipm_record_ms",
-                "expected a PVT record time in 1..=255 ms, got 0",
+                format!(
+                    "expected a PVT record time in 1..=255 ms (EPOS2 0x20C1's time byte), got {}",
+                    b.ipm_record_ms
+                ),
             ));
         }
         self.validate_axes()?;

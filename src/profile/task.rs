@@ -93,6 +93,16 @@ impl TaskFile {
             return Err(invalid("name", "expected a non-empty task name"));
         }
         positive("duration_s", self.duration_s)?;
+        // A millisecond is below any drive's cycle; a day is beyond any run on this rig.
+        if !(1e-3..=86_400.0).contains(&self.duration_s) {
+            return Err(invalid(
+                "duration_s",
+                format!(
+                    "expected a duration in [0.001, 86400] s, got {}",
+                    super::readable(self.duration_s)
+                ),
+            ));
+        }
         match (self.time_law, self.accel_fraction) {
             (TimeLawSpec::Trapezoidal, Some(f)) => in_range("accel_fraction", f, 1e-3, 0.5)?,
             (TimeLawSpec::Trapezoidal, None) => {}

@@ -308,7 +308,8 @@ impl RigConfig {
             heartbeat_timeout_ms: b.heartbeat_timeout_ms,
             sdo_timeout_ms: b.sdo_timeout_ms,
             sync_period_ms: b.sync_period_ms.max(1),
-            ipm_record_ms: b.ipm_record_ms.max(1),
+            // 1..=255 checked when the profile loaded.
+            ipm_record_ms: u8::try_from(b.ipm_record_ms.clamp(1, 255)).unwrap_or(u8::MAX),
             reaction_time_s: l.reaction_time_s,
             start_tolerance,
         })
