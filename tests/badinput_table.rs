@@ -74,6 +74,12 @@ const CASES: &[Case] = &[
     ),
     case(
         P,
+        "profile-bad-uri.toml",
+        "a bus URI without its scheme (`uri = \"can0\"`)",
+        "tests/badinput/profile-bad-uri.toml:65:1: field `bus.uri`: unknown CAN URI \"can0\"; valid forms: sim[:NAME], socketcan:IFACE, slcan:/dev/ttyXXX[@BITRATE], slcan+tcp:HOST:PORT[@BITRATE] (BITRATE in bit/s, e.g. 500000 or 500k; default 1M)",
+    ),
+    case(
+        P,
         "profile-huge-number.toml",
         "a number too long to print (`current_noise = 1e300`)",
         "tests/badinput/profile-huge-number.toml:150:1: field `sim.current_noise`: expected a value in [0, 1], got 1e300",

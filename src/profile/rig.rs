@@ -356,6 +356,10 @@ impl Profile {
         if b.uri.trim().is_empty() {
             return Err(invalid("bus.uri", "expected a bus URI such as `sim`"));
         }
+        // The form is checked here, where the profile names it; the device is opened at connect.
+        if let Err(e) = crate::can::CanUri::parse(b.uri.trim()) {
+            return Err(invalid("bus.uri", e.to_string()));
+        }
         if !matches!(
             b.bitrate_bps,
             10_000 | 20_000 | 50_000 | 100_000 | 125_000 | 250_000 | 500_000 | 800_000 | 1_000_000
