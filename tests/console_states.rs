@@ -305,3 +305,38 @@ fn a_pareto_sweep_plans_without_losing_the_plan_and_ignores_stale_outcomes() {
     assert_eq!(c.state, State::EStopped);
     assert!(c.pareto.points.is_empty());
 }
+
+#[test]
+fn a_jog_beyond_the_profile_jog_limits_is_refused_and_the_rig_stays_ready() {
+    let p = profile();
+    let mut c = Console::new(p);
+    cmd(&mut c, "unlock 1,2,3").unwrap();
+    cmd(&mut c, "connect").unwrap();
+    c.event(Event::Connected(Ok(())));
+    cmd(&mut c, "home").unwrap();
+    c.event(Event::Homed(Ok(())));
+    assert_eq!(c.state, State::Ready);
+    assert_eq!(
+        refused(&mut c, "jog theta1 1e308"),
+        "jog: 1e308 rad/s is beyond the jog limit 1 rad/s (limits.jog_revolute_rad_s)"
+    );
+    assert_eq!(
+        refused(&mut c, "jog delta2 -0.05"),
+        "jog: -0.05 m/s is beyond the jog limit 0.02 m/s (limits.jog_prismatic_m_s)"
+    );
+    assert_eq!(
+        refused(&mut c, "jog x 0.5"),
+        "jog: 0.5 m/s is beyond the jog limit 0.02 m/s (limits.jog_platform_m_s)"
+    );
+    assert_eq!(
+        refused(&mut c, "jog alpha -1e9"),
+        "jog: -1e9 rad/s is beyond the jog limit 0.5 rad/s (limits.jog_platform_rad_s)"
+    );
+    assert_eq!(c.state, State::Ready);
+    // At the limit, accepted.
+    assert!(matches!(
+        cmd(&mut c, "jog alpha 0.5").unwrap()[0],
+        Effect::JogPlatform { .. }
+    ));
+    assert_eq!(c.state, State::Jogging);
+}

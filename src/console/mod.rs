@@ -225,6 +225,26 @@ pub struct Refusal {
     pub reason: String,
 }
 
+/// A jog faster than the profile's jog limit is refused, not attempted.
+fn jog_speed_guard(
+    name: &str,
+    velocity: f64,
+    limit: f64,
+    unit: &str,
+    key: &str,
+) -> Result<(), Refusal> {
+    if velocity.is_finite() && velocity.abs() <= limit {
+        return Ok(());
+    }
+    Err(refuse(
+        name,
+        format!(
+            "{} {unit} is beyond the jog limit {limit} {unit} (limits.{key})",
+            crate::profile::readable(velocity)
+        ),
+    ))
+}
+
 fn refuse(command: &str, reason: impl Into<String>) -> Refusal {
     Refusal {
         command: command.to_string(),
@@ -514,6 +534,23 @@ impl Console {
                         format!("axis {} (delta{}) is locked", axis + 1, axis - 2),
                     ));
                 }
+                // The jog limit, or the joint's speed limit where that is lower.
+                let l = &self.profile.limits;
+                let (limit, unit, key) = match *axis < 3 {
+                    true if l.revolute_speed_limit_rad_s < l.jog_revolute_rad_s => (
+                        l.revolute_speed_limit_rad_s,
+                        "rad/s",
+                        "revolute_speed_limit_rad_s",
+                    ),
+                    true => (l.jog_revolute_rad_s, "rad/s", "jog_revolute_rad_s"),
+                    false if l.prismatic_speed_limit_m_s < l.jog_prismatic_m_s => (
+                        l.prismatic_speed_limit_m_s,
+                        "m/s",
+                        "prismatic_speed_limit_m_s",
+                    ),
+                    false => (l.jog_prismatic_m_s, "m/s", "jog_prismatic_m_s"),
+                };
+                jog_speed_guard(&name, *velocity, limit, unit, key)?;
                 fx.push(Effect::Jog {
                     axis: *axis,
                     velocity: *velocity,
@@ -522,6 +559,14 @@ impl Console {
             }
             Command::JogPlatform { dof, velocity } => {
                 self.jog_guard(&name)?;
+                let l = &self.profile.limits;
+                let (limit, unit, key) = match dof {
+                    PlatformDof::Alpha => (l.jog_platform_rad_s, "rad/s", "jog_platform_rad_s"),
+                    PlatformDof::X | PlatformDof::Y => {
+                        (l.jog_platform_m_s, "m/s", "jog_platform_m_s")
+                    }
+                };
+                jog_speed_guard(&name, *velocity, limit, unit, key)?;
                 fx.push(Effect::JogPlatform {
                     dof: *dof,
                     velocity: *velocity,

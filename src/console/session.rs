@@ -16,8 +16,8 @@ use crate::resolve::{OptimiseOptions, Phase, Problem, optimise};
 use crate::rig::{Rig, RigEvent};
 use crate::sim::SimRig;
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{Notify, mpsc, oneshot, watch};
 
@@ -109,8 +109,36 @@ const LOG_FLUSH: Duration = Duration::from_millis(250);
 
 /// A jog ends when no jog command arrives within this (the dead-man), as the rig's own.
 const JOG_DEADMAN: Duration = Duration::from_millis(crate::rig::JOG_TIMEOUT_MS);
-/// Platform jog: each command moves the pose by its velocity over this step.
+/// Platform jog: the pose moves by the jog velocity over each step of this length.
 const PLATFORM_STEP_S: f64 = 0.1;
+
+/// A platform jog shared between the session and its stepping task.
+struct PlatformJog {
+    /// The stepping task runs.
+    busy: AtomicBool,
+    /// The jog is held: the task takes another step after this one.
+    active: AtomicBool,
+    /// The latest jog command: the degree of freedom and its velocity.
+    command: Mutex<(super::PlatformDof, f64)>,
+    /// The pose of the last step: forward kinematics starts from it.
+    pose: Mutex<Option<[f64; 3]>>,
+}
+
+impl Default for PlatformJog {
+    fn default() -> PlatformJog {
+        PlatformJog {
+            busy: AtomicBool::new(false),
+            active: AtomicBool::new(false),
+            command: Mutex::new((super::PlatformDof::X, 0.0)),
+            pose: Mutex::new(None),
+        }
+    }
+}
+
+/// A mutex's value; a panic elsewhere leaves nothing half-done in these plain values.
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 /// The handle the TUI and the script mode hold. Cheap to clone.
 #[derive(Clone)]
@@ -230,7 +258,7 @@ pub fn spawn_with(
         hooks,
         jog_deadline: None,
         platform_jog: false,
-        platform_busy: Arc::new(AtomicBool::new(false)),
+        platform: Arc::new(PlatformJog::default()),
         opts,
         console,
         state_tx,
@@ -269,7 +297,7 @@ struct Driver {
     hooks: SessionHooks,
     jog_deadline: Option<tokio::time::Instant>,
     platform_jog: bool,
-    platform_busy: Arc<AtomicBool>,
+    platform: Arc<PlatformJog>,
     opts: SessionOptions,
     console: Console,
     state_tx: watch::Sender<Arc<Snapshot>>,
@@ -642,10 +670,11 @@ impl Driver {
         if self.platform_jog {
             // A platform jog is a series of short moves: the last one ends by itself.
             self.platform_jog = false;
-            let busy = self.platform_busy.clone();
+            self.platform.active.store(false, Ordering::SeqCst);
+            let platform = self.platform.clone();
             let ev = self.ev_tx.clone();
             tokio::spawn(async move {
-                while busy.load(Ordering::SeqCst) {
+                while platform.busy.load(Ordering::SeqCst) {
                     tokio::time::sleep(Duration::from_millis(5)).await;
                 }
                 let _ = ev.send(Event::JogEnded(Ok(())));
@@ -700,27 +729,39 @@ impl Driver {
     fn jog_platform(&mut self, dof: super::PlatformDof, velocity: f64) {
         self.platform_jog = true;
         self.jog_deadline = Some(tokio::time::Instant::now() + JOG_DEADMAN);
-        if self.platform_busy.swap(true, Ordering::SeqCst) {
-            return; // the previous step is still moving; the held key keeps the dead-man alive
+        *lock(&self.platform.command) = (dof, velocity);
+        self.platform.active.store(true, Ordering::SeqCst);
+        if self.platform.busy.swap(true, Ordering::SeqCst) {
+            return; // the stepping task runs and takes the latest command at its next step
         }
         let m = Manipulator::new(&self.opts.profile, self.console.selection.unlocked);
-        let position = self.console.joints.position;
-        let busy = self.platform_busy.clone();
+        let mut position = self.console.joints.position;
+        let platform = self.platform.clone();
         let ev = self.ev_tx.clone();
         let Some(rig) = self.rig.clone() else {
-            busy.store(false, Ordering::SeqCst);
+            platform.busy.store(false, Ordering::SeqCst);
             return;
         };
+        // Step after step while the jog is held (the dead-man or a stop clears `active`), so
+        // the platform moves at the commanded rate whatever the command repeat rate.
         tokio::spawn(async move {
-            let r = platform_step(&m, position, dof, velocity);
-            let result = match r {
-                Ok(target) => rig
-                    .move_to(target, PLATFORM_STEP_S)
-                    .await
-                    .map_err(|e| e.to_string()),
-                Err(e) => Err(e),
+            let result = loop {
+                let (dof, velocity) = *lock(&platform.command);
+                let guess = *lock(&platform.pose);
+                let (target, pose) = match platform_step(&m, position, guess, dof, velocity) {
+                    Ok(step) => step,
+                    Err(e) => break Err(e),
+                };
+                *lock(&platform.pose) = Some(pose);
+                if let Err(e) = rig.move_to(target, PLATFORM_STEP_S).await {
+                    break Err(e.to_string());
+                }
+                position = target;
+                if !platform.active.load(Ordering::SeqCst) {
+                    break Ok(());
+                }
             };
-            busy.store(false, Ordering::SeqCst);
+            platform.busy.store(false, Ordering::SeqCst);
             if let Err(e) = result {
                 let _ = ev.send(Event::JogEnded(Err(format!("platform jog: {e}"))));
             }
@@ -813,6 +854,7 @@ impl Driver {
                         rig.estop(&reason);
                     }
                     self.jog_deadline = None;
+                    self.platform.active.store(false, Ordering::SeqCst);
                     self.log(format!("E-STOP: {reason}"));
                     self.record_fault("e-stop", 0, &reason);
                 }
@@ -1103,7 +1145,7 @@ async fn open_rig(
 /// of `plan`: the pose by forward kinematics, a quintic line to the plan's start pose, the
 /// unlocked axes quintic to the plan's start strokes.
 pub fn transfer_plan(profile: &Profile, plan: &Plan, from: &[f64; 6]) -> Result<Plan, String> {
-    use crate::model::{DeltaRates, PoseRates, Workspace, forward_kinematics, inverse_kinematics};
+    use crate::model::Workspace;
     use crate::profile::{AlphaSpec, PathSpec, TimeLawSpec};
     use crate::resolve::{Problem, SchemeKind};
     let m = Manipulator::new(profile, plan.unlocked);
@@ -1117,47 +1159,15 @@ pub fn transfer_plan(profile: &Profile, plan: &Plan, from: &[f64; 6]) -> Result<
             delta_to[c - 1] = m.locked_delta_m()[c - 1];
         }
     }
-    // The start pose of the plan, and where the rig stands: forward kinematics from guesses,
-    // kept only if the inverse kinematics gives the measured angles back (the same assembly).
+    // The start pose of the plan, and where the rig stands, in the rig's assembly mode.
     let mut ws = Workspace::new();
-    let pose_of = |theta: [f64; 3],
-                   delta: [f64; 3],
-                   guesses: &[[f64; 3]],
-                   ws: &mut Workspace|
-     -> Option<[f64; 3]> {
-        guesses.iter().find_map(|g| {
-            let x = forward_kinematics(&m, theta, delta, *g).ok()?;
-            let d = DeltaRates {
-                delta_m: delta,
-                ..DeltaRates::default()
-            };
-            inverse_kinematics(
-                &m,
-                &PoseRates {
-                    x,
-                    ..PoseRates::default()
-                },
-                &d,
-                ws,
-            )
-            .ok()?;
-            let same = (0..3).all(|i| {
-                let e = ws.chains[i].theta_rad() - theta[i];
-                (e - (e / std::f64::consts::TAU).round() * std::f64::consts::TAU).abs() < 1e-6
-            });
-            same.then_some(x)
-        })
-    };
     let t0 = [target[0], target[1], target[2]];
-    let x_to = pose_of(t0, delta_to, &[[0.0; 3], [-0.0208, 0.1182, 0.0]], &mut ws)
+    let x_to = assembled_pose(&m, t0, delta_to, &POSE_GUESSES, &mut ws)
         .ok_or("the plan's start configuration does not assemble")?;
-    let x_from = pose_of(
-        theta,
-        delta,
-        &[x_to, [0.0; 3], [-0.0208, 0.1182, 0.0]],
-        &mut ws,
-    )
-    .ok_or("where the rig stands does not assemble (forward kinematics)")?;
+    let mut guesses = vec![x_to];
+    guesses.extend(POSE_GUESSES);
+    let x_from = assembled_pose(&m, theta, delta, &guesses, &mut ws)
+        .ok_or("where the rig stands does not assemble (forward kinematics)")?;
     let dist = (x_to[0] - x_from[0]).hypot(x_to[1] - x_from[1])
         + profile.geometry.platform_radius_m * (x_to[2] - x_from[2]).abs();
     let stroke = (0..3)
@@ -1215,15 +1225,17 @@ fn predicted_peaks(plan: &Plan, m: &Manipulator) -> [f64; 6] {
     out
 }
 
-/// Joint targets one platform-jog step away: the pose from forward kinematics of the measured
-/// joints, moved along one degree of freedom, then inverse kinematics with the deltas held.
+/// Joint targets one platform-jog step away, and the pose they reach: the pose from forward
+/// kinematics of the measured joints (from the last step's pose where there is one), moved
+/// along one degree of freedom, then inverse kinematics with the deltas held.
 fn platform_step(
     m: &Manipulator,
     position: [f64; 6],
+    last_pose: Option<[f64; 3]>,
     dof: super::PlatformDof,
     velocity: f64,
-) -> Result<[f64; 6], String> {
-    use crate::model::{DeltaRates, PoseRates, Workspace, forward_kinematics, inverse_kinematics};
+) -> Result<([f64; 6], [f64; 3]), String> {
+    use crate::model::{DeltaRates, PoseRates, Workspace, inverse_kinematics};
     let theta = [position[0], position[1], position[2]];
     let mut delta = [position[3], position[4], position[5]];
     for c in 1..=3 {
@@ -1231,7 +1243,12 @@ fn platform_step(
             delta[c - 1] = m.locked_delta_m()[c - 1];
         }
     }
-    let pose = forward_kinematics(m, theta, delta, [0.0, 0.0, 0.0]).map_err(|e| e.to_string())?;
+    let mut ws = Workspace::new();
+    let mut guesses = vec![];
+    guesses.extend(last_pose);
+    guesses.extend(POSE_GUESSES);
+    let pose = assembled_pose(m, theta, delta, &guesses, &mut ws)
+        .ok_or("where the rig stands does not assemble (forward kinematics)")?;
     let mut target = pose;
     let k = match dof {
         super::PlatformDof::X => 0,
@@ -1261,5 +1278,39 @@ fn platform_step(
         out[i] = position[i] + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
             - std::f64::consts::PI;
     }
-    Ok(out)
+    Ok((out, target))
+}
+
+/// Where forward kinematics starts when nothing better is known: the workspace centre, and the
+/// paper line's start.
+const POSE_GUESSES: [[f64; 3]; 2] = [[0.0, 0.0, 0.0], [-0.0208, 0.1182, 0.0]];
+
+/// The platform pose of joints `theta` with the axes at `delta`: forward kinematics from each
+/// guess in turn, kept only if the inverse kinematics gives the joint angles back (the same
+/// assembly mode as the rig's).
+fn assembled_pose(
+    m: &Manipulator,
+    theta: [f64; 3],
+    delta: [f64; 3],
+    guesses: &[[f64; 3]],
+    ws: &mut crate::model::Workspace,
+) -> Option<[f64; 3]> {
+    use crate::model::{DeltaRates, PoseRates, forward_kinematics, inverse_kinematics};
+    guesses.iter().find_map(|g| {
+        let x = forward_kinematics(m, theta, delta, *g).ok()?;
+        let d = DeltaRates {
+            delta_m: delta,
+            ..DeltaRates::default()
+        };
+        let pose = PoseRates {
+            x,
+            ..PoseRates::default()
+        };
+        inverse_kinematics(m, &pose, &d, ws).ok()?;
+        let same = (0..3).all(|i| {
+            let e = ws.chains[i].theta_rad() - theta[i];
+            (e - (e / std::f64::consts::TAU).round() * std::f64::consts::TAU).abs() < 1e-6
+        });
+        same.then_some(x)
+    })
 }

@@ -130,6 +130,29 @@ pub struct Limits {
     pub start_tolerance_m: f64,
     /// From a fault or e-stop to every axis stopped.
     pub reaction_time_s: f64,
+    /// The fastest jog the console accepts: of one joint, and of the platform along x or y
+    /// and about alpha. Slow enough to stop by hand within a reaction time.
+    #[serde(default = "default_jog_revolute")]
+    pub jog_revolute_rad_s: f64,
+    #[serde(default = "default_jog_prismatic")]
+    pub jog_prismatic_m_s: f64,
+    #[serde(default = "default_jog_platform_speed")]
+    pub jog_platform_m_s: f64,
+    #[serde(default = "default_jog_platform_rate")]
+    pub jog_platform_rad_s: f64,
+}
+
+fn default_jog_revolute() -> f64 {
+    1.0
+}
+fn default_jog_prismatic() -> f64 {
+    0.02
+}
+fn default_jog_platform_speed() -> f64 {
+    0.02
+}
+fn default_jog_platform_rate() -> f64 {
+    0.5
 }
 
 /// Maxon EC60 flat with GP52C 3.5:1 (Section 2 of the paper).
@@ -341,6 +364,10 @@ impl Profile {
         positive("limits.start_tolerance_rad", l.start_tolerance_rad)?;
         positive("limits.start_tolerance_m", l.start_tolerance_m)?;
         in_range("limits.reaction_time_s", l.reaction_time_s, 1e-3, 10.0)?;
+        positive("limits.jog_revolute_rad_s", l.jog_revolute_rad_s)?;
+        positive("limits.jog_prismatic_m_s", l.jog_prismatic_m_s)?;
+        positive("limits.jog_platform_m_s", l.jog_platform_m_s)?;
+        positive("limits.jog_platform_rad_s", l.jog_platform_rad_s)?;
         let m = &self.motor;
         positive("motor.nominal_torque_nm", m.nominal_torque_nm)?;
         positive("motor.nominal_speed_rpm", m.nominal_speed_rpm)?;
