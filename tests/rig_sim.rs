@@ -121,6 +121,7 @@ async fn connect_and_home_six_simulated_drives() {
             sim.pos
         );
     }
+    assert_eq!(s.sim.jam_count(), 0);
 }
 
 #[tokio::test(start_paused = true)]
@@ -252,6 +253,143 @@ async fn execute_paper_line(torque_axes: std::ops::Range<usize>) {
         );
     }
     assert_eq!(s.rig.status().state, RigState::Ready);
+    assert_eq!(s.sim.jam_count(), 0, "the mechanism jammed on the way");
+    assert!(!s.sim.jammed());
+}
+
+#[tokio::test(start_paused = true)]
+async fn jogging_an_arm_where_the_chains_cannot_assemble_jams_the_simulated_mechanism() {
+    let s = setup(UnlockSet::ALL).await;
+    // Homed, the rig holds every other axis enabled while theta1 jogs.
+    s.rig.home().await.unwrap();
+    let mut tap = s.bus.tap();
+    let theta0 = s.sim.joint_state()[0].pos;
+    // Forwards theta1 alone binds the chains after about 0.43 rad: jog at 1 rad/s.
+    let (mut jam_at, mut free_at) = (None, None);
+    let mut holds_on_at_jam = false;
+    let mut emcy = Vec::new();
+    let t0 = Instant::now();
+    for ms in 0..2000u32 {
+        if ms % 100 == 0 && jam_at.is_none() {
+            // Refused once the rig has tripped.
+            let _ = s.rig.jog(0, 1.0).await;
+        }
+        tokio::time::sleep(Duration::from_millis(1)).await;
+        while let Ok(t) = tap.try_recv() {
+            let id = t.frame.id();
+            if (0x081..=0x086).contains(&id) && t.frame.payload().len() >= 2 {
+                let code = u16::from_le_bytes([t.frame.payload()[0], t.frame.payload()[1]]);
+                emcy.push((id - 0x080, code));
+            }
+        }
+        // The joints stay where the chains assemble throughout.
+        assert!(s.sim.platform_pose().is_some(), "no pose at {ms} ms");
+        match (s.sim.jammed(), jam_at, free_at) {
+            (true, None, _) => {
+                jam_at = Some(t0.elapsed());
+                holds_on_at_jam =
+                    (2..=6u8).all(|n| s.sim.drive(n).unwrap().with_drive(|d| d.is_power_enabled()));
+            }
+            (false, Some(_), None) => free_at = Some(t0.elapsed()),
+            _ => {}
+        }
+    }
+    let jam_at = jam_at.expect("the mechanism jams");
+    let free_at = free_at.expect("the jam is released");
+    assert!(jam_at > Duration::from_millis(300), "jammed at {jam_at:?}");
+    assert!(
+        free_at - jam_at < Duration::from_millis(500),
+        "{jam_at:?} -> {free_at:?}"
+    );
+    assert_eq!(s.sim.jam_count(), 1);
+    assert!(
+        holds_on_at_jam,
+        "the other axes hold enabled when the jam starts"
+    );
+    // The jogged drive trips its following error; the rig stops every axis.
+    assert!(emcy.contains(&(1, 0x8611)), "EMCY {emcy:04X?}");
+    assert_eq!(s.sim.drive(1).unwrap().state(), State::Fault);
+    assert_faulted_naming(&s, "theta1 (node 1): EMCY 0x8611");
+    assert_faulted_naming(&s, "following error");
+    for n in 1..=6u8 {
+        let d = s.sim.drive(n).unwrap();
+        assert!(
+            !d.with_drive(|d| d.is_power_enabled()),
+            "node {n}: {}",
+            d.state()
+        );
+        assert!(!d.with_drive(|d| d.is_stalled()), "node {n} still stalled");
+    }
+    let st = s.rig.status();
+    for (j, (a, sim)) in st.axes.iter().zip(s.sim.joint_state()).enumerate() {
+        assert!(
+            a.velocity.abs() < 1e-6 && sim.vel == 0.0,
+            "axis {j}: {a:?} {sim:?}"
+        );
+    }
+    // Held at the last assembled configuration, just short of the bind.
+    let held = s.sim.joint_state()[0].pos - theta0;
+    assert!(
+        held > 0.3 && held < 0.45,
+        "theta1 held {held} rad from its start"
+    );
+    assert!(s.sim.platform_pose().is_some());
+
+    // Reset, and jog back: the mechanism moves again.
+    s.rig.fault_reset().await.unwrap();
+    assert_eq!(s.rig.status().state, RigState::Ready);
+    for _ in 0..3 {
+        s.rig.jog(0, -1.0).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    s.rig.jog_stop().await.unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let back = s.sim.joint_state()[0].pos - theta0;
+    assert!(
+        back < held - 0.2,
+        "theta1 at {back} rad after jogging back from {held}"
+    );
+    assert!(!s.sim.jammed());
+    assert_eq!(s.sim.jam_count(), 1);
+    assert!(s.sim.platform_pose().is_some());
+    assert_eq!(s.rig.status().state, RigState::Ready);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_simulated_platform_that_never_assembled_does_not_jam() {
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let opts = SimOptions {
+        // Out of reach: the arms start at 0 and the platform has no pose.
+        start_pose: [1.0, 1.0, 0.0],
+        ..SimOptions::from_profile(&base)
+    };
+    let sim = SimRig::spawn_with(&base, &bus, opts);
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    let js = sim.joint_state();
+    let profile = profile_for([js[0].pos, js[1].pos, js[2].pos]);
+    let rig = rig::connect(&profile, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .unwrap();
+    // Backwards theta1 never meets a configuration that assembles (forwards it does,
+    // after about 0.46 rad, and from there on the chains bind as any assembled ones).
+    for ms in 0..1000u32 {
+        if ms % 100 == 0 {
+            rig.jog(0, -1.0).await.unwrap();
+        }
+        tokio::time::sleep(Duration::from_millis(1)).await;
+        assert!(sim.platform_pose().is_none(), "a pose at {ms} ms");
+        assert!(!sim.jammed(), "jammed at {ms} ms");
+    }
+    rig.jog_stop().await.unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(
+        sim.joint_state()[0].pos < -0.9,
+        "{:?}",
+        sim.joint_state()[0]
+    );
+    assert_eq!(sim.jam_count(), 0);
+    assert!(rig.status().faults.is_empty(), "{:?}", rig.status().faults);
 }
 
 #[tokio::test(start_paused = true)]
@@ -268,6 +406,7 @@ async fn jog_on_the_simulated_rig_moves_and_the_dead_man_stops() {
     let st = s.rig.status();
     assert_eq!(st.state, RigState::Connected);
     assert!(st.axes[0].velocity.abs() < 1e-3, "{}", st.axes[0].velocity);
+    assert_eq!(s.sim.jam_count(), 0);
 }
 
 async fn homed_moving(s: &Setup) -> tokio::task::JoinHandle<Result<(), rig::RigError>> {
@@ -418,4 +557,5 @@ async fn locked_axes_of_the_simulated_rig_never_get_motion_frames() {
             }
         }
     }
+    assert_eq!(s.sim.jam_count(), 0);
 }

@@ -1,5 +1,8 @@
 //! The simulated rig through the bus, with a tiny test-side master (SdoClient, raw
-//! NMT/SYNC/PDO frames). Paused tokio time: deterministic and fast.
+//! NMT/SYNC/PDO frames). Paused tokio time: deterministic and fast. The motions stay
+//! where the chains assemble (from the start pose one arm alone binds them after about
+//! 0.14-0.44 rad one way, a carriage after 28-100 mm forwards): beyond, the simulated
+//! mechanism jams.
 
 use pkmctl::can::{CanTransport, Frame, SimBus, SimPort};
 use pkmctl::canopen::NodeId;
@@ -251,7 +254,8 @@ async fn ipm_follows_streamed_pvt_records_and_ends_with_target_reached() {
     let node = 1u8;
     setup_ipm(&mut m, node).await;
     let q0 = f64::from(m.read_i32(node, 0x6064, 0).await);
-    let recs = quintic_records(q0, 0.5, 1.0);
+    // Backwards: forwards theta1 binds the chains after about 0.44 rad.
+    let recs = quintic_records(q0, -0.5, 1.0);
     let rpdo4 = 0x500 + u16::from(node);
     for r in &recs[..50] {
         m.send(Frame::data(rpdo4, &r.to_bytes()));
@@ -341,7 +345,8 @@ async fn master_heartbeat_loss_quick_stops_with_emcy_8130() {
     let mut m = Master::new(&bus);
     let _rig = SimRig::spawn(&profile(), &bus);
     m.pump(Duration::from_millis(5)).await;
-    let node = 1u8;
+    // delta2: under 20 mm of travel at 1000 rpm here (an arm would turn more than once).
+    let node = 5u8;
     m.write(node, 0x6007, 0, &3i16.to_le_bytes()).await;
     m.write(node, 0x1016, 1, &((127u32 << 16) | 100).to_le_bytes())
         .await;
@@ -385,7 +390,8 @@ async fn quick_stop_stops_within_the_deceleration_time() {
     let mut m = Master::new(&bus);
     let _rig = SimRig::spawn(&profile(), &bus);
     m.pump(Duration::from_millis(5)).await;
-    let node = 2u8;
+    // delta3: under 10 mm of travel at 1000 rpm here (an arm would turn most of a turn).
+    let node = 6u8;
     m.write(node, 0x6085, 0, &20_000u32.to_le_bytes()).await;
     jog(&mut m, node, 1000).await;
     m.pump(Duration::from_millis(150)).await;

@@ -359,6 +359,18 @@ impl SimDrive {
     pub fn set_stalled(&mut self, stalled: bool) {
         self.stalled = stalled;
     }
+    /// Whether the position loop is frozen (see [`set_stalled`](Self::set_stalled)).
+    pub fn is_stalled(&self) -> bool {
+        self.stalled
+    }
+    /// Puts the motor at physical position `qc` at rest and stalls it there (a bound
+    /// mechanism): the demand is left alone, so the following error grows as it moves on.
+    pub fn hold_stalled_at(&mut self, qc: f64) {
+        self.pos = qc;
+        self.vel = 0.0;
+        self.acc = 0.0;
+        self.stalled = true;
+    }
     /// A power cycle of the drive electronics: the whole object dictionary returns to its
     /// defaults (PDO configuration included), the power stage is off, the boot-up
     /// message goes out and the node is pre-operational. The position counter keeps

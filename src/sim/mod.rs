@@ -6,7 +6,8 @@
 //! - [`SimRig`]: six drives from a profile on a [`SimBus`](crate::can::SimBus), one
 //!   tokio task ticking every millisecond (real time for the TUI, paused time in tests),
 //!   and the plant: forward kinematics and inverse dynamics at the actual motion give
-//!   each motor its current.
+//!   each motor its current. Joints driven where the chains cannot assemble jam the
+//!   mechanism ([`SimRig::jammed`]).
 
 mod drive;
 mod od;

@@ -8,8 +8,8 @@
 //! differencing). The torques are the model's inverse dynamics at that motion.
 
 use crate::model::{
-    CHAINS, DeltaRates, Manipulator, PoseRates, UnlockSet, Workspace, forward_kinematics,
-    generalised_forces, inverse_kinematics, motor_torques,
+    CHAINS, DeltaRates, ForwardError, Manipulator, PoseRates, UnlockSet, Workspace,
+    forward_kinematics, generalised_forces, inverse_kinematics, motor_torques,
 };
 use crate::profile::{AxisKind, Profile};
 use std::f64::consts::TAU;
@@ -49,6 +49,8 @@ pub struct Plant {
     m: Manipulator,
     ws: Workspace,
     pose: Option<[f64; 3]>,
+    /// Why the last update found no pose.
+    assembly_error: Option<ForwardError>,
     guess: [f64; 3],
     torque_nm: [f64; 6],
 }
@@ -61,6 +63,7 @@ impl Plant {
             m: Manipulator::new(profile, unlocked),
             ws: Workspace::new(),
             pose: None,
+            assembly_error: None,
             guess: start_pose,
             torque_nm: [0.0; 6],
         }
@@ -73,6 +76,10 @@ impl Plant {
     /// assemble, a singularity).
     pub fn pose(&self) -> Option<[f64; 3]> {
         self.pose
+    }
+    /// Why forward kinematics failed at the last update (`None` while the pose is known).
+    pub fn assembly_error(&self) -> Option<ForwardError> {
+        self.assembly_error
     }
     /// Joint torques (N.m; prismatic ones at the screw), joint order, from the last update.
     pub fn torque_nm(&self) -> [f64; 6] {
@@ -97,11 +104,16 @@ impl Plant {
         }
         let theta = [q[0][0], q[1][0], q[2][0]];
         self.torque_nm = [0.0; 6];
-        let Ok(x) = forward_kinematics(m, theta, d.delta_m, self.guess) else {
-            self.pose = None;
-            return self.torque_nm;
+        let x = match forward_kinematics(m, theta, d.delta_m, self.guess) {
+            Ok(x) => x,
+            Err(e) => {
+                self.pose = None;
+                self.assembly_error = Some(e);
+                return self.torque_nm;
+            }
         };
         self.pose = Some(x);
+        self.assembly_error = None;
         self.guess = x;
         let ws = &mut self.ws;
         let mut pr = PoseRates {

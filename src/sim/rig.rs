@@ -8,7 +8,9 @@ use crate::can::{SimBus, SimPort};
 use crate::canopen::NodeId;
 use crate::canopen::cia402::State;
 use crate::canopen::nmt::NmtState;
-use crate::model::{DeltaRates, Manipulator, PoseRates, UnlockSet, Workspace, inverse_kinematics};
+use crate::model::{
+    DeltaRates, ForwardError, Manipulator, PoseRates, UnlockSet, Workspace, inverse_kinematics,
+};
 use crate::profile::{AxisKind, DriveModel, Profile};
 use std::f64::consts::PI;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -78,6 +80,14 @@ struct Inner {
     noise: f64,
     rng: u64,
     joints: [JointSample; 6],
+    /// Physical motor positions (qc, slot order) after the last tick, if the chains
+    /// assembled there: where a jam holds the motors.
+    assembled_qc: Option<Vec<f64>>,
+    /// While the mechanism binds: per slot, whether the jam stalled it (a drive stalled
+    /// before the jam stays stalled when the jam is released).
+    jam: Option<Vec<bool>>,
+    /// Jam onsets since spawn.
+    jam_count: u64,
 }
 
 /// The simulated rig. Dropping it (or [`shutdown`](Self::shutdown)) stops its task.
@@ -182,6 +192,9 @@ impl SimRig {
             noise: profile.sim.current_noise,
             rng: profile.sim.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
             joints: [JointSample::default(); 6],
+            assembled_qc: None,
+            jam: None,
+            jam_count: 0,
         }));
         let tick = opts.tick.max(Duration::from_micros(100));
         let task_inner = inner.clone();
@@ -227,6 +240,18 @@ impl SimRig {
         lock(&self.inner).plant.pose()
     }
 
+    /// Whether the mechanism binds: the joints were driven where the chains do not
+    /// assemble, and every motor stands stalled at the last assembled configuration until
+    /// no power stage is on any more.
+    pub fn jammed(&self) -> bool {
+        lock(&self.inner).jam.is_some()
+    }
+
+    /// How many times the mechanism has jammed since spawn.
+    pub fn jam_count(&self) -> u64 {
+        lock(&self.inner).jam_count
+    }
+
     /// Stops the tick task; the drives fall silent.
     pub fn shutdown(&mut self) {
         if let Some(t) = self.task.take() {
@@ -251,16 +276,18 @@ impl Inner {
             flush(s);
             s.drive.step(now, dt);
         }
-        let mut q = [[0.0; 3]; 6];
-        for s in &self.slots {
-            let (p, v, a) = s.drive.motor_state();
-            q[s.joint] = [
-                s.scale.to_joint(p),
-                s.scale.to_joint(v),
-                s.scale.to_joint(a),
-            ];
+        let mut q = self.joint_motion();
+        let mut torque = self.plant.update(&q);
+        self.bind_or_release();
+        if self.jam.is_some() {
+            // The held joints: the pose and torques of the configuration the sim stays in.
+            q = self.joint_motion();
+            torque = self.plant.update(&q);
         }
-        let torque = self.plant.update(&q);
+        self.assembled_qc = self
+            .plant
+            .pose()
+            .map(|_| self.slots.iter().map(|s| s.drive.motor_state().0).collect());
         for s in &mut self.slots {
             let tau = torque[s.joint];
             let sense = s.scale.qc_per_unit.signum();
@@ -283,6 +310,78 @@ impl Inner {
                 current_avg_a: f64::from(s.drive.od().get_i16(0x2027, 0).unwrap_or(0)) / 1000.0,
             };
         }
+    }
+
+    /// theta1..3, delta1..3: (position, velocity, acceleration) in joint units.
+    fn joint_motion(&self) -> [[f64; 3]; 6] {
+        let mut q = [[0.0; 3]; 6];
+        for s in &self.slots {
+            let (p, v, a) = s.drive.motor_state();
+            q[s.joint] = [
+                s.scale.to_joint(p),
+                s.scale.to_joint(v),
+                s.scale.to_joint(a),
+            ];
+        }
+        q
+    }
+
+    /// The chains are one closed linkage: joints that stop assembling under power bind
+    /// the mechanism, so every motor stays at the last assembled configuration and
+    /// stalls (its following error then trips); the jam lets go once no power stage is
+    /// on. Joints that never assembled (an unreachable start pose) do not bind.
+    fn bind_or_release(&mut self) {
+        let powered = self.slots.iter().any(|s| s.drive.is_power_enabled());
+        if let Some(stalled_by_jam) = &self.jam {
+            if !powered {
+                for (s, &ours) in self.slots.iter_mut().zip(stalled_by_jam) {
+                    if ours {
+                        s.drive.set_stalled(false);
+                    }
+                }
+                self.jam = None;
+                tracing::info!(target: "pkmctl::sim", "the mechanism is free again: every power stage is off");
+            }
+            return;
+        }
+        if !powered || self.plant.pose().is_some() {
+            return;
+        }
+        let Some(held) = &self.assembled_qc else {
+            return;
+        };
+        let why = self.plant.assembly_error().map_or_else(
+            || "the chains do not assemble".to_owned(),
+            |e| jam_cause(&e),
+        );
+        let mut stalled_by_jam = Vec::with_capacity(self.slots.len());
+        for (s, &qc) in self.slots.iter_mut().zip(held) {
+            stalled_by_jam.push(!s.drive.is_stalled());
+            s.drive.hold_stalled_at(qc);
+        }
+        self.jam = Some(stalled_by_jam);
+        self.jam_count += 1;
+        tracing::warn!(target: "pkmctl::sim", "the mechanism jams: {why}; every motor stalls at the last assembled configuration");
+    }
+}
+
+/// Which chain fails to assemble, as far as forward kinematics tells.
+fn jam_cause(e: &ForwardError) -> String {
+    match *e {
+        ForwardError::Unreachable {
+            chain_a, chain_b, ..
+        } => format!("chains {chain_a} and {chain_b} cannot both reach the platform"),
+        ForwardError::NotConverged {
+            worst_chain,
+            residual_m,
+            ..
+        } => format!(
+            "the chains do not assemble, chain {worst_chain} worst (off by {residual_m:.3e} m)"
+        ),
+        ForwardError::Singular { .. } => {
+            "the chains do not assemble (Type-II singularity)".to_owned()
+        }
+        ForwardError::NonFinite => "the joint positions are not finite".to_owned(),
     }
 }
 
