@@ -559,3 +559,22 @@ async fn locked_axes_of_the_simulated_rig_never_get_motion_frames() {
     }
     assert_eq!(s.sim.jam_count(), 0);
 }
+
+/// Homed to the guide ends with the arms held, the carriages drag chain 2's arm through its
+/// stretched position: the simulated platform assembles, but with that arm in the other
+/// working mode, which the model (and every plan) does not describe. The move to the start
+/// says so, naming the chain, rather than "does not assemble" or a move in the wrong mode.
+#[tokio::test(start_paused = true)]
+async fn the_move_to_start_names_an_arm_left_in_the_other_working_mode_by_homing() {
+    let s = setup(UnlockSet::ALL).await;
+    s.rig.home().await.unwrap();
+    assert!(s.sim.platform_pose().is_some(), "the platform assembles");
+    let plan = plan_3prrr(&s.profile);
+    let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
+    let e = transfer_plan(&s.profile, &plan, &from).unwrap_err();
+    assert!(
+        e.starts_with("where the rig stands: chain 2 stands in the other working mode"),
+        "{e}"
+    );
+    assert_eq!(s.sim.jam_count(), 0);
+}

@@ -1163,11 +1163,11 @@ pub fn transfer_plan(profile: &Profile, plan: &Plan, from: &[f64; 6]) -> Result<
     let mut ws = Workspace::new();
     let t0 = [target[0], target[1], target[2]];
     let x_to = assembled_pose(&m, t0, delta_to, &POSE_GUESSES, &mut ws)
-        .ok_or("the plan's start configuration does not assemble")?;
+        .map_err(|e| format!("the plan's start configuration: {e}"))?;
     let mut guesses = vec![x_to];
     guesses.extend(POSE_GUESSES);
     let x_from = assembled_pose(&m, theta, delta, &guesses, &mut ws)
-        .ok_or("where the rig stands does not assemble (forward kinematics)")?;
+        .map_err(|e| format!("where the rig stands: {e}"))?;
     let dist = (x_to[0] - x_from[0]).hypot(x_to[1] - x_from[1])
         + profile.geometry.platform_radius_m * (x_to[2] - x_from[2]).abs();
     let stroke = (0..3)
@@ -1248,7 +1248,7 @@ fn platform_step(
     guesses.extend(last_pose);
     guesses.extend(POSE_GUESSES);
     let pose = assembled_pose(m, theta, delta, &guesses, &mut ws)
-        .ok_or("where the rig stands does not assemble (forward kinematics)")?;
+        .map_err(|e| format!("where the rig stands: {e}"))?;
     let mut target = pose;
     let k = match dof {
         super::PlatformDof::X => 0,
@@ -1286,18 +1286,25 @@ fn platform_step(
 const POSE_GUESSES: [[f64; 3]; 2] = [[0.0, 0.0, 0.0], [-0.0208, 0.1182, 0.0]];
 
 /// The platform pose of joints `theta` with the axes at `delta`: forward kinematics from each
-/// guess in turn, kept only if the inverse kinematics gives the joint angles back (the same
-/// assembly mode as the rig's).
+/// guess in turn, then from a spread of orientations, kept only if the inverse kinematics gives
+/// the joint angles back (the same assembly mode as the rig's). Where the joints assemble only
+/// with an arm in the other working mode, the error names the chain.
 fn assembled_pose(
     m: &Manipulator,
     theta: [f64; 3],
     delta: [f64; 3],
     guesses: &[[f64; 3]],
     ws: &mut crate::model::Workspace,
-) -> Option<[f64; 3]> {
+) -> Result<[f64; 3], String> {
     use crate::model::{DeltaRates, PoseRates, forward_kinematics, inverse_kinematics};
-    guesses.iter().find_map(|g| {
-        let x = forward_kinematics(m, theta, delta, *g).ok()?;
+    // Then a spread of orientations (Newton converges within about a third of a radian):
+    // after homing to the guide ends, say, the platform may have turned far.
+    let spread = (-5..=6).map(|k| [0.0, 0.0, f64::from(k) * std::f64::consts::PI / 6.0]);
+    let mut other_mode: Option<Vec<usize>> = None;
+    for g in guesses.iter().copied().chain(spread) {
+        let Ok(x) = forward_kinematics(m, theta, delta, g) else {
+            continue;
+        };
         let d = DeltaRates {
             delta_m: delta,
             ..DeltaRates::default()
@@ -1306,11 +1313,32 @@ fn assembled_pose(
             x,
             ..PoseRates::default()
         };
-        inverse_kinematics(m, &pose, &d, ws).ok()?;
-        let same = (0..3).all(|i| {
-            let e = ws.chains[i].theta_rad() - theta[i];
-            (e - (e / std::f64::consts::TAU).round() * std::f64::consts::TAU).abs() < 1e-6
-        });
-        same.then_some(x)
+        if inverse_kinematics(m, &pose, &d, ws).is_err() {
+            continue;
+        }
+        let differ: Vec<usize> = (0..3)
+            .filter(|&i| {
+                let e = ws.chains[i].theta_rad() - theta[i];
+                (e - (e / std::f64::consts::TAU).round() * std::f64::consts::TAU).abs() >= 1e-6
+            })
+            .map(|i| i + 1)
+            .collect();
+        if differ.is_empty() {
+            return Ok(x);
+        }
+        other_mode.get_or_insert(differ);
+    }
+    Err(match other_mode {
+        Some(chains) => format!(
+            "chain {} stands in the other working mode than geometry.working_mode (its arm \
+             passed the stretched or folded position): the model cannot place the platform; \
+             bring the arm back by hand",
+            chains
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(" and ")
+        ),
+        None => "the joints do not assemble (forward kinematics)".into(),
     })
 }
