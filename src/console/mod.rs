@@ -174,6 +174,8 @@ pub enum Event {
     Joints(JointView),
     ResetDone(Result<(), String>),
     Disconnected(String),
+    /// Something the operator should know that changes no state (a warning).
+    Notice(String),
 }
 
 /// Measured joint state as the console shows it.
@@ -884,6 +886,7 @@ impl Console {
                 }
                 Err(e) => self.messages.push(format!("reset failed: {e}")),
             },
+            Event::Notice(text) => self.messages.push(format!("warning: {text}")),
             Event::Disconnected(reason) => {
                 self.connected = false;
                 self.homed = false;

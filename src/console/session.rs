@@ -771,7 +771,7 @@ impl Driver {
     fn log(&mut self, line: String) {
         let level = if line.starts_with("FAULT") || line.starts_with("E-STOP") {
             LogLevel::Error
-        } else if line.starts_with("refused") {
+        } else if line.starts_with("refused") || line.starts_with("warning") {
             LogLevel::Warning
         } else {
             LogLevel::Info
@@ -859,9 +859,25 @@ impl Driver {
                     self.record_fault("e-stop", 0, &reason);
                 }
                 Effect::Connect => self.connect(),
-                Effect::Home => self.with_rig(|rig| async move {
-                    Event::Homed(rig.home().await.map_err(|e| e.to_string()))
-                }),
+                Effect::Home => {
+                    let m = Manipulator::new(&self.opts.profile, self.console.selection.unlocked);
+                    let ev = self.ev_tx.clone();
+                    self.with_rig(move |rig| async move {
+                        let r = rig.home().await.map_err(|e| e.to_string());
+                        if r.is_ok() {
+                            // Homing may leave the mechanism where the model cannot place it
+                            // (an arm dragged into its other working mode): say so now, not
+                            // only when a move is refused.
+                            let q: [f64; 6] = std::array::from_fn(|i| rig.status().axes[i].position);
+                            if let Err(e) = where_it_stands(&m, q) {
+                                let _ = ev.send(Event::Notice(format!(
+                                    "after homing, where the rig stands: {e}; moves to a plan's start will be refused"
+                                )));
+                            }
+                        }
+                        Event::Homed(r)
+                    })
+                }
                 Effect::Jog { axis, velocity } => {
                     self.jog_deadline = Some(tokio::time::Instant::now() + JOG_DEADMAN);
                     if let Some(rig) = self.rig.clone() {
@@ -1092,6 +1108,7 @@ fn event_line(ev: &Event) -> Option<String> {
             r.as_ref().map_or_else(|e| e.clone(), |_| "done".into())
         )),
         Event::Disconnected(r) => Some(format!("disconnected: {r}")),
+        Event::Notice(text) => Some(format!("warning: {text}")),
     }
 }
 
@@ -1151,14 +1168,8 @@ pub fn transfer_plan(profile: &Profile, plan: &Plan, from: &[f64; 6]) -> Result<
     let m = Manipulator::new(profile, plan.unlocked);
     let target = plan.start_position();
     let theta = [from[0], from[1], from[2]];
-    let mut delta = [from[3], from[4], from[5]];
-    let mut delta_to = [target[3], target[4], target[5]];
-    for c in 1..=3 {
-        if !plan.unlocked.contains(c) {
-            delta[c - 1] = m.locked_delta_m()[c - 1];
-            delta_to[c - 1] = m.locked_delta_m()[c - 1];
-        }
-    }
+    let delta = held_deltas(&m, *from);
+    let delta_to = held_deltas(&m, target);
     // The start pose of the plan, and where the rig stands, in the rig's assembly mode.
     let mut ws = Workspace::new();
     let t0 = [target[0], target[1], target[2]];
@@ -1237,12 +1248,7 @@ fn platform_step(
 ) -> Result<([f64; 6], [f64; 3]), String> {
     use crate::model::{DeltaRates, PoseRates, Workspace, inverse_kinematics};
     let theta = [position[0], position[1], position[2]];
-    let mut delta = [position[3], position[4], position[5]];
-    for c in 1..=3 {
-        if !m.unlocked().contains(c) {
-            delta[c - 1] = m.locked_delta_m()[c - 1];
-        }
-    }
+    let delta = held_deltas(m, position);
     let mut ws = Workspace::new();
     let mut guesses = vec![];
     guesses.extend(last_pose);
@@ -1279,6 +1285,30 @@ fn platform_step(
             - std::f64::consts::PI;
     }
     Ok((out, target))
+}
+
+/// The platform pose of the measured joints (theta1..3, delta1..3; a locked axis at its
+/// locked delta).
+fn where_it_stands(m: &Manipulator, q: [f64; 6]) -> Result<[f64; 3], String> {
+    let mut ws = crate::model::Workspace::new();
+    assembled_pose(
+        m,
+        [q[0], q[1], q[2]],
+        held_deltas(m, q),
+        &POSE_GUESSES,
+        &mut ws,
+    )
+}
+
+/// delta1..3 of the measured joints, a locked axis at its locked delta.
+fn held_deltas(m: &Manipulator, q: [f64; 6]) -> [f64; 3] {
+    let mut delta = [q[3], q[4], q[5]];
+    for c in 1..=3 {
+        if !m.unlocked().contains(c) {
+            delta[c - 1] = m.locked_delta_m()[c - 1];
+        }
+    }
+    delta
 }
 
 /// Where forward kinematics starts when nothing better is known: the workspace centre, and the
