@@ -146,9 +146,11 @@ impl Reduction {
         }
         self.prev_det = f.det_a;
         ev.note_kappa(k, f.kappa);
-        // Theta's revolute joints, always counted in the maximum, then its prismatic axes.
+        // Theta's revolute joints, always counted in the maximum, then its prismatic axes:
+        // counted where they move (ongoing schemes), reported apart where they only hold.
         let mut power = 0.0;
-        for j in 0..3 {
+        for j in 0..self.n_theta {
+            let revolute = j < 3;
             let tau = f.tau_nm[j].abs();
             let rate = f.theta_dot[j].abs();
             if tau > ev.peak_torque_nm[j] {
@@ -157,24 +159,7 @@ impl Reduction {
             if rate > ev.peak_rate[j] {
                 ev.peak_rate[j] = rate;
             }
-            if tau > ev.max_torque_nm {
-                ev.max_torque_nm = tau;
-                ev.max_torque_joint = j;
-                ev.max_torque_sample = k;
-            }
-            // Mechanical power at the joint: generalised force (with friction) times rate.
-            power += (f.tau_g[j] * f.theta_dot[j]).abs();
-        }
-        for j in 3..self.n_theta {
-            let tau = f.tau_nm[j].abs();
-            let rate = f.theta_dot[j].abs();
-            if tau > ev.peak_torque_nm[j] {
-                ev.peak_torque_nm[j] = tau;
-            }
-            if rate > ev.peak_rate[j] {
-                ev.peak_rate[j] = rate;
-            }
-            if self.count_prismatic {
+            if revolute || self.count_prismatic {
                 if tau > ev.max_torque_nm {
                     ev.max_torque_nm = tau;
                     ev.max_torque_joint = j;
@@ -183,7 +168,13 @@ impl Reduction {
             } else if tau > ev.max_hold_nm {
                 ev.max_hold_nm = tau;
             }
-            power += (f.tau_nm[j] * self.torque_to_force * f.theta_dot[j]).abs();
+            // Mechanical power at the joint: generalised force (with friction) times rate; a
+            // prismatic axis's motor torque back to its force.
+            power += if revolute {
+                (f.tau_g[j] * f.theta_dot[j]).abs()
+            } else {
+                (f.tau_nm[j] * self.torque_to_force * f.theta_dot[j]).abs()
+            };
         }
         if k > 0 {
             let dt = samples.t_s[k] - samples.t_s[k - 1];
@@ -401,7 +392,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{TimeLaw, UnlockSet, task::Task};
+    use crate::model::{UnlockSet, task::Task};
     use crate::profile::{Profile, TaskFile};
     use std::path::Path;
 
@@ -415,16 +406,8 @@ mod tests {
     /// The deltas of an ongoing scheme: every axis moves (a locked one is not read).
     fn moving(samples: &TaskSamples, k: usize) -> DeltaRates {
         let (d0, df) = ([0.036, 0.142, 0.29], [0.0876, 0.0905, 0.25]);
-        let big_t = samples.duration_s();
-        let (s, sd, sdd) = TimeLaw::Quintic.eval(samples.t_s[k] / big_t);
-        let mut d = DeltaRates::default();
-        for i in 0..3 {
-            let span = df[i] - d0[i];
-            d.delta_m[i] = d0[i] + span * s;
-            d.delta_dot[i] = span * sd / big_t;
-            d.delta_ddot[i] = span * sdd / (big_t * big_t);
-        }
-        d
+        let span = std::array::from_fn(|i| df[i] - d0[i]);
+        crate::resolve::ongoing_deltas(1.0 / samples.duration_s(), &d0, &span, samples.t_s[k])
     }
 
     #[test]
