@@ -8,6 +8,17 @@ use pkmctl::profile::Profile;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// Connect, and the console once it is no longer connecting.
+async fn connect(handle: &session::SessionHandle) -> std::sync::Arc<session::Snapshot> {
+    handle.submit(Command::Connect).await.unwrap();
+    handle
+        .wait_until(Duration::from_secs(10), |s| {
+            s.console.state != State::Connecting
+        })
+        .await
+        .unwrap()
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_second_console_on_a_locked_bus_is_refused_naming_the_holder() {
     // A bus nobody listens on: the lock is taken before the bus is opened.
@@ -20,13 +31,7 @@ async fn a_second_console_on_a_locked_bus_is_refused_naming_the_holder() {
         bus_uri: uri.clone(),
         log_dir: None,
     });
-    handle.submit(Command::Connect).await.unwrap();
-    let snap = handle
-        .wait_until(Duration::from_secs(10), |s| {
-            s.console.state != State::Connecting
-        })
-        .await
-        .unwrap();
+    let snap = connect(&handle).await;
     assert_eq!(
         snap.console.state,
         State::Faulted,
@@ -43,13 +48,7 @@ async fn a_second_console_on_a_locked_bus_is_refused_naming_the_holder() {
     // on the bus itself, which is not there).
     drop(first);
     handle.submit(Command::Reset).await.unwrap();
-    handle.submit(Command::Connect).await.unwrap();
-    let snap = handle
-        .wait_until(Duration::from_secs(10), |s| {
-            s.console.state != State::Connecting
-        })
-        .await
-        .unwrap();
+    let snap = connect(&handle).await;
     assert!(
         !snap.console.reason.contains("in use"),
         "{}",

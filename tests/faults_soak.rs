@@ -89,6 +89,19 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
                 .unwrap_or_else(|s| panic!("stuck in {}", s.console.state))
         }
     };
+    // Settled in Ready, or the run's number and the console's reason.
+    let settle_ready = |h: &session::SessionHandle, run: usize| {
+        let settled = settle(h);
+        async move {
+            let s = settled.await;
+            assert_eq!(
+                s.console.state,
+                State::Ready,
+                "run {run}: {}",
+                s.console.reason
+            );
+        }
+    };
     for c in [Command::Connect, Command::Home] {
         h.submit(c).await.unwrap();
         settle(&h).await;
@@ -104,31 +117,19 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
     for run in 0..RUNS {
         h.submit(Command::Task(tasks[next].into())).await.unwrap();
         h.submit(Command::Optimise).await.unwrap();
-        let s = settle(&h).await;
-        assert_eq!(
-            s.console.state,
-            State::Ready,
-            "run {run}: {}",
-            s.console.reason
-        );
+        settle_ready(&h, run).await;
         let execute = h.submit(Command::Execute).await;
         if execute.is_err() {
             // Not at the plan's start (after a fault): move there first.
             h.submit(Command::GoToStart).await.unwrap();
-            let s = settle(&h).await;
-            assert_eq!(
-                s.console.state,
-                State::Ready,
-                "run {run}: {}",
-                s.console.reason
-            );
+            settle_ready(&h, run).await;
             h.submit(Command::Execute).await.unwrap();
         }
         let inject = rng.below(4) == 0;
         if inject {
             // Early in the run, while the arms are still slow: the simulated joints stop
-            // independently (the sim does not hold the chains together), and a stop late in
-            // a fast run leaves a pose the move back to the start may refuse as singular.
+            // independently (each drive on its own ramp), and a stop late in a fast run leaves
+            // a pose the move back to the start may refuse as singular.
             tokio::time::sleep(Duration::from_millis(rng.below(80))).await;
             let node = 1 + rng.below(3) as u8;
             match rng.below(3) {

@@ -538,20 +538,20 @@ impl Console {
                 }
                 // The jog limit, or the joint's speed limit where that is lower.
                 let l = &self.profile.limits;
-                let (limit, unit, key) = match *axis < 3 {
-                    true if l.revolute_speed_limit_rad_s < l.jog_revolute_rad_s => (
-                        l.revolute_speed_limit_rad_s,
+                let (jog, speed, unit) = if *axis < 3 {
+                    (
+                        (l.jog_revolute_rad_s, "jog_revolute_rad_s"),
+                        (l.revolute_speed_limit_rad_s, "revolute_speed_limit_rad_s"),
                         "rad/s",
-                        "revolute_speed_limit_rad_s",
-                    ),
-                    true => (l.jog_revolute_rad_s, "rad/s", "jog_revolute_rad_s"),
-                    false if l.prismatic_speed_limit_m_s < l.jog_prismatic_m_s => (
-                        l.prismatic_speed_limit_m_s,
+                    )
+                } else {
+                    (
+                        (l.jog_prismatic_m_s, "jog_prismatic_m_s"),
+                        (l.prismatic_speed_limit_m_s, "prismatic_speed_limit_m_s"),
                         "m/s",
-                        "prismatic_speed_limit_m_s",
-                    ),
-                    false => (l.jog_prismatic_m_s, "m/s", "jog_prismatic_m_s"),
+                    )
                 };
+                let (limit, key) = if speed.0 < jog.0 { speed } else { jog };
                 jog_speed_guard(&name, *velocity, limit, unit, key)?;
                 fx.push(Effect::Jog {
                     axis: *axis,

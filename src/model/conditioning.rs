@@ -6,6 +6,7 @@
 //! other two from the trace and det(S) = det(A')^2, so the smallest is taken from the
 //! determinant (accurate near a singularity) rather than by cancellation.
 
+use super::kinematics::TYPE_I_SIN;
 use super::real::Real;
 use super::{CHAINS, Manipulator, Workspace};
 
@@ -20,16 +21,19 @@ pub struct KappaParts<T = f64> {
 /// kappa of the configuration in `ws`; +inf at a singularity of either type, never NaN.
 #[inline]
 pub fn kappa(m: &Manipulator, ws: &Workspace) -> f64 {
-    if type_i_singular(ws) {
+    if type_i_singular(ws, 0) {
         return f64::INFINITY;
     }
     kappa_of(&ws.a, m.lc).kappa
 }
 
-/// An arm of the configuration in `ws` stretched straight or folded (then kappa is +inf).
-#[inline]
-pub(crate) fn type_i_singular(ws: &Workspace) -> bool {
-    ws.chains[..CHAINS].iter().any(|c| c.is_type_i_singular())
+/// An arm of the configuration in lane `lane` of `ws` (0 for one sample) stretched straight or
+/// folded (then kappa is +inf).
+#[inline(always)]
+pub(crate) fn type_i_singular<T: Real>(ws: &Workspace<T>, lane: usize) -> bool {
+    ws.chains[..CHAINS]
+        .iter()
+        .any(|c| c.sin_bt.lanes()[lane].abs() < TYPE_I_SIN)
 }
 
 /// kappa of A' for a given A and characteristic length.

@@ -2,9 +2,9 @@
 //! the figures the cost and the preflight checks need. The per-sample loop allocates nothing
 //! unless a trace is asked for.
 
-use super::conditioning::kappa_lanes;
+use super::conditioning::{kappa_lanes, type_i_singular};
 use super::dynamics::{forces, regular, torques};
-use super::kinematics::{TYPE_I_SIN, solve_chains};
+use super::kinematics::solve_chains;
 use super::real::{Lanes, Real};
 use super::{DeltaRates, MAX_JOINTS, Manipulator, PoseRates, TaskSamples, Unreachable, Workspace};
 
@@ -198,11 +198,7 @@ impl Reduction {
 /// kappa of lane `lane` of a configuration: +inf where an arm is stretched or folded.
 #[inline(always)]
 fn lane_kappa<T: Real>(ws: &Workspace<T>, kappa: &T, lane: usize) -> f64 {
-    let type_i = ws
-        .chains
-        .iter()
-        .any(|c| c.sin_bt.lanes()[lane].abs() < TYPE_I_SIN);
-    if type_i {
+    if type_i_singular(ws, lane) {
         f64::INFINITY
     } else {
         kappa.lanes()[lane]
