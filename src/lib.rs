@@ -1,6 +1,8 @@
 //! pkmctl: operator console for kinematically redundant planar parallel manipulators.
-//! Layers import only downward; see ARCHITECTURE.md.
+//! Layers import only downward; see ARCHITECTURE.md. `wiring` is the top (beside the binary's
+//! `cli`): it alone puts `can`, `sim` and `rig` together to open a bus URI into a rig.
 
+pub mod bench;
 pub mod can;
 pub mod canopen;
 pub mod console;
@@ -14,3 +16,4 @@ pub mod rig;
 pub mod script;
 pub mod sim;
 pub mod tui;
+pub mod wiring;

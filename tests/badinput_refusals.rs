@@ -280,3 +280,47 @@ fn a_rig_with_another_lock_pattern_is_refused_naming_both() {
         )
     );
 }
+
+/// Only a plan that passed every check against the rig becomes a `CheckedPlan`: its own
+/// limits, the rig's lock pattern, the rig's position at its start (a locked axis compared at
+/// the plan's own start: it stands where the profile locks it).
+#[test]
+fn a_checked_plan_is_made_only_by_passing_every_check_against_the_rig() {
+    use pkmctl::plan::{CheckedPlan, RigStanding};
+    use std::sync::Arc;
+    let p = real();
+    let reference = Arc::new(plan_3prrr(&p));
+    let at_start = RigStanding {
+        unlocked: UnlockSet::ALL,
+        position: reference.start_position(),
+    };
+    let c = CheckedPlan::check(reference.clone(), &p, &at_start).unwrap();
+    assert_eq!(c.unlocked(), UnlockSet::ALL);
+    assert_eq!(c.plan(), &*reference);
+    let other = RigStanding {
+        unlocked: UnlockSet::from_chains(&[1, 3]).unwrap(),
+        ..at_start
+    };
+    let f = CheckedPlan::check(reference.clone(), &p, &other).unwrap_err();
+    assert!(matches!(f[0], CheckFailure::LockPattern { .. }), "{f:?}");
+    let mut away = at_start;
+    away.position[0] += 0.1;
+    let f = CheckedPlan::check(reference.clone(), &p, &away).unwrap_err();
+    assert!(f[0].is_start_pose() && !f[0].is_of_plan(), "{f:?}");
+    // Its own limits first: a profile with a low kappa limit refuses it wherever the rig is.
+    let low = profile_with(&[("kappa_limit = 10.0", "kappa_limit = 1.0")]);
+    let f = CheckedPlan::check(reference, &low, &away).unwrap_err();
+    assert!(
+        matches!(f[0], CheckFailure::Kappa { .. }) && f[0].is_of_plan(),
+        "{f:?}"
+    );
+    assert!(f.last().unwrap().is_start_pose(), "{f:?}");
+    // A 3RRR plan: the locked carriages are compared at the plan's own start.
+    let locked = Arc::new(plan(&p, UnlockSet::NONE, SchemeKind::None, &[]));
+    let mut rig = RigStanding {
+        unlocked: UnlockSet::NONE,
+        position: locked.start_position(),
+    };
+    rig.position[3..].copy_from_slice(&[0.2, -0.2, 0.1]);
+    assert!(CheckedPlan::check(locked, &p, &rig).is_ok());
+}

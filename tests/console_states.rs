@@ -2,7 +2,7 @@
 
 use pkmctl::console::*;
 use pkmctl::model::{Task, UnlockSet};
-use pkmctl::plan::Plan;
+use pkmctl::plan::{Plan, PlanningError};
 use pkmctl::profile::{Profile, TaskFile};
 use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
 use std::path::Path;
@@ -33,6 +33,12 @@ fn cmd(c: &mut Console, line: &str) -> Result<Vec<Effect>, Refusal> {
         all.extend(c.command(&k)?);
     }
     Ok(all)
+}
+
+/// The rig reports it is connected, holding the lock pattern it was asked for.
+fn connected(c: &mut Console) -> Vec<Effect> {
+    let held = c.selection.unlocked;
+    c.event(Event::Connected(Ok(held)))
 }
 
 fn refused(c: &mut Console, line: &str) -> String {
@@ -78,9 +84,12 @@ fn plan_connect_home_execute_done() {
     assert_eq!(c.state, State::Planned);
     assert!(c.checks.is_empty(), "{:?}", c.checks);
     assert_eq!(refused(&mut c, "execute"), "execute: not connected");
-    assert_eq!(cmd(&mut c, "connect").unwrap()[0], Effect::Connect);
+    assert_eq!(
+        cmd(&mut c, "connect").unwrap()[0],
+        Effect::Connect(UnlockSet::ALL)
+    );
     assert_eq!(c.state, State::Connecting);
-    c.event(Event::Connected(Ok(())));
+    connected(&mut c);
     assert_eq!(c.state, State::Connected);
     assert!(refused(&mut c, "unlock 2").contains("disconnect before"));
     assert_eq!(refused(&mut c, "execute"), "execute: not homed: home first");
@@ -93,14 +102,17 @@ fn plan_connect_home_execute_done() {
     assert!(refused(&mut c, "execute").contains("go to start first"));
     assert!(matches!(
         cmd(&mut c, "start").unwrap()[0],
-        Effect::MoveToStart(_)
+        Effect::PlanMoveToStart { .. }
     ));
     assert_eq!(c.state, State::Moving);
-    c.event(Event::MovedToStart(Ok(())));
+    // The move planned (here: one that starts where the rig stands) is checked, then run.
     c.event(Event::Joints(JointView {
         position: plan.start_position(),
         ..JointView::default()
     }));
+    let fx = c.event(Event::MoveToStartPlanned(Ok(Box::new(plan.clone()))));
+    assert!(matches!(fx[0], Effect::MoveToStart(_)), "{fx:?}");
+    c.event(Event::MovedToStart(Ok(())));
     assert!(matches!(
         cmd(&mut c, "execute").unwrap()[0],
         Effect::Execute(_)
@@ -125,7 +137,7 @@ fn estop_is_accepted_everywhere_and_holds_until_reset() {
             cmd(c, "connect").unwrap();
         },
         &|c| {
-            c.event(Event::Connected(Ok(())));
+            connected(c);
         },
         &|c| {
             cmd(c, "home").unwrap();
@@ -169,7 +181,7 @@ fn locked_axis_jog_refused_and_fault_needs_reset() {
     let mut c = Console::new(profile());
     cmd(&mut c, "unlock 1").unwrap();
     cmd(&mut c, "connect").unwrap();
-    c.event(Event::Connected(Ok(())));
+    connected(&mut c);
     cmd(&mut c, "home").unwrap();
     c.event(Event::Homed(Ok(())));
     assert_eq!(
@@ -196,7 +208,7 @@ fn a_plan_for_another_lock_pattern_is_refused() {
     let mut c = Console::new(p.clone());
     cmd(&mut c, "unlock 1").unwrap();
     cmd(&mut c, "connect").unwrap();
-    c.event(Event::Connected(Ok(())));
+    connected(&mut c);
     cmd(&mut c, "home").unwrap();
     c.event(Event::Homed(Ok(())));
     // A plan made for the 3PRRR arrives (e.g. loaded): execution is refused.
@@ -227,7 +239,7 @@ fn selection_change_discards_the_plan_and_quit_stops_motion() {
     assert!(c.plan.is_none());
     assert_eq!(c.state, State::Idle);
     cmd(&mut c, "connect").unwrap();
-    c.event(Event::Connected(Ok(())));
+    connected(&mut c);
     cmd(&mut c, "home").unwrap();
     let fx = cmd(&mut c, "quit").unwrap();
     assert!(matches!(fx[0], Effect::EStop(_)));
@@ -266,7 +278,7 @@ fn a_pareto_sweep_plans_without_losing_the_plan_and_ignores_stale_outcomes() {
     assert!(c.plan.is_some(), "the sweep keeps the plan");
     assert_eq!(refused(&mut c, "optimise"), "optimise: busy (planning)");
     // An optimiser's late answer does not end the sweep; an older sweep's points are dropped.
-    c.event(Event::Planned(Err("cancelled".into())));
+    c.event(Event::Planned(Err(PlanningError::Cancelled)));
     c.event(Event::ParetoPoint(id - 1, optimum(0.0, 9.0, 9.0)));
     assert_eq!(c.state, State::Planning);
     c.event(Event::ParetoPoint(id, optimum(0.0, 0.20, 1.40)));
@@ -289,7 +301,10 @@ fn a_pareto_sweep_plans_without_losing_the_plan_and_ignores_stale_outcomes() {
         cmd(&mut c, "cancel").unwrap()[0],
         Effect::CancelOptimiser
     ));
-    c.event(Event::ParetoDone(c.pareto.id, Err("cancelled".into())));
+    c.event(Event::ParetoDone(
+        c.pareto.id,
+        Err(PlanningError::Cancelled),
+    ));
     assert_eq!(c.state, State::Planned);
     assert!(
         c.reason.contains("after 0 of 11 points: cancelled"),
@@ -312,7 +327,7 @@ fn a_jog_beyond_the_profile_jog_limits_is_refused_and_the_rig_stays_ready() {
     let mut c = Console::new(p);
     cmd(&mut c, "unlock 1,2,3").unwrap();
     cmd(&mut c, "connect").unwrap();
-    c.event(Event::Connected(Ok(())));
+    connected(&mut c);
     cmd(&mut c, "home").unwrap();
     c.event(Event::Homed(Ok(())));
     assert_eq!(c.state, State::Ready);
@@ -339,4 +354,142 @@ fn a_jog_beyond_the_profile_jog_limits_is_refused_and_the_rig_stays_ready() {
         Effect::JogPlatform { .. }
     ));
     assert_eq!(c.state, State::Jogging);
+}
+
+/// Issue 12: `connect` then at once `unlock 2` was accepted while the rig connected as
+/// PRRR+2RRR; the rig holds its lock pattern from the connect on.
+#[test]
+fn the_lock_pattern_is_refused_while_connecting_and_connected() {
+    let mut c = Console::new(profile());
+    cmd(&mut c, "unlock 1").unwrap();
+    let fx = cmd(&mut c, "connect").unwrap();
+    assert_eq!(
+        fx[0],
+        Effect::Connect(UnlockSet::from_chains(&[1]).unwrap())
+    );
+    assert_eq!(c.state, State::Connecting);
+    assert_eq!(
+        refused(&mut c, "unlock 2"),
+        "unlock: connecting: the rig connects as PRRR+2RRR {1}; disconnect once connected to \
+         change the lock pattern"
+    );
+    assert!(refused(&mut c, "lock 1").starts_with("lock: connecting:"));
+    assert_eq!(c.selection.unlocked, UnlockSet::from_chains(&[1]).unwrap());
+    connected(&mut c);
+    for s in ["unlock 2", "lock 1", "unlock all"] {
+        assert!(refused(&mut c, s).contains("disconnect before"), "{s}");
+    }
+    cmd(&mut c, "home").unwrap();
+    assert!(refused(&mut c, "unlock 3").contains("disconnect before"));
+    c.event(Event::Homed(Ok(())));
+    c.event(Event::Fault(
+        "theta1 (node 1): EMCY 0x8611 following error".into(),
+    ));
+    assert_eq!(c.state, State::Faulted);
+    assert!(refused(&mut c, "unlock 3").contains("disconnect before"));
+    cmd(&mut c, "reset").unwrap();
+    c.event(Event::ResetDone(Ok(())));
+    cmd(&mut c, "disconnect").unwrap();
+    // Disconnected: the pattern is the operator's again.
+    cmd(&mut c, "unlock 2").unwrap();
+    assert_eq!(
+        c.selection.unlocked,
+        UnlockSet::from_chains(&[1, 2]).unwrap()
+    );
+    // A failed connect leaves nothing held: the pattern may change after the reset.
+    cmd(&mut c, "connect").unwrap();
+    c.event(Event::Connected(Err(
+        pkmctl::console::opener::ConnectError::Rig(pkmctl::rig::RigError::Gone),
+    )));
+    assert_eq!(c.state, State::Faulted);
+    cmd(&mut c, "reset").unwrap();
+    cmd(&mut c, "lock 1,2").unwrap();
+    assert_eq!(c.selection.unlocked, UnlockSet::NONE);
+}
+
+/// The console shows the pattern the rig reports, and checks plans against it, not against
+/// what it asked for.
+#[test]
+fn the_console_takes_the_rigs_lock_pattern_from_its_report() {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "unlock 1,2,3").unwrap();
+    cmd(&mut c, "scheme ongoing").unwrap();
+    cmd(&mut c, "optimise").unwrap();
+    let plan = plan_for(
+        &p,
+        &[1, 2, 3],
+        SchemeKind::Ongoing,
+        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
+    );
+    c.event(Event::Planned(Ok(Box::new(plan.clone()))));
+    cmd(&mut c, "connect").unwrap();
+    let rig = UnlockSet::from_chains(&[1]).unwrap();
+    c.event(Event::Connected(Ok(rig)));
+    assert_eq!(c.rig_unlocked, Some(rig));
+    assert_eq!(c.machine(), rig);
+    assert!(
+        c.messages
+            .last()
+            .unwrap()
+            .starts_with("warning: the rig holds PRRR+2RRR {1}"),
+        "{:?}",
+        c.messages
+    );
+    cmd(&mut c, "home").unwrap();
+    c.event(Event::Homed(Ok(())));
+    c.event(Event::Joints(JointView {
+        position: plan.start_position(),
+        ..JointView::default()
+    }));
+    let want = "the plan is for 3PRRR {1,2,3} but the rig has PRRR+2RRR {1} unlocked";
+    assert_eq!(refused(&mut c, "execute"), format!("execute: {want}"));
+    assert_eq!(refused(&mut c, "start"), format!("start: {want}"));
+    assert_eq!(
+        refused(&mut c, "jog delta2 0.01"),
+        "jog: axis 5 (delta2) is locked"
+    );
+}
+
+/// The move to the start is itself checked against the rig before it runs, and one planned
+/// after a stop does not run.
+#[test]
+fn the_move_to_start_runs_only_checked_and_only_while_moving() {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "unlock 1,2,3").unwrap();
+    cmd(&mut c, "scheme ongoing").unwrap();
+    cmd(&mut c, "optimise").unwrap();
+    let plan = plan_for(
+        &p,
+        &[1, 2, 3],
+        SchemeKind::Ongoing,
+        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
+    );
+    c.event(Event::Planned(Ok(Box::new(plan.clone()))));
+    cmd(&mut c, "connect").unwrap();
+    connected(&mut c);
+    cmd(&mut c, "home").unwrap();
+    c.event(Event::Homed(Ok(())));
+    // A move planned, then stopped before it came back: it is dropped.
+    cmd(&mut c, "start").unwrap();
+    cmd(&mut c, "stop").unwrap();
+    c.event(Event::Stopped("operator stop".into()));
+    assert_eq!(c.state, State::Ready);
+    let fx = c.event(Event::MoveToStartPlanned(Ok(Box::new(plan.clone()))));
+    assert!(fx.is_empty(), "{fx:?}");
+    // A move that does not start where the rig stands (all joints at 0) is refused.
+    cmd(&mut c, "start").unwrap();
+    let fx = c.event(Event::MoveToStartPlanned(Ok(Box::new(plan.clone()))));
+    assert!(
+        !fx.iter().any(|e| matches!(e, Effect::MoveToStart(_))),
+        "{fx:?}"
+    );
+    assert_eq!(c.state, State::Faulted);
+    assert!(
+        c.reason
+            .starts_with("move to start refused: theta1 stands at"),
+        "{}",
+        c.reason
+    );
 }

@@ -25,7 +25,7 @@ async fn a_second_console_on_a_locked_bus_is_refused_naming_the_holder() {
     let uri = format!("slcan+tcp:127.0.0.1:1@lock-test-{}", std::process::id());
     let first = BusLock::acquire(&uri).unwrap();
     let path = PathBuf::from("profiles/usp-3prrr.toml");
-    let (handle, join) = session::spawn(SessionOptions {
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
         profile: Profile::load(&path).unwrap(),
         profile_path: path,
         bus_uri: uri.clone(),

@@ -9,6 +9,7 @@ use pkmctl::console::{Command, State};
 use pkmctl::model::UnlockSet;
 use pkmctl::profile::Profile;
 use pkmctl::sim::{InjectedFault, SimOptions, SimRig};
+use pkmctl::wiring::BusOpener;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicIsize, Ordering};
@@ -69,17 +70,16 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
             ..SimOptions::from_profile(&profile)
         },
     );
-    let (h, join) = session::spawn_with(
+    let opener = BusOpener::new("sim", &profile).on_sim_bus(bus.clone());
+    let (h, join) = session::spawn(
         SessionOptions {
             profile,
             profile_path: path,
             bus_uri: "sim".into(),
             log_dir: Some(logs.clone()),
         },
-        SessionHooks {
-            sim_bus: Some(bus.clone()),
-            ..SessionHooks::default()
-        },
+        std::sync::Arc::new(opener),
+        SessionHooks::default(),
     );
     let settle = |h: &session::SessionHandle| {
         let h = h.clone();

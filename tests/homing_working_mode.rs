@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// Connects and homes on the simulated rig; the console's messages once ready.
 async fn home_with(profile: Profile) -> Vec<String> {
     let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
-    let (handle, join) = session::spawn(SessionOptions {
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
         profile,
         profile_path,
         bus_uri: "sim".into(),

@@ -21,7 +21,7 @@ async fn run(script: &str, guess: [f64; 3]) -> (Result<(), String>, [f64; 3]) {
     let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
     let profile = Profile::load(&profile_path).unwrap();
     let m = Manipulator::new(&profile, UnlockSet::ALL);
-    let (handle, join) = session::spawn(SessionOptions {
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
         profile,
         profile_path,
         bus_uri: "sim".into(),

@@ -7,15 +7,25 @@ use std::time::Duration;
 
 use pkmctl::can::{SimBus, TappedFrame};
 use pkmctl::canopen::cia402::State;
-use pkmctl::console::session::transfer_plan;
 use pkmctl::model::{Manipulator, Task, UnlockSet};
-use pkmctl::plan::Plan;
-use pkmctl::profile::{AxisKind, Profile, TaskFile};
+use pkmctl::plan::transfer::transfer_plan;
+use pkmctl::plan::{CheckedPlan, Plan, RigStanding};
+use pkmctl::profile::{AxisKind, DriveFamily, Profile, TaskFile};
 use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
 use pkmctl::rig::{self, Rig, RigEvent, RigState};
 use pkmctl::sim::{InjectedFault, SimOptions, SimRig};
 use tokio::sync::broadcast;
 use tokio::time::Instant;
+
+/// `plan` checked against the rig as it stands (the only thing the rig executes).
+fn checked(plan: &Plan, profile: &Profile, rig: &Rig) -> CheckedPlan {
+    let standing = RigStanding {
+        unlocked: rig.config().unlocked,
+        position: std::array::from_fn(|i| rig.status().axes[i].position),
+    };
+    CheckedPlan::check(std::sync::Arc::new(plan.clone()), profile, &standing)
+        .unwrap_or_else(|f| panic!("{f:?}"))
+}
 
 /// The prototype's profile, with the revolute homes where the simulated arms stand at
 /// power-on (homing method 35 declares the actual position the home: on the rig a
@@ -158,7 +168,10 @@ async fn execute_paper_line(torque_axes: std::ops::Range<usize>) {
     s.rig.home().await.unwrap();
     let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
     let transfer = transfer_plan(&s.profile, &plan, &from).unwrap();
-    s.rig.execute(&transfer).await.unwrap();
+    s.rig
+        .execute(&checked(&transfer, &s.profile, &s.rig))
+        .await
+        .unwrap();
     // The simulated platform stands at the plan's start pose (the same assembly).
     let pose = s.sim.platform_pose().expect("the platform assembles");
     let start = [-0.0208, 0.1182, 0.0];
@@ -166,7 +179,11 @@ async fn execute_paper_line(torque_axes: std::ops::Range<usize>) {
         assert!((pose[k] - start[k]).abs() < 1e-3, "platform at {pose:?}");
     }
     let mut events = s.rig.subscribe();
-    let report = s.rig.execute(&plan).await.unwrap();
+    let report = s
+        .rig
+        .execute(&checked(&plan, &s.profile, &s.rig))
+        .await
+        .unwrap();
     assert!(
         (report.duration_s - plan.duration_s()).abs() < 0.05,
         "{report:?}"
@@ -571,10 +588,39 @@ async fn the_move_to_start_names_an_arm_left_in_the_other_working_mode_by_homing
     assert!(s.sim.platform_pose().is_some(), "the platform assembles");
     let plan = plan_3prrr(&s.profile);
     let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
-    let e = transfer_plan(&s.profile, &plan, &from).unwrap_err();
+    let e = transfer_plan(&s.profile, &plan, &from)
+        .unwrap_err()
+        .to_string();
     assert!(
         e.starts_with("where the rig stands: chain 2 stands in the other working mode"),
         "{e}"
     );
     assert_eq!(s.sim.jam_count(), 0);
+}
+
+/// A profile that names the wrong family for a drive is refused at connect, naming the
+/// drive: streaming CSP targets to an EPOS2 (or PVT records to an EPOS4) would fault it.
+#[tokio::test(start_paused = true)]
+async fn connect_refuses_a_profile_that_names_the_other_drive_family() {
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let _sim = SimRig::spawn(&base, &bus);
+    let mut wrong = base.clone();
+    for a in &mut wrong.axis {
+        if a.node_id == 3 {
+            a.drive = DriveFamily::Epos4;
+        }
+    }
+    let e = rig::connect(&wrong, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .err()
+        .unwrap();
+    let msg = e.to_string();
+    assert!(matches!(e, rig::RigError::Identity { .. }), "{msg}");
+    assert!(
+        msg.contains("theta3 (node 3)")
+            && msg.contains("names an EPOS4")
+            && msg.contains("an EPOS2"),
+        "{msg}"
+    );
 }

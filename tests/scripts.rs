@@ -2,7 +2,7 @@
 //! holds every expectation; the logs it leaves are read back.
 
 use pkmctl::console::Command;
-use pkmctl::console::session::{self, SessionOptions};
+use pkmctl::console::session::SessionOptions;
 use pkmctl::profile::Profile;
 use pkmctl::script::{Reporter, ScriptLine, parse_script, run_script};
 use std::path::{Path, PathBuf};
@@ -43,7 +43,7 @@ async fn run(
     let lines = parse_script(&src, path).unwrap();
     let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
     let profile = Profile::load(&profile_path).unwrap();
-    let (handle, join) = session::spawn(SessionOptions {
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
         profile,
         profile_path,
         bus_uri: "sim".into(),
@@ -168,7 +168,7 @@ async fn a_script_runs_a_pareto_sweep_and_keeps_the_plan() {
     let src = std::fs::read_to_string(&path).unwrap();
     let lines = parse_script(&src, &path).unwrap();
     let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
-    let (handle, join) = session::spawn(SessionOptions {
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
         profile: Profile::load(&profile_path).unwrap(),
         profile_path,
         bus_uri: "sim".into(),

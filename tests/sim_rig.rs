@@ -14,7 +14,7 @@ use pkmctl::model::{
     DeltaRates, Manipulator, Task, UnlockSet, Workspace, generalised_forces, inverse_kinematics,
     motor_torques,
 };
-use pkmctl::profile::{Profile, TaskFile};
+use pkmctl::profile::{DriveFamily, Profile, TaskFile};
 use pkmctl::sim::{CURRENT_AVG_STAGE_S, InjectedFault, SimRig};
 use std::path::Path;
 use std::time::Duration;
@@ -581,4 +581,143 @@ async fn currents_along_the_paper_line_match_the_model_torques() {
         assert!(m.statusword(node).await & (1 << 10) != 0);
     }
     assert!(rig.platform_pose().is_some());
+}
+
+/// The profile with node 1 an EPOS4.
+fn profile_with_epos4_on_node_1() -> Profile {
+    let mut p = profile();
+    for a in &mut p.axis {
+        if a.node_id == 1 {
+            a.drive = DriveFamily::Epos4;
+        }
+    }
+    p
+}
+
+async fn refused(m: &mut Master, node: u8, index: u16, sub: u8, data: &[u8]) -> String {
+    let data = data.to_vec();
+    m.sdo(node, |c, now| {
+        c.start_download(index, sub, &data, now).unwrap()
+    })
+    .await
+    .expect_err("refused")
+}
+
+async fn missing(m: &mut Master, node: u8, index: u16, sub: u8) -> String {
+    m.sdo(node, |c, now| c.start_upload(index, sub, now).unwrap())
+        .await
+        .expect_err("no such object")
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_simulated_epos4_has_the_objects_of_an_epos4_and_refuses_what_it_lacks() {
+    let bus = SimBus::new();
+    let mut m = Master::new(&bus);
+    let _rig = SimRig::spawn(&profile_with_epos4_on_node_1(), &bus);
+    m.pump(Duration::from_millis(5)).await;
+    let name = m.read(1, 0x1008, 0).await;
+    assert!(String::from_utf8(name).unwrap().starts_with("EPOS4"));
+    // No IPM: the buffer status, the PVT record, the submode are not there; the family
+    // probe of the rig reads exactly this abort.
+    for (index, sub) in [(0x20C4, 1), (0x20C1, 0), (0x60C0, 0), (0x60C4, 6)] {
+        let e = missing(&mut m, 1, index, sub).await;
+        assert!(e.contains("0x06020000"), "0x{index:04X}: {e}");
+    }
+    // Nor the EPOS2's actual values and homing objects: the EPOS4 has them elsewhere.
+    for (index, sub) in [
+        (0x6078, 0),
+        (0x2027, 0),
+        (0x2080, 0),
+        (0x2081, 0),
+        (0x20F4, 0),
+    ] {
+        let e = missing(&mut m, 1, index, sub).await;
+        assert!(e.contains("0x06020000"), "0x{index:04X}: {e}");
+    }
+    assert_eq!(
+        m.read(1, 0x30D1, 2).await.len(),
+        4,
+        "current actual, i32 mA"
+    );
+    assert_eq!(m.read(1, 0x30B0, 0).await.len(), 4, "home position");
+    assert_eq!(m.read(1, 0x30B2, 0).await.len(), 4, "current threshold");
+    // 0x60C2 starts at 0 (no interpolation): the master sets the CSP cycle.
+    assert_eq!(m.read(1, 0x60C2, 1).await, vec![0]);
+    // IPM is not a mode of the EPOS4, nor 35 a homing method (37 is); CSP is.
+    let e = refused(&mut m, 1, 0x6060, 0, &[7]).await;
+    assert!(e.contains("0x06090030"), "{e}");
+    let e = refused(&mut m, 1, 0x6098, 0, &[35]).await;
+    assert!(e.contains("0x06090030"), "{e}");
+    m.write(1, 0x6098, 0, &[37]).await;
+    m.write(1, 0x6060, 0, &[8]).await;
+    // 0x6007: the EPOS4 offers 2 and 3 only (default 3).
+    assert_eq!(m.read(1, 0x6007, 0).await, 3i16.to_le_bytes());
+    let e = refused(&mut m, 1, 0x6007, 0, &1i16.to_le_bytes()).await;
+    assert!(e.contains("0x06090030"), "{e}");
+    // An EPOS2 beside it: no CSP, no homing method 37.
+    let e = refused(&mut m, 2, 0x6060, 0, &[8]).await;
+    assert!(e.contains("0x06090030"), "{e}");
+    let e = refused(&mut m, 2, 0x6098, 0, &[37]).await;
+    assert!(e.contains("0x06090030"), "{e}");
+    let e = missing(&mut m, 2, 0x30D1, 2).await;
+    assert!(e.contains("0x06020000"), "{e}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_simulated_epos4_follows_targets_in_csp_interpolating_over_its_cycle_locked_to_sync() {
+    let bus = SimBus::new();
+    let mut m = Master::new(&bus);
+    let rig = SimRig::spawn(&profile_with_epos4_on_node_1(), &bus);
+    m.pump(Duration::from_millis(5)).await;
+    let node = 1u8;
+    let p0 = m.read_i32(node, 0x6064, 0).await;
+    // RPDO2 at 0x301: the target, applied at the next SYNC; a 10 ms cycle.
+    m.write(node, 0x1401, 1, &(0x8000_0301u32).to_le_bytes())
+        .await;
+    m.write(node, 0x1401, 2, &[1]).await;
+    m.write(node, 0x1601, 0, &[0]).await;
+    m.write(node, 0x1601, 1, &0x607A_0020u32.to_le_bytes())
+        .await;
+    m.write(node, 0x1601, 0, &[1]).await;
+    m.write(node, 0x1401, 1, &(0x0000_0301u32).to_le_bytes())
+        .await;
+    m.write(node, 0x60C2, 1, &[10]).await;
+    m.write(node, 0x607A, 0, &p0.to_le_bytes()).await;
+    m.write(node, 0x6060, 0, &[8]).await;
+    m.enable(node).await;
+    m.send(Frame::data(0x000, &[0x01, 0x00]));
+    // 0.1 rad of theta1 in ten targets, one per 10 ms SYNC. The first SYNC sets the drive's
+    // cycle: it starts towards each target half a cycle after the SYNC that latched it.
+    let step = (0.01 * QC_PER_RAD).round() as i32;
+    for k in 1..=10 {
+        m.send(Frame::data(0x301, &(p0 + k * step).to_le_bytes()));
+        m.pump(Duration::from_millis(1)).await;
+        m.send(Frame::data(0x080, &[]));
+        m.pump(Duration::from_millis(5)).await;
+        // Half a cycle after SYNC k the drive is on target k - 1, moving on.
+        let demand = rig.drive(node).unwrap().with_drive(|d| d.demand_qc());
+        let on = f64::from(p0 + (k - 1) * step);
+        assert!(
+            (demand - on).abs() < 0.15 * f64::from(step),
+            "{k}: {demand} vs {on}"
+        );
+        m.pump(Duration::from_millis(4)).await;
+        // 4 ms on, linearly 0.4 of the way to target k.
+        let demand = rig.drive(node).unwrap().with_drive(|d| d.demand_qc());
+        let mid = on + 0.4 * f64::from(step);
+        assert!(
+            (demand - mid).abs() < 0.15 * f64::from(step),
+            "{k}: {demand} vs {mid}"
+        );
+    }
+    m.send(Frame::data(0x080, &[]));
+    m.pump(Duration::from_millis(100)).await;
+    let p = m.read_i32(node, 0x6064, 0).await;
+    assert!(
+        (p - (p0 + 10 * step)).abs() <= 2,
+        "{p} vs {}",
+        p0 + 10 * step
+    );
+    let sw = m.statusword(node).await;
+    assert!(sw & (1 << 12) != 0, "follows the command value: 0x{sw:04X}");
 }

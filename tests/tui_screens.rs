@@ -121,6 +121,10 @@ macro_rules! screen {
     };
 }
 
+fn axes(s: &str) -> UnlockSet {
+    s.parse().unwrap()
+}
+
 #[test]
 fn setup_view_after_toggling_axes_shows_the_machine() {
     let mut app = app();
@@ -129,10 +133,10 @@ fn setup_view_after_toggling_axes_shows_the_machine() {
     assert_eq!(
         cmds,
         vec![
-            Command::Unlock(1),
-            Command::Unlock(3),
-            Command::Unlock(2),
-            Command::Lock(2)
+            Command::Unlock(axes("1")),
+            Command::Unlock(axes("3")),
+            Command::Unlock(axes("2")),
+            Command::Lock(axes("2"))
         ]
     );
     assert_eq!(
@@ -453,7 +457,7 @@ fn command_line_runs_script_commands_and_marks_the_bad_column() {
         &mut snap,
         &[key(KeyCode::Backspace), ch('3'), key(KeyCode::Enter)],
     );
-    assert_eq!(cmds, vec![Command::Unlock(1), Command::Unlock(3)]);
+    assert_eq!(cmds, vec![Command::Unlock(axes("1,3"))]);
     assert!(app.command_line.is_none());
     // Space types a space in the `:` line when nothing moves.
     press(&mut app, &mut snap, &[ch(':'), ch('a'), ch(' ')]);

@@ -1,14 +1,15 @@
-//! The TUI against a real session: keys through `App::on_key` into `session::spawn`, and the
+//! The TUI against a real session: keys through `App::on_key` into `wiring::spawn_session`, and the
 //! run loop (`tui::drive` over a TestBackend) leaving on quit and on a lost terminal.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use pkmctl::canopen::cia402::State as Drive;
 use pkmctl::console::State;
-use pkmctl::console::session::{SessionHandle, SessionOptions, Snapshot, spawn};
+use pkmctl::console::session::{SessionHandle, SessionOptions, Snapshot};
 use pkmctl::profile::Profile;
 use pkmctl::resolve::SchemeKind;
 use pkmctl::tui::keymap::{self, Scope};
 use pkmctl::tui::{App, Exit, Input, TaskEntry, View, capture, drive};
+use pkmctl::wiring::spawn_session as spawn;
 use ratatui::{Terminal, backend::TestBackend};
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -3,7 +3,7 @@
 use super::{ProfileArg, load_profile, load_task};
 use clap::{Args, ValueEnum};
 use pkmctl::model::{UnlockSet, Workspace};
-use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use pkmctl::resolve::{FINE_SAMPLES, Objective, ProblemSpec, SchemeKind, Weights};
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -81,19 +81,19 @@ fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
         ),
     ];
     println!(
-        "full evaluation (inverse kinematics, rates, generalised forces, friction, kappa) at 1001 samples, single thread, {}:",
+        "full evaluation (inverse kinematics, rates, generalised forces, friction, kappa) at {FINE_SAMPLES} samples, single thread, {}:",
         pkmctl::model::batched_evaluation()
     );
     for (name, unlocked, kind, x) in cases {
-        let p = Problem::new(
-            &profile,
-            &task,
+        let p = ProblemSpec {
+            profile: &profile,
+            task: &task,
             unlocked,
-            kind,
-            Objective::Weighted,
+            scheme: kind,
+            objective: Objective::Weighted,
             weights,
-            1001,
-        );
+        }
+        .problem(FINE_SAMPLES);
         let mut ws = Workspace::new();
         // Warm up, then the best of 7 rounds of ~0.15 s.
         for _ in 0..50 {
@@ -107,12 +107,12 @@ fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
                 std::hint::black_box(p.cost(std::hint::black_box(&x), &mut ws));
                 n += 1;
             }
-            let ns = t0.elapsed().as_secs_f64() * 1e9 / (n as f64 * 1001.0);
+            let ns = t0.elapsed().as_secs_f64() * 1e9 / (n as f64 * FINE_SAMPLES as f64);
             best = best.min(ns);
         }
         println!(
-            "  {name:<24} {best:>8.1} ns/sample  ({:.1} us per 1001-sample trajectory)",
-            best * 1001.0 / 1e3
+            "  {name:<24} {best:>8.1} ns/sample  ({:.1} us per {FINE_SAMPLES}-sample trajectory)",
+            best * FINE_SAMPLES as f64 / 1e3
         );
     }
     Ok(0)
@@ -156,7 +156,7 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
     );
     let profile = load_profile(&a.profile.profile)?;
     let rt = tokio::runtime::Runtime::new()?;
-    let lat = rt.block_on(pkmctl::rig::bench::estop_latency(&profile, 50))?;
+    let lat = rt.block_on(pkmctl::bench::rig::estop_latency(&profile, 50))?;
     println!(
         "e-stop latency (Rig::estop -> last quick-stop frame handed to the transport, {} runs): min {:.1} us, median {:.1} us, max {:.1} us",
         lat.runs,
@@ -165,18 +165,18 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         lat.max.as_secs_f64() * 1e6
     );
     let task = load_task("paper-line", &a.profile.profile)?;
-    let p = Problem::new(
-        &profile,
-        &task,
-        UnlockSet::ALL,
-        SchemeKind::Ongoing,
-        Objective::Weighted,
-        Weights::from(&profile.cost),
-        1001,
-    );
+    let p = ProblemSpec {
+        profile: &profile,
+        task: &task,
+        unlocked: UnlockSet::ALL,
+        scheme: SchemeKind::Ongoing,
+        objective: Objective::Weighted,
+        weights: Weights::from(&profile.cost),
+    }
+    .problem(FINE_SAMPLES);
     let plan = pkmctl::plan::Plan::build(&p, &task, &[0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29])
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (fps, bps, frac) = pkmctl::rig::bench::streaming_bus_load(&profile, &plan);
+    let (fps, bps, frac) = pkmctl::bench::rig::streaming_bus_load(&profile, &plan);
     println!(
         "bus load streaming the 3PRRR ongoing plan ({} ms PVT records, {} ms SYNC): {:.0} frames/s, {:.1} kbit/s = {:.1} % of {} kbit/s ({:.1} % of the 1 Mbit/s physical limit)",
         profile.bus.ipm_record_ms,

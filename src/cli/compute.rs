@@ -7,7 +7,10 @@ use pkmctl::model::{Task, UnlockSet};
 use pkmctl::plan::{Plan, PlanSummary};
 use pkmctl::profile::Profile;
 use pkmctl::resolve::study::{StudyRow, run_study, study_cases};
-use pkmctl::resolve::{Objective, OptimiseOptions, Phase, Problem, SchemeKind, Weights, optimise};
+use pkmctl::resolve::{
+    FINE_SAMPLES, Objective, OptimiseOptions, Phase, Problem, ProblemSpec, SchemeKind, Weights,
+    optimise,
+};
 use serde_json::json;
 use std::io::IsTerminal;
 use std::sync::atomic::AtomicBool;
@@ -94,7 +97,7 @@ impl MachineArgs {
         let task = load_task(&self.task, &self.profile.profile)?;
         let unlocked: UnlockSet = self.unlock.parse().context("--unlock")?;
         let mut kind: SchemeKind = self.scheme.parse().context("--scheme")?;
-        let objective: Objective = self.objective.parse().map_err(anyhow::Error::msg)?;
+        let objective: Objective = self.objective.parse()?;
         let weights = self.weights.weights(&profile)?;
         if unlocked.is_empty() && kind != SchemeKind::None {
             // Nothing unlocked: every scheme is the 3RRR.
@@ -128,7 +131,7 @@ pub struct EvaluateArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub points: Option<String>,
     /// Samples of the task.
-    #[arg(long, default_value_t = 1001)]
+    #[arg(long, default_value_t = FINE_SAMPLES)]
     pub samples: usize,
     /// Add per-sample arrays t_s, theta_rad, delta_m, tau_nm, kappa to the JSON.
     #[arg(long)]
@@ -200,16 +203,29 @@ fn decision_vars_unchecked(a: &EvaluateArgs, s: &Setup) -> anyhow::Result<Vec<f6
     }
 }
 
+impl Setup {
+    fn spec(&self) -> ProblemSpec<'_> {
+        ProblemSpec {
+            profile: &self.profile,
+            task: &self.task,
+            unlocked: self.unlocked,
+            scheme: self.kind,
+            objective: self.objective,
+            weights: self.weights,
+        }
+    }
+
+    /// The problem and its samplings, optimised with `seed`.
+    fn samplings(&self, seed: u64) -> pkmctl::resolve::Samplings {
+        self.spec().samplings(OptimiseOptions {
+            seed,
+            ..OptimiseOptions::default()
+        })
+    }
+}
+
 fn problem(s: &Setup, samples: usize) -> Problem {
-    Problem::new(
-        &s.profile,
-        &s.task,
-        s.unlocked,
-        s.kind,
-        s.objective,
-        s.weights,
-        samples,
-    )
+    s.spec().problem(samples)
 }
 
 pub fn evaluate(a: EvaluateArgs) -> anyhow::Result<i32> {
@@ -339,44 +355,42 @@ pub fn optimise_plan(
     s: &Setup,
     seed: u64,
     show_progress: bool,
-) -> anyhow::Result<Result<Plan, String>> {
-    let coarse = problem(s, 51);
-    let mid = coarse.resampled(s.task.sample(101));
-    let fine = coarse.resampled(s.task.sample(pkmctl::plan::PLAN_SAMPLES));
-    let opts = OptimiseOptions {
-        seed,
-        ..OptimiseOptions::default()
-    };
+) -> Result<Plan, pkmctl::model::TrajectoryUnreachable> {
+    let sampled = s.samplings(seed);
     let cancel = AtomicBool::new(false);
     let tty = show_progress && std::io::stderr().is_terminal();
-    let r = optimise(&coarse, &mid, &fine, &opts, &cancel, &mut |p| {
-        if tty && (p.phase != Phase::Global || p.iteration % 10 == 0) {
-            eprint!(
-                "\r{:<6} iter {:>4}  evals {:>6}  best {:.5}  {:.2} s   ",
-                p.phase.to_string(),
-                p.iteration,
-                p.evaluations,
-                p.best_cost,
-                p.elapsed_s
-            );
-        }
-    });
+    let (mid, fine) = (&sampled.mid, &sampled.fine);
+    let r = optimise(
+        &sampled.coarse,
+        mid,
+        fine,
+        &sampled.opts,
+        &cancel,
+        &mut |p| {
+            if tty && (p.phase != Phase::Global || p.iteration % 10 == 0) {
+                eprint!(
+                    "\r{:<6} iter {:>4}  evals {:>6}  best {:.5}  {:.2} s   ",
+                    p.phase.to_string(),
+                    p.iteration,
+                    p.evaluations,
+                    p.best_cost,
+                    p.elapsed_s
+                );
+            }
+        },
+    );
     if tty {
         eprintln!();
     }
-    match Plan::build(&fine, &s.task, &r.x) {
-        Ok(mut plan) => {
-            plan.evaluations = r.evaluations;
-            plan.wall_s = r.wall_s;
-            Ok(Ok(plan))
-        }
-        Err(e) => Ok(Err(e.to_string())),
-    }
+    let mut plan = Plan::build(fine, &s.task, &r.x)?;
+    plan.evaluations = r.evaluations;
+    plan.wall_s = r.wall_s;
+    Ok(plan)
 }
 
 pub fn plan(a: PlanArgs) -> anyhow::Result<i32> {
     let s = a.machine.setup()?;
-    match optimise_plan(&s, a.seed, !a.machine.json)? {
+    match optimise_plan(&s, a.seed, !a.machine.json) {
         Ok(plan) => {
             if !plan.cost.feasible() {
                 if a.machine.json {
@@ -392,7 +406,7 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<i32> {
             print_plan(&plan, a.machine.json, false);
             Ok(0)
         }
-        Err(msg) => report_unreachable(&msg, &s, a.machine.json),
+        Err(e) => report_unreachable(&e.to_string(), &s, a.machine.json),
     }
 }
 
@@ -454,7 +468,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<i32> {
                     "max_kappa_t_s": r.max_kappa_t_s,
                     "max_hold_nm": r.max_hold_nm,
                     "decision_vars_m": r.x,
-                    "samples": pkmctl::plan::PLAN_SAMPLES,
+                    "samples": FINE_SAMPLES,
                     "evaluations": r.evaluations,
                     "wall_s": r.wall_s,
                     "paper": r.paper,
@@ -524,17 +538,14 @@ pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
     if a.points < 2 {
         bail!("--points: expected at least 2, got {}", a.points);
     }
-    let coarse = problem(&s, 51);
-    let mid = coarse.resampled(s.task.sample(101));
-    let fine = coarse.resampled(s.task.sample(pkmctl::plan::PLAN_SAMPLES));
-    let opts = OptimiseOptions {
-        seed: a.seed,
-        ..OptimiseOptions::default()
-    };
+    let sm = s.samplings(a.seed);
     let cancel = AtomicBool::new(false);
     let pts: Vec<_> = (0..a.points)
         .into_par_iter()
-        .filter_map(|k| sweep_point(&coarse, &mid, &fine, weight_of(k, a.points), &opts, &cancel))
+        .filter_map(|k| {
+            let w = weight_of(k, a.points);
+            sweep_point(&sm.coarse, &sm.mid, &sm.fine, w, &sm.opts, &cancel)
+        })
         .collect();
     let front = on_front(&pts);
     if a.machine.json {

@@ -62,7 +62,7 @@ pub fn default_profile() -> PathBuf {
 
 /// The tasks folder beside a profile.
 pub fn tasks_dir(profile: &Path) -> PathBuf {
-    pkmctl::console::session::tasks_dir_of(profile)
+    pkmctl::profile::TaskFile::tasks_dir_of(profile)
 }
 
 pub fn load_profile(path: &Path) -> anyhow::Result<Profile> {

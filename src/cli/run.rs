@@ -2,8 +2,9 @@
 
 use super::ProfileArg;
 use clap::Args;
-use pkmctl::console::session::{self, SessionOptions};
+use pkmctl::console::session::SessionOptions;
 use pkmctl::script::{JsonReporter, Reporter, TextReporter, parse_script, run_script};
+use pkmctl::wiring::spawn_session;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -38,7 +39,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
     let bus_uri = a.bus.clone().unwrap_or_else(|| profile.bus.uri.clone());
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
-        let (handle, join) = session::spawn(SessionOptions {
+        let (handle, join) = spawn_session(SessionOptions {
             profile,
             profile_path: a.profile.profile.clone(),
             bus_uri,
@@ -123,7 +124,7 @@ pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
     let bus_uri = a.bus.clone().unwrap_or_else(|| profile.bus.uri.clone());
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
-        let (handle, join) = session::spawn(SessionOptions {
+        let (handle, join) = spawn_session(SessionOptions {
             profile,
             profile_path: profile_path.clone(),
             bus_uri,

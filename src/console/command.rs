@@ -1,18 +1,16 @@
 //! Operator commands and their text form, shared by the script mode and the TUI's `:` line.
 
+use crate::model::{UnlockSet, UnlockSetError};
 use crate::resolve::{Objective, SchemeKind};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlatformDof {
-    X,
-    Y,
-    Alpha,
-}
+pub use crate::plan::jog::PlatformDof;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Command {
-    Unlock(usize),
-    Lock(usize),
+    /// Unlock these prismatic axes (the others stay as they are).
+    Unlock(UnlockSet),
+    /// Lock these prismatic axes (the others stay as they are).
+    Lock(UnlockSet),
     Task(String),
     Scheme(SchemeKind),
     Objective(Objective),
@@ -140,7 +138,26 @@ fn end(ws: &[(usize, &str)], n: usize) -> Result<(), ParseError> {
     }
 }
 
-/// Parse one command; `Ok(vec)` because `unlock 1,2` is one command per axis.
+/// The axes of `unlock` and `lock`: an unlock set as everywhere (`UnlockSet::from_str`: `1,3`,
+/// `all`), naming at least one axis.
+fn parse_unlock_set(column: usize, text: &str) -> Result<UnlockSet, ParseError> {
+    match text.parse::<UnlockSet>() {
+        Ok(set) if set.is_empty() => Err(err(
+            column,
+            format!(
+                "`{text}` names no axis; expected prismatic axis numbers such as `1,3`, or `all`"
+            ),
+        )),
+        Ok(set) => Ok(set),
+        Err(UnlockSetError::NotAChain(p)) => Err(err(
+            column,
+            format!("expected prismatic axis numbers 1, 2 or 3, got `{p}`"),
+        )),
+        Err(UnlockSetError::Repeated(c)) => Err(err(column, format!("axis {c} is listed twice"))),
+    }
+}
+
+/// Parse one command line (a `Vec`: a face may send several commands for one line).
 pub fn parse_command(line: &str) -> Result<Vec<Command>, ParseError> {
     // "expected X" after the last word points just past the end of the line, not beyond it.
     let last = line.chars().count() + 1;
@@ -166,26 +183,12 @@ fn parse_words(line: &str) -> Result<Vec<Command>, ParseError> {
             let (col, list) =
                 arg.ok_or_else(|| err(after, "expected prismatic axis numbers such as `1,3`"))?;
             end(&ws, 2)?;
-            let mut out = Vec::new();
-            for p in list.split(',') {
-                let n: usize = p
-                    .trim()
-                    .parse()
-                    .ok()
-                    .filter(|n| (1..=3).contains(n))
-                    .ok_or_else(|| {
-                        err(
-                            *col,
-                            format!("expected prismatic axis numbers 1, 2 or 3, got `{p}`"),
-                        )
-                    })?;
-                out.push(if head.eq_ignore_ascii_case("unlock") {
-                    Command::Unlock(n)
-                } else {
-                    Command::Lock(n)
-                });
-            }
-            Ok(out)
+            let set = parse_unlock_set(*col, list)?;
+            Ok(vec![if head.eq_ignore_ascii_case("unlock") {
+                Command::Unlock(set)
+            } else {
+                Command::Lock(set)
+            }])
         }
         "task" => {
             let (_, t) = arg.ok_or_else(|| err(after, "expected a task name or path"))?;
@@ -200,7 +203,9 @@ fn parse_words(line: &str) -> Result<Vec<Command>, ParseError> {
         }
         "objective" => {
             let (col, t) = arg.ok_or_else(|| err(after, "expected an objective"))?;
-            let o = t.parse::<Objective>().map_err(|e| err(*col, e))?;
+            let o = t
+                .parse::<Objective>()
+                .map_err(|e| err(*col, e.to_string()))?;
             one(Command::Objective(o), 2)
         }
         "weights" => {
@@ -314,10 +319,23 @@ mod tests {
 
     #[test]
     fn parses_commands_and_names_the_bad_column() {
+        let set = |s: &str| s.parse::<UnlockSet>().unwrap();
         assert_eq!(
             parse_command("unlock 1,3").unwrap(),
-            vec![Command::Unlock(1), Command::Unlock(3)]
+            vec![Command::Unlock(set("1,3"))]
         );
+        assert_eq!(
+            parse_command("lock all").unwrap(),
+            vec![Command::Lock(UnlockSet::ALL)]
+        );
+        let e = parse_command("unlock 2,2").unwrap_err();
+        assert_eq!(
+            (e.column, e.message.as_str()),
+            (8, "axis 2 is listed twice")
+        );
+        let e = parse_command("lock none").unwrap_err();
+        assert_eq!(e.column, 6);
+        assert!(e.message.contains("names no axis"), "{}", e.message);
         assert_eq!(
             parse_command("jog delta2 -0.01").unwrap(),
             vec![Command::Jog {

@@ -12,11 +12,12 @@
 use crate::can::{Faults, SimBus};
 use crate::console::session::{self, SessionHandle, SessionHooks, SessionOptions, Snapshot};
 use crate::console::{Command, Selection, State};
-use crate::plan::Plan;
+use crate::plan::{Plan, PlanningError};
 use crate::profile::{AxisKind, Profile};
 use crate::record::{RecorderOptions, read_log};
 use crate::resolve::SchemeKind;
 use crate::sim::{DriveHandle, InjectedFault, SimRig};
+use crate::wiring::BusOpener;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -280,7 +281,7 @@ pub struct Campaign {
     pub profile: Profile,
     pub profile_path: PathBuf,
     pub log_root: PathBuf,
-    plan: Arc<OnceLock<Result<Plan, String>>>,
+    plan: Arc<OnceLock<Result<Plan, PlanningError>>>,
 }
 
 impl Campaign {
@@ -298,12 +299,18 @@ impl Campaign {
     fn planner(&self) -> session::Planner {
         let cache = self.plan.clone();
         let profile = self.profile.clone();
-        let tasks = session::tasks_dir_of(&self.profile_path);
+        let tasks = crate::profile::TaskFile::tasks_dir_of(&self.profile_path);
         Arc::new(move |sel: &Selection| {
             cache
                 .get_or_init(|| {
                     let (tx, _rx) = tokio::sync::mpsc::unbounded_channel();
-                    session::plan_selection(&profile, &tasks, sel, &AtomicBool::new(false), &tx)
+                    crate::console::optimiser::plan_selection(
+                        &profile,
+                        &tasks,
+                        sel,
+                        &AtomicBool::new(false),
+                        &tx,
+                    )
                 })
                 .clone()
         })
@@ -389,21 +396,22 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
         let _ = std::fs::remove_dir_all(&d);
         d
     };
+    let opener = Arc::new(BusOpener::new("sim", &profile).on_sim_bus(bus.clone()));
     let hooks = SessionHooks {
-        sim_bus: Some(bus.clone()),
         planner: (case.fault != Fault::OptimiserCancel).then(|| c.planner()),
         recorder: Some(RecorderOptions {
             quota_bytes: Some(cap.clone()),
             ..RecorderOptions::default()
         }),
     };
-    let (handle, join) = session::spawn_with(
+    let (handle, join) = session::spawn(
         SessionOptions {
             profile: profile.clone(),
             profile_path: c.profile_path.clone(),
             bus_uri: "sim".into(),
             log_dir: Some(log_dir),
         },
+        opener,
         hooks,
     );
     let mut run = Run::new(handle, drives, bus, profile, case, cap);
@@ -514,9 +522,7 @@ impl Run {
 
     async fn plan(&mut self) -> bool {
         for c in [
-            Command::Unlock(1),
-            Command::Unlock(2),
-            Command::Unlock(3),
+            Command::Unlock(crate::model::UnlockSet::ALL),
             Command::Scheme(SchemeKind::Ongoing),
             Command::Optimise,
         ] {
@@ -579,9 +585,7 @@ impl Run {
             // Choose the 3PRRR first (the lock pattern is fixed while connected), then
             // optimise on the connected rig and cancel at once.
             for c in [
-                Command::Unlock(1),
-                Command::Unlock(2),
-                Command::Unlock(3),
+                Command::Unlock(crate::model::UnlockSet::ALL),
                 Command::Scheme(SchemeKind::Ongoing),
             ] {
                 if !self.cmd(c).await {
@@ -1046,7 +1050,7 @@ pub async fn run_slcan_case(c: &Campaign) -> Outcome {
     let drives = Drives::of(&sim);
     let log_dir = c.log_dir(&case);
     let _ = std::fs::remove_dir_all(&log_dir);
-    let (handle, join) = session::spawn_with(
+    let (handle, join) = crate::wiring::spawn_session_with(
         SessionOptions {
             profile: profile.clone(),
             profile_path: c.profile_path.clone(),

@@ -402,8 +402,14 @@ mod tests {
     /// The deltas of an ongoing scheme: every axis moves (a locked one is not read).
     fn moving(samples: &TaskSamples, k: usize) -> DeltaRates {
         let (d0, df) = ([0.036, 0.142, 0.29], [0.0876, 0.0905, 0.25]);
-        let span = std::array::from_fn(|i| df[i] - d0[i]);
-        crate::resolve::ongoing_deltas(1.0 / samples.duration_s(), &d0, &span, samples.t_s[k])
+        // The ongoing scheme's quintic (resolve builds on model, so it is written out here).
+        let inv_t = 1.0 / samples.duration_s();
+        let (s, sd, sdd) = crate::model::TimeLaw::Quintic.eval(samples.t_s[k] * inv_t);
+        DeltaRates {
+            delta_m: std::array::from_fn(|i| d0[i] + (df[i] - d0[i]) * s),
+            delta_dot: std::array::from_fn(|i| (df[i] - d0[i]) * sd * inv_t),
+            delta_ddot: std::array::from_fn(|i| (df[i] - d0[i]) * sdd * inv_t * inv_t),
+        }
     }
 
     #[test]

@@ -22,7 +22,10 @@ pub use evaluate::{
     Evaluation, Trace, TrajectoryInput, TrajectoryUnreachable, batched_evaluation,
     evaluate_trajectory,
 };
-pub use forward::{FORWARD_MAX_ITERATIONS, FORWARD_TOLERANCE, ForwardError, forward_kinematics};
+pub use forward::{
+    AssemblyError, FORWARD_MAX_ITERATIONS, FORWARD_TOLERANCE, ForwardError, assembled_pose,
+    forward_kinematics, held_deltas, pose_guesses, pose_of_joints,
+};
 pub use kinematics::{ChainState, inverse_kinematics};
 pub use task::{Task, TaskPoint, TaskSamples, TimeLaw};
 pub use unlock::{UnlockSet, UnlockSetError};

@@ -195,12 +195,10 @@ pub enum AxisKind {
     Prismatic,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DriveModel {
-    Epos2,
-    Epos4,
-}
+/// The drive family of an axis (`drive = "epos2"` or `"epos4"`). The profile reads it
+/// straight into the protocol's own type: `canopen::epos` is a leaf (no I/O, no profile),
+/// and one type for the family keeps what an EPOS2 or EPOS4 does in one place.
+pub use crate::canopen::epos::DriveFamily;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -221,7 +219,7 @@ pub struct Axis {
     /// Chain 1..3.
     pub chain: u8,
     pub node_id: u8,
-    pub drive: DriveModel,
+    pub drive: DriveFamily,
     /// +1 or -1: motor sense relative to the model's joint sense.
     pub direction: i8,
     /// CiA 402 homing method (0x6098), e.g. -3 current threshold positive.

@@ -78,6 +78,13 @@ impl TaskFile {
         super::parse_validated(src, file, TaskFile::validate)
     }
 
+    /// Where a profile's tasks live: `tasks/` beside it.
+    pub fn tasks_dir_of(profile_path: &Path) -> PathBuf {
+        profile_path
+            .parent()
+            .map_or_else(|| PathBuf::from("tasks"), |p| p.join("tasks"))
+    }
+
     /// `name` as a task of `tasks_dir` (`paper-line` -> tasks_dir/paper-line.toml), or a path.
     pub fn resolve_path(name_or_path: &str, tasks_dir: &Path) -> PathBuf {
         let p = Path::new(name_or_path);

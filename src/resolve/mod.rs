@@ -5,10 +5,12 @@
 mod objective;
 mod optimise;
 pub mod pareto;
+mod samplings;
 mod scheme;
 pub mod study;
 
-pub use objective::{CostEval, Objective, Problem, Weights};
+pub use objective::{CostEval, Objective, ObjectiveParseError, Problem, Weights};
 pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, optimise};
 pub use pareto::ParetoPoint;
+pub use samplings::{COARSE_SAMPLES, FINE_SAMPLES, MID_SAMPLES, ProblemSpec, Samplings};
 pub use scheme::{DeltaSampler, SamplerKind, Scheme, SchemeKind, SchemeParseError, ongoing_deltas};

@@ -22,17 +22,20 @@ pub enum Objective {
     Energy,
 }
 
+/// A name that is not an objective.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("objective `{0}`: expected weighted, torque, kappa or energy")]
+pub struct ObjectiveParseError(pub String);
+
 impl FromStr for Objective {
-    type Err = String;
+    type Err = ObjectiveParseError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s.trim().to_ascii_lowercase().as_str() {
             "weighted" | "paper" => Ok(Objective::Weighted),
             "torque" => Ok(Objective::Torque),
             "kappa" => Ok(Objective::Kappa),
             "energy" => Ok(Objective::Energy),
-            _ => Err(format!(
-                "objective `{s}`: expected weighted, torque, kappa or energy"
-            )),
+            _ => Err(ObjectiveParseError(s.to_string())),
         }
     }
 }

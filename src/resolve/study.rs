@@ -1,7 +1,7 @@
 //! The paper's study (Table 5): every machine and scheme optimised on one task, beside the
 //! paper's numbers.
 
-use super::{Objective, OptimiseOptions, Problem, SchemeKind, Weights, optimise};
+use super::{Objective, OptimiseOptions, ProblemSpec, SchemeKind, Weights, optimise};
 use crate::model::{Task, UnlockSet};
 use crate::profile::Profile;
 use rayon::prelude::*;
@@ -88,19 +88,18 @@ pub fn run_study(
     cases
         .par_iter()
         .map(|&(unlocked, kind)| {
-            let coarse = Problem::new(
+            let s = ProblemSpec {
                 profile,
                 task,
                 unlocked,
-                kind,
-                Objective::Weighted,
+                scheme: kind,
+                objective: Objective::Weighted,
                 weights,
-                51,
-            );
-            let mid = coarse.resampled(task.sample(101));
-            let fine = coarse.resampled(task.sample(1001));
+            }
+            .samplings(opts.clone());
+            let (coarse, mid, fine) = (&s.coarse, &s.mid, &s.fine);
             let cancel = AtomicBool::new(false);
-            let r = optimise(&coarse, &mid, &fine, opts, &cancel, &mut |_| {});
+            let r = optimise(coarse, mid, fine, &s.opts, &cancel, &mut |_| {});
             let ev = r.eval.evaluation;
             let t_of = |k: usize| fine.samples.t_s.get(k).copied().unwrap_or(f64::NAN);
             let scheme_name = kind.to_string();

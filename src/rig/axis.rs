@@ -4,8 +4,9 @@ use std::f64::consts::TAU;
 
 use super::RigError;
 use crate::canopen::NodeId;
+use crate::canopen::epos::DriveFamily;
 use crate::model::UnlockSet;
-use crate::profile::{AxisKind, DriveModel, HoldMode, Profile};
+use crate::profile::{AxisKind, HoldMode, Profile};
 
 /// Joint units ↔ drive units of one axis, direction included.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -63,7 +64,7 @@ pub struct AxisConfig {
     pub node: NodeId,
     pub kind: AxisKind,
     pub chain: u8,
-    pub drive: DriveModel,
+    pub drive: DriveFamily,
     /// Moves in this lock pattern: revolute always, prismatic if unlocked.
     pub active: bool,
     pub hold: HoldMode,

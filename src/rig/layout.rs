@@ -4,12 +4,12 @@
 use super::axis::AxisConfig;
 use super::{PROFILE_ACCELERATION_RPM_S, QUICK_STOP_DECELERATION_RPM_S, RigConfig};
 use crate::canopen::epos::objects as obj;
+use crate::canopen::epos::{DriveFamily, FamilyError};
 use crate::canopen::heartbeat::consumer_entry;
 use crate::canopen::pdo::{
     MappingEntry, PdoConfig, PdoId, PdoMapping, SdoWrite, sign_extend, transmission,
 };
 use crate::canopen::{NodeId, cia402::Mode};
-use crate::profile::DriveModel;
 
 /// TPDO1 inhibit time: 1 ms (in 100 µs), so a burst of buffer-status changes cannot flood the bus.
 const TPDO1_INHIBIT_100US: u16 = 10;
@@ -19,7 +19,7 @@ const TPDO1_EVENT_TIMER_MS: u16 = 100;
 /// COB-IDs and mappings of one drive.
 #[derive(Clone, Debug)]
 pub struct PdoLayout {
-    pub drive: DriveModel,
+    pub drive: DriveFamily,
     pub rpdo1: PdoConfig,
     pub rpdo2: PdoConfig,
     pub rpdo3: PdoConfig,
@@ -27,14 +27,8 @@ pub struct PdoLayout {
     pub tpdo2: PdoConfig,
 }
 
-fn mapping(entries: &[(u16, u8, u8)]) -> PdoMapping {
-    PdoMapping::new(
-        entries
-            .iter()
-            .map(|&(i, s, b)| MappingEntry::new(i, s, b))
-            .collect(),
-    )
-    .expect("fixed layouts fit in a PDO")
+fn mapping(entries: Vec<MappingEntry>) -> PdoMapping {
+    PdoMapping::new(entries).expect("fixed layouts fit in a PDO")
 }
 
 fn cob(pdo: PdoId, node: NodeId) -> u16 {
@@ -42,7 +36,7 @@ fn cob(pdo: PdoId, node: NodeId) -> u16 {
 }
 
 impl PdoLayout {
-    pub fn new(node: NodeId, drive: DriveModel) -> PdoLayout {
+    pub fn new(node: NodeId, drive: DriveFamily) -> PdoLayout {
         let cfg = |pdo: PdoId, ty: u8, inhibit: Option<u16>, m: PdoMapping| PdoConfig {
             pdo,
             cob_id: cob(pdo, node),
@@ -54,28 +48,8 @@ impl PdoLayout {
             mapping: m,
         };
         let ev = transmission::EVENT_PROFILE;
-        let rpdo2 = match drive {
-            DriveModel::Epos2 => cfg(
-                PdoId::rpdo(2),
-                ev,
-                None,
-                mapping(&[(obj::IPM_DATA_RECORD, 0, 64)]),
-            ),
-            // CSP: the target applies at the next SYNC.
-            DriveModel::Epos4 => cfg(
-                PdoId::rpdo(2),
-                1,
-                None,
-                mapping(&[(obj::TARGET_POSITION, 0, 32)]),
-            ),
-        };
-        let tpdo1 = match drive {
-            DriveModel::Epos2 => mapping(&[
-                (obj::STATUSWORD, 0, 16),
-                (obj::IPM_BUFFER_STATUS, obj::IPM_BUFFER_STATUS_SUB, 16),
-            ]),
-            DriveModel::Epos4 => mapping(&[(obj::STATUSWORD, 0, 16)]),
-        };
+        let e = MappingEntry::new;
+        let (trajectory, trajectory_type) = drive.trajectory_rpdo();
         PdoLayout {
             drive,
             rpdo1: cfg(
@@ -84,22 +58,25 @@ impl PdoLayout {
                 None,
                 // Mode first: drives apply PDO entries in mapping order, so a controlword
                 // always acts in the mode sent with it.
-                mapping(&[(obj::MODES_OF_OPERATION, 0, 8), (obj::CONTROLWORD, 0, 16)]),
+                mapping(vec![
+                    e(obj::MODES_OF_OPERATION, 0, 8),
+                    e(obj::CONTROLWORD, 0, 16),
+                ]),
             ),
-            rpdo2,
+            rpdo2: cfg(PdoId::rpdo(2), trajectory_type, None, mapping(trajectory)),
             rpdo3: cfg(
                 PdoId::rpdo(3),
                 ev,
                 None,
-                mapping(&[(obj::TARGET_VELOCITY, 0, 32)]),
+                mapping(vec![e(obj::TARGET_VELOCITY, 0, 32)]),
             ),
-            tpdo1: cfg(PdoId::tpdo(1), ev, Some(TPDO1_INHIBIT_100US), tpdo1),
-            tpdo2: cfg(
-                PdoId::tpdo(2),
-                1,
-                Some(0),
-                mapping(&[(obj::POSITION_ACTUAL, 0, 32), (obj::CURRENT_ACTUAL, 0, 16)]),
+            tpdo1: cfg(
+                PdoId::tpdo(1),
+                ev,
+                Some(TPDO1_INHIBIT_100US),
+                mapping(drive.status_tpdo()),
             ),
+            tpdo2: cfg(PdoId::tpdo(2), 1, Some(0), mapping(drive.feedback_tpdo())),
         }
     }
 
@@ -122,9 +99,10 @@ impl PdoLayout {
     }
 
     /// Decodes TPDO2: (position qc, current mA). `None` if malformed.
-    pub fn decode_tpdo2(&self, frame: &crate::can::Frame) -> Option<(i32, i16)> {
+    pub fn decode_tpdo2(&self, frame: &crate::can::Frame) -> Option<(i32, i32)> {
         let v = self.tpdo2.mapping.decode(frame).ok()?;
-        Some((sign_extend(v[0], 32) as i32, sign_extend(v[1], 16) as i16))
+        let bits = self.tpdo2.mapping.entries()[1].bits;
+        Some((sign_extend(v[0], 32) as i32, sign_extend(v[1], bits) as i32))
     }
 }
 
@@ -138,8 +116,12 @@ fn w(index: u16, sub: u8, data: &[u8]) -> SdoWrite {
 
 /// The SDO writes that configure one drive in pre-operational: heartbeat producer
 /// and consumer (watching the master), quick stop on master loss, following error
-/// window, ramps, the PDO layout (unused PDOs disabled).
-pub fn configuration_writes(rig: &RigConfig, axis: &AxisConfig) -> Vec<SdoWrite> {
+/// window, ramps, the family's own objects, the PDO layout (unused PDOs disabled).
+/// Fails where the family cannot stream with the profile's bus settings.
+pub fn configuration_writes(
+    rig: &RigConfig,
+    axis: &AxisConfig,
+) -> Result<Vec<SdoWrite>, FamilyError> {
     let mut out = vec![
         w(
             obj::PRODUCER_HEARTBEAT_TIME,
@@ -182,13 +164,7 @@ pub fn configuration_writes(rig: &RigConfig, axis: &AxisConfig) -> Vec<SdoWrite>
             &PROFILE_ACCELERATION_RPM_S.to_le_bytes(),
         ),
     ];
-    if axis.drive == DriveModel::Epos2 {
-        out.push(w(
-            obj::INTERPOLATION_SUBMODE,
-            0,
-            &obj::SUBMODE_PVT.to_le_bytes(),
-        ));
-    }
+    out.extend(axis.drive.configuration_writes(rig.sync_period_ms)?);
     let layout = PdoLayout::new(axis.node, axis.drive);
     for p in [
         &layout.rpdo1,
@@ -202,7 +178,7 @@ pub fn configuration_writes(rig: &RigConfig, axis: &AxisConfig) -> Vec<SdoWrite>
     for pdo in [PdoId::rpdo(4), PdoId::tpdo(3), PdoId::tpdo(4)] {
         out.push(PdoConfig::disable_write(pdo, cob(pdo, axis.node)));
     }
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -212,7 +188,7 @@ mod tests {
 
     #[test]
     fn layout_uses_epos2_default_cob_ids_and_packs_controlword_with_mode() {
-        let l = PdoLayout::new(NodeId::new(4).unwrap(), DriveModel::Epos2);
+        let l = PdoLayout::new(NodeId::new(4).unwrap(), DriveFamily::Epos2);
         assert_eq!(
             [
                 l.rpdo1.cob_id,
@@ -232,6 +208,15 @@ mod tests {
         assert_eq!(l.decode_tpdo1(&t1), Some((0x0637, Some(0xC001))));
         let t2 = crate::can::Frame::data(0x284, &[0xFE, 0xFF, 0xFF, 0xFF, 0x18, 0xFC]);
         assert_eq!(l.decode_tpdo2(&t2), Some((-2, -1000)));
+        let l4 = PdoLayout::new(NodeId::new(4).unwrap(), DriveFamily::Epos4);
+        let t2 = crate::can::Frame::data(0x284, &[1, 0, 0, 0, 0x18, 0xFC, 0xFF, 0xFF]);
+        assert_eq!(l4.decode_tpdo2(&t2), Some((1, -1000)));
+        let t1 = crate::can::Frame::data(0x184, &[0x37, 0x16]);
+        assert_eq!(l4.decode_tpdo1(&t1), Some((0x1637, None)));
+        assert_eq!(
+            l4.rpdo2.transmission_type, 1,
+            "CSP targets apply at the next SYNC"
+        );
         assert_eq!(
             l.decode_tpdo2(&crate::can::Frame::data(0x284, &[1, 2])),
             None

@@ -12,13 +12,14 @@
 //! - RPDO3 `0x400+id`: target velocity 0x60FF (32), event (jog).
 //! - TPDO1 `0x180+id`: statusword 0x6041 (16) + EPOS2 0x20C4 sub1 buffer status (16),
 //!   event with 1 ms inhibit time.
-//! - TPDO2 `0x280+id`: position actual 0x6064 (32) + current actual 0x6078 (16), every SYNC.
+//! - TPDO2 `0x280+id`: position actual 0x6064 (32) + EPOS2 current actual 0x6078 (16) /
+//!   EPOS4 averaged current 0x30D1 sub1 (32), every SYNC.
+//!
+//! What differs between the families lives in `canopen::epos::DriveFamily`.
 //! - RPDO4, TPDO3, TPDO4 disabled.
 
 mod axis;
-pub mod bench;
 mod core;
-pub mod fake;
 mod layout;
 mod trajectory;
 
@@ -26,11 +27,14 @@ use std::sync::Arc;
 
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
-use crate::can::{CanTransport, Frame};
-use crate::canopen::cia402::State as DriveState;
+use crate::can::CanTransport;
+/// The frames of [`RigEvent::Frame`].
+pub use crate::can::{Frame, FrameKind};
+/// A drive's CiA 402 state, as the rig reports it.
+pub use crate::canopen::cia402::State as DriveState;
 use crate::canopen::sdo::AbortCode;
 use crate::model::UnlockSet;
-use crate::plan::Plan;
+use crate::plan::CheckedPlan;
 use crate::profile::Profile;
 
 pub use axis::{AxisConfig, AxisUnits};
@@ -300,6 +304,12 @@ impl RigConfig {
         for t in &mut start_tolerance[3..] {
             *t = l.start_tolerance_m;
         }
+        let sync_period_ms = b.sync_period_ms.max(1);
+        for a in &axes {
+            a.drive
+                .configuration_writes(sync_period_ms)
+                .map_err(|e| RigError::Refused(format!("{}: {e}", a.label())))?;
+        }
         Ok(RigConfig {
             axes,
             unlocked,
@@ -307,7 +317,7 @@ impl RigConfig {
             heartbeat_period_ms: b.heartbeat_period_ms,
             heartbeat_timeout_ms: b.heartbeat_timeout_ms,
             sdo_timeout_ms: b.sdo_timeout_ms,
-            sync_period_ms: b.sync_period_ms.max(1),
+            sync_period_ms,
             // 1..=255 checked when the profile loaded.
             ipm_record_ms: u8::try_from(b.ipm_record_ms.clamp(1, 255)).unwrap_or(u8::MAX),
             reaction_time_s: l.reaction_time_s,
@@ -405,19 +415,21 @@ impl Rig {
     }
 
     /// Stream `plan` to the active axes with a synchronous start; resolves when the
-    /// motion is done or failed. Refused if the plan's lock pattern is not the rig's.
-    pub async fn execute(&self, plan: &Plan) -> Result<ExecutionReport, RigError> {
-        if plan.unlocked != self.config.unlocked {
+    /// motion is done or failed. Only a checked plan runs, and only on the lock pattern it
+    /// was checked against.
+    pub async fn execute(&self, plan: &CheckedPlan) -> Result<ExecutionReport, RigError> {
+        if plan.unlocked() != self.config.unlocked {
+            let p = plan.plan();
             return Err(RigError::Refused(format!(
                 "the plan is for {} ({}) but the rig has {} ({}) unlocked",
-                plan.machine_name(),
-                plan.unlocked,
+                p.machine_name(),
+                plan.unlocked(),
                 self.config.unlocked.machine_name(),
                 self.config.unlocked
             )));
         }
-        let spec = plan_trajectories(&self.config, plan).map_err(RigError::from)?;
-        let start = plan.start_position();
+        let spec = plan_trajectories(&self.config, plan.plan()).map_err(RigError::from)?;
+        let start = plan.plan().start_position();
         self.call(|reply| Cmd::Execute {
             spec: Box::new(spec),
             start,

@@ -401,7 +401,7 @@ pub async fn run_script(
                 // Planning runs after the command is accepted: its failure fails the line
                 // (the console is back where it was, so the state alone would not show it).
                 if let Some(Command::Optimise) = cmds.last()
-                    && snap.console.reason.starts_with("planning failed")
+                    && snap.console.planning_error.is_some()
                 {
                     let reason = snap.console.reason.clone();
                     rep.step(l, false, &reason, &snap);

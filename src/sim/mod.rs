@@ -7,7 +7,8 @@
 //!   tokio task ticking every millisecond (real time for the TUI, paused time in tests),
 //!   and the plant: forward kinematics and inverse dynamics at the actual motion give
 //!   each motor its current. Joints driven where the chains cannot assemble jam the
-//!   mechanism ([`SimRig::jammed`]).
+//!   mechanism ([`SimRig::jammed`]). Detached ([`Mechanism::Detached`]), the drives run
+//!   alone, as on a test bench.
 
 mod drive;
 mod od;
@@ -19,4 +20,4 @@ pub use od::{
     DEVICE_TYPE_VALUE, DriveFamily, IPM_BUFFER_SIZE, PRODUCT_CODE_EPOS2, PRODUCT_CODE_EPOS4,
 };
 pub use plant::{AxisScale, Plant};
-pub use rig::{DriveHandle, JointSample, SimOptions, SimRig};
+pub use rig::{DriveHandle, JointSample, Mechanism, SimOptions, SimRig};

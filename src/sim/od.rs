@@ -1,5 +1,8 @@
 //! The object dictionary of a simulated EPOS2 or EPOS4 (CANOPEN.md), with its power-on
-//! defaults, and the write hook that refuses what a drive refuses.
+//! defaults, and the write hook that refuses what a drive refuses. What differs between
+//! the families (which objects exist, where actual values and homing parameters live,
+//! which modes and homing methods the firmware takes) comes from
+//! [`DriveFamily::firmware`]; this module only builds from it.
 
 use crate::canopen::pdo::MappingEntry;
 use crate::canopen::sdo::{AbortCode, Access, DataType, Entry, ObjectDictionary};
@@ -16,6 +19,12 @@ pub const DEVICE_TYPE_VALUE: u32 = 0x0002_0192;
 /// pkmctl does not decide the family from product codes).
 pub const PRODUCT_CODE_EPOS2: u32 = 0x0000_2000;
 pub const PRODUCT_CODE_EPOS4: u32 = 0x0000_4000;
+const PRODUCT_CODES: [(DriveFamily, u32); 2] = [
+    (DriveFamily::Epos2, PRODUCT_CODE_EPOS2),
+    (DriveFamily::Epos4, PRODUCT_CODE_EPOS4),
+];
+/// The modes the simulated drives implement (profile position holds its position).
+const SIMULATED_MODES: [i8; 5] = [1, 3, 6, 7, 8];
 /// IPM buffer depth (0x60C4 sub1).
 pub const IPM_BUFFER_SIZE: usize = 64;
 
@@ -24,14 +33,27 @@ pub const IPM_BUFFER_SIZE: usize = 64;
 pub struct OdParams {
     pub node: NodeId,
     pub family: DriveFamily,
-    /// Encoder pulses per motor turn (0x2210 sub1); qc = 4 x pulses.
+    /// 0x1018 sub1 (maxon unless a test wants another maker).
+    pub vendor_id: u32,
+    /// Encoder pulses per motor turn (0x2210 sub1); qc = 4 x encoder pulses.
     pub encoder_pulses: u32,
     /// 0x6065 default, qc.
     pub following_error_window_qc: u32,
-    /// 0x60C2 sub1 default, ms (EPOS4 CSP).
-    pub sync_period_ms: u8,
-    /// 0x6076 rated torque at the motor shaft, mN.m (EPOS4).
+    /// 0x6076 rated torque at the motor shaft, mN.m (where the family has it).
     pub rated_torque_mnm: u32,
+}
+
+/// An integer entry of `bits` (8, 16 or 32), signed or not, holding `value`.
+fn integer(bits: u8, signed: bool, access: Access, value: i64) -> Entry {
+    let dt = match (bits, signed) {
+        (8, true) => DataType::I8,
+        (8, false) => DataType::U8,
+        (16, true) => DataType::I16,
+        (16, false) => DataType::U16,
+        (32, false) => DataType::U32,
+        _ => DataType::I32,
+    };
+    Entry::new(dt, access, &value.to_le_bytes()[..usize::from(bits / 8)])
 }
 
 fn e(dt: DataType, access: Access, v: &[u8]) -> Entry {
@@ -45,7 +67,8 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     use DataType::*;
     let id = p.node.get();
     let id16 = u16::from(id);
-    let epos2 = p.family == DriveFamily::Epos2;
+    let fw = p.family.firmware();
+    let has_mode = |m: i8| fw.modes.contains(&m);
     let mut od = ObjectDictionary::new();
     od.insert(
         obj::DEVICE_TYPE,
@@ -53,12 +76,12 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
         e(U32, Const, &DEVICE_TYPE_VALUE.to_le_bytes()),
     );
     od.insert(obj::ERROR_REGISTER, 0, e(U8, ReadOnly, &[0]).mappable());
-    let name: &[u8] = if epos2 {
-        b"EPOS2 (pkmctl sim)"
-    } else {
-        b"EPOS4 (pkmctl sim)"
-    };
-    od.insert(obj::DEVICE_NAME, 0, e(VisibleString, Const, name));
+    let name = format!("{} (pkmctl sim)", fw.name);
+    od.insert(
+        obj::DEVICE_NAME,
+        0,
+        e(VisibleString, Const, name.as_bytes()),
+    );
     od.insert(obj::CONSUMER_HEARTBEAT_TIME, 0, e(U8, ReadOnly, &[4]));
     for sub in 1..=4 {
         od.insert(
@@ -72,13 +95,12 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
         0,
         Entry::zeroed(U16, ReadWrite),
     );
-    let product = if epos2 {
-        PRODUCT_CODE_EPOS2
-    } else {
-        PRODUCT_CODE_EPOS4
-    };
+    let product = PRODUCT_CODES
+        .iter()
+        .find(|(f, _)| *f == p.family)
+        .map_or(0, |&(_, c)| c);
     od.insert(obj::IDENTITY, 0, e(U8, Const, &[4]));
-    od.insert(obj::IDENTITY, 1, e(U32, Const, &0xFBu32.to_le_bytes()));
+    od.insert(obj::IDENTITY, 1, e(U32, Const, &p.vendor_id.to_le_bytes()));
     od.insert(obj::IDENTITY, 2, e(U32, Const, &product.to_le_bytes()));
     od.insert(
         obj::IDENTITY,
@@ -93,6 +115,7 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
 
     // PDOs: EPOS2 defaults (CANOPEN.md): RPDO1-4 at 0x200/0x300/0x400/0x500 + id, TPDO1
     // valid at 0x180 + id, TPDO2-4 disabled.
+    let trajectory = p.family.trajectory_rpdo().0;
     let rpdo_maps: [&[MappingEntry]; 4] = [
         &[MappingEntry::new(obj::CONTROLWORD, 0, 16)],
         &[
@@ -103,11 +126,8 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
             MappingEntry::new(obj::CONTROLWORD, 0, 16),
             MappingEntry::new(obj::TARGET_VELOCITY, 0, 32),
         ],
-        if epos2 {
-            &[MappingEntry::new(obj::IPM_DATA_RECORD, 0, 64)]
-        } else {
-            &[MappingEntry::new(obj::TARGET_POSITION, 0, 32)]
-        },
+        // The family's trajectory object.
+        &trajectory,
     ];
     for (n, map) in rpdo_maps.iter().enumerate() {
         let n16 = n as u16;
@@ -129,7 +149,7 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
         ],
         &[
             MappingEntry::new(obj::POSITION_ACTUAL, 0, 32),
-            MappingEntry::new(obj::CURRENT_ACTUAL, 0, 16),
+            fw.actual.current,
         ],
     ];
     for (n, map) in tpdo_maps.iter().enumerate() {
@@ -151,7 +171,7 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     od.insert(
         obj::ABORT_CONNECTION_OPTION,
         0,
-        e(I16, ReadWrite, &1i16.to_le_bytes()),
+        e(I16, ReadWrite, &fw.abort_connection_default.to_le_bytes()),
     );
     od.insert(
         obj::CONTROLWORD,
@@ -179,11 +199,24 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
         0,
         Entry::zeroed(I32, ReadOnly).mappable(),
     );
-    od.insert(
-        obj::CURRENT_ACTUAL,
-        0,
-        Entry::zeroed(I16, ReadOnly).mappable(),
-    );
+    let actual = fw.actual;
+    let values = [
+        actual.current,
+        actual.current_averaged,
+        actual.following_error,
+        actual.velocity_averaged,
+    ];
+    for m in values.iter().chain(&actual.torque) {
+        od.insert(
+            m.index,
+            m.sub,
+            integer(m.bits, true, ReadOnly, 0).mappable(),
+        );
+        // A record (0x30D1, 0x30D3) has its sub 0: the highest sub-index.
+        if m.sub > 0 && od.entry(m.index, 0).is_none() {
+            od.insert(m.index, 0, e(U8, ReadOnly, &[2]));
+        }
+    }
     let few = p.following_error_window_qc.to_le_bytes();
     od.insert(
         obj::FOLLOWING_ERROR_WINDOW,
@@ -233,34 +266,26 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     od.insert(obj::HOMING_SPEEDS, 1, e(U32, ReadWrite, &u32v(100)));
     od.insert(obj::HOMING_SPEEDS, 2, e(U32, ReadWrite, &u32v(10)));
     od.insert(obj::HOMING_ACCELERATION, 0, e(U32, ReadWrite, &u32v(1000)));
-    od.insert(obj::HOME_OFFSET, 0, Entry::zeroed(I32, ReadWrite));
+    let h = fw.homing;
+    od.insert(h.home_offset, 0, Entry::zeroed(I32, ReadWrite));
     od.insert(
-        obj::HOME_CURRENT_THRESHOLD,
+        h.current_threshold,
         0,
-        e(U16, ReadWrite, &500u16.to_le_bytes()),
+        integer(h.current_threshold_bits, false, ReadWrite, 500),
     );
-    od.insert(obj::HOME_POSITION, 0, Entry::zeroed(I32, ReadWrite));
-    // maxon actual values.
-    od.insert(
-        obj::CURRENT_ACTUAL_AVERAGED,
-        0,
-        Entry::zeroed(I16, ReadOnly).mappable(),
-    );
-    od.insert(
-        obj::VELOCITY_ACTUAL_AVERAGED,
-        0,
-        Entry::zeroed(I32, ReadOnly).mappable(),
-    );
-    od.insert(
-        obj::FOLLOWING_ERROR_ACTUAL,
-        0,
-        Entry::zeroed(I16, ReadOnly).mappable(),
-    );
+    od.insert(h.home_position, 0, Entry::zeroed(I32, ReadWrite));
     od.insert(obj::ENCODER, 0, e(U8, ReadOnly, &[2]));
     od.insert(obj::ENCODER, 1, e(U32, ReadWrite, &u32v(p.encoder_pulses)));
     od.insert(obj::ENCODER, 2, e(U16, ReadWrite, &0u16.to_le_bytes()));
     od.insert(obj::MAX_ACCELERATION, 0, e(U32, ReadWrite, &u32v(u32::MAX)));
-    if epos2 {
+    if has_mode(1) || has_mode(8) {
+        od.insert(
+            obj::TARGET_POSITION,
+            0,
+            Entry::zeroed(I32, ReadWrite).mappable(),
+        );
+    }
+    if has_mode(7) {
         od.insert(
             obj::IPM_DATA_RECORD,
             0,
@@ -295,26 +320,26 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
         od.insert(cfg, 4, Entry::zeroed(U16, ReadOnly).mappable());
         od.insert(cfg, 5, e(U8, ReadOnly, &[8]));
         od.insert(cfg, 6, Entry::zeroed(U8, WriteOnly));
-    } else {
-        od.insert(
-            obj::TARGET_POSITION,
-            0,
-            Entry::zeroed(I32, ReadWrite).mappable(),
-        );
+    }
+    if has_mode(8) {
+        // 0 = no interpolation: each target applies at once (the master sets the cycle).
         let per = obj::INTERPOLATION_TIME_PERIOD;
         od.insert(per, 0, e(U8, ReadOnly, &[2]));
-        od.insert(per, 1, e(U8, ReadWrite, &[p.sync_period_ms.max(1)]));
+        od.insert(per, 1, e(U8, ReadWrite, &[0]));
         od.insert(per, 2, e(I8, ReadWrite, &(-3i8).to_le_bytes()));
+    }
+    if actual.torque.is_some() {
         od.insert(
-            obj::TORQUE_ACTUAL_EPOS4,
+            obj::RATED_TORQUE_EPOS4,
             0,
-            Entry::zeroed(I16, ReadOnly).mappable(),
+            e(U32, ReadOnly, &u32v(p.rated_torque_mnm)),
         );
-        od.insert(0x6076, 0, e(U32, ReadOnly, &u32v(p.rated_torque_mnm)));
+    }
+    if let Some(q) = fw.quick_stop_option {
         od.insert(
             obj::QUICK_STOP_OPTION,
             0,
-            e(I16, ReadWrite, &6i16.to_le_bytes()),
+            e(I16, ReadWrite, &q.to_le_bytes()),
         );
     }
     install_hook(&mut od, p.family, ipm_enabled);
@@ -338,23 +363,20 @@ fn insert_mapping(od: &mut ObjectDictionary, index: u16, map: &[MappingEntry]) {
 }
 
 /// Refuses mapping entries that name no mappable object of the right size (RPDOs must
-/// be writable, TPDOs readable), unknown modes, and PVT records to a disabled buffer.
+/// be writable, TPDOs readable), modes, homing methods and stop options the firmware
+/// lacks, and PVT records to a disabled buffer.
 fn install_hook(od: &mut ObjectDictionary, family: DriveFamily, ipm_enabled: Arc<AtomicBool>) {
+    let fw = family.firmware();
     let mut rx = BTreeSet::new();
     let mut tx = BTreeSet::new();
-    for index in 0x1000..=0x6FFFu16 {
-        for sub in 0..=8u8 {
-            if let Some(en) = od.entry(index, sub)
-                && en.pdo_mappable
-                && let Some(n) = en.data_type.size()
-            {
-                let m = MappingEntry::new(index, sub, (n * 8) as u8).to_u32();
-                if en.access.writable() {
-                    rx.insert(m);
-                }
-                if en.access.readable() {
-                    tx.insert(m);
-                }
+    for ((index, sub), en) in od.iter() {
+        if let (true, Some(n)) = (en.pdo_mappable, en.data_type.size()) {
+            let m = MappingEntry::new(index, sub, (n * 8) as u8).to_u32();
+            if en.access.writable() {
+                rx.insert(m);
+            }
+            if en.access.readable() {
+                tx.insert(m);
             }
         }
     }
@@ -378,16 +400,27 @@ fn install_hook(od: &mut ObjectDictionary, family: DriveFamily, ipm_enabled: Arc
                 _ => Err(AbortCode::NOT_MAPPABLE),
             },
             (obj::MODES_OF_OPERATION, 0) => {
-                let mode = data.first().map(|&b| b as i8);
-                let ok = match family {
-                    DriveFamily::Epos2 => matches!(mode, Some(3 | 6 | 7)),
-                    DriveFamily::Epos4 => matches!(mode, Some(3 | 6 | 8)),
-                };
-                if ok {
-                    Ok(())
-                } else {
-                    Err(AbortCode::INVALID_VALUE)
-                }
+                let ok = data
+                    .first()
+                    .map(|&b| b as i8)
+                    .is_some_and(|m| fw.modes.contains(&m) && SIMULATED_MODES.contains(&m));
+                ok.then_some(()).ok_or(AbortCode::INVALID_VALUE)
+            }
+            (obj::HOMING_METHOD, 0) => {
+                let ok = data
+                    .first()
+                    .is_some_and(|&b| fw.homing_methods.contains(&(b as i8)));
+                ok.then_some(()).ok_or(AbortCode::INVALID_VALUE)
+            }
+            (obj::ABORT_CONNECTION_OPTION, 0) => {
+                let v = data.get(..2).map(|b| i16::from_le_bytes([b[0], b[1]]));
+                let ok = v.is_some_and(|v| fw.abort_connection_values.contains(&v));
+                ok.then_some(()).ok_or(AbortCode::INVALID_VALUE)
+            }
+            (obj::QUICK_STOP_OPTION, 0) => {
+                let v = data.get(..2).map(|b| i16::from_le_bytes([b[0], b[1]]));
+                let ok = v.is_some() && v == fw.quick_stop_option;
+                ok.then_some(()).ok_or(AbortCode::INVALID_VALUE)
             }
             (obj::IPM_DATA_RECORD, 0) if !ipm_enabled.load(Ordering::Relaxed) => {
                 Err(AbortCode::DEVICE_STATE)
@@ -403,12 +436,10 @@ fn install_hook(od: &mut ObjectDictionary, family: DriveFamily, ipm_enabled: Arc
 /// The communication objects (0x1000-0x1FFF) of `fresh`, copied into `od` (NMT reset
 /// communication).
 pub fn reset_communication(od: &mut ObjectDictionary, fresh: &ObjectDictionary) {
-    for index in 0x1000..=0x1FFFu16 {
-        for sub in 0..=8u8 {
-            if let Some(en) = fresh.entry(index, sub) {
-                let v = en.value.clone();
-                let _ = od.set_raw(index, sub, &v);
-            }
-        }
+    let comm = fresh
+        .iter()
+        .filter(|((index, _), _)| (0x1000..=0x1FFF).contains(index));
+    for ((index, sub), en) in comm {
+        let _ = od.set_raw(index, sub, &en.value);
     }
 }

@@ -2,7 +2,6 @@
 //! manipulator by one tokio task.
 
 use super::drive::{DriveConfig, InjectedFault, SimDrive};
-use super::od::DriveFamily;
 use super::plant::{AxisScale, Plant};
 use crate::can::{SimBus, SimPort};
 use crate::canopen::NodeId;
@@ -11,12 +10,23 @@ use crate::canopen::nmt::NmtState;
 use crate::model::{
     DeltaRates, ForwardError, Manipulator, PoseRates, UnlockSet, Workspace, inverse_kinematics,
 };
-use crate::profile::{AxisKind, DriveModel, Profile};
+use crate::profile::{AxisKind, Profile};
 use std::f64::consts::PI;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, MissedTickBehavior};
+
+/// Whether the drives move the manipulator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mechanism {
+    /// The motors drive the arms and carriages of the closed chains: the plant gives each
+    /// its current, and joints driven where the chains cannot assemble jam.
+    Attached,
+    /// The links are off (the drives on a test bench): each motor turns its own axis alone,
+    /// draws no load current (unless forced), nothing can bind and there is no platform.
+    Detached,
+}
 
 /// How the simulated rig starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,11 +42,13 @@ pub struct SimOptions {
     pub tick: Duration,
     /// Position-loop bandwidth, Hz.
     pub bandwidth_hz: f64,
+    pub mechanism: Mechanism,
 }
 
 impl SimOptions {
     /// All prismatic axes unlocked, at the profile's locked delta; the platform at the
-    /// start of the paper's line (-0.0208, 0.1182, 0); 1 ms tick; 60 Hz loops.
+    /// start of the paper's line (-0.0208, 0.1182, 0); 1 ms tick; 60 Hz loops; the
+    /// mechanism attached.
     pub fn from_profile(profile: &Profile) -> SimOptions {
         SimOptions {
             unlocked: UnlockSet::from_chains(&[1, 2, 3]).expect("chains 1-3"),
@@ -44,6 +56,7 @@ impl SimOptions {
             start_delta_m: profile.geometry.locked_delta_m,
             tick: Duration::from_millis(1),
             bandwidth_hz: 60.0,
+            mechanism: Mechanism::Attached,
         }
     }
 }
@@ -59,7 +72,7 @@ pub struct JointSample {
     pub torque_nm: f64,
     /// The current the drive reports (A, motor sense), noise included.
     pub current_a: f64,
-    /// The averaged current 0x2027 (A): two 5 ms first-order stages.
+    /// The averaged current the drive reports (A): two 5 ms first-order stages.
     pub current_avg_a: f64,
 }
 
@@ -74,6 +87,7 @@ struct Slot {
 struct Inner {
     slots: Vec<Slot>,
     plant: Plant,
+    mechanism: Mechanism,
     start: Instant,
     /// Motor torque per A of motor current, times the gear ratio: N.m of joint per A.
     torque_per_a: f64,
@@ -159,18 +173,13 @@ impl SimRig {
                 ),
             };
             let (a, b) = (scale.to_qc(ends[0]), scale.to_qc(ends[1]));
-            let family = match axis.drive {
-                DriveModel::Epos2 => DriveFamily::Epos2,
-                DriveModel::Epos4 => DriveFamily::Epos4,
-            };
-            let mut cfg = DriveConfig::new(node, family);
+            let mut cfg = DriveConfig::new(node, axis.drive);
             cfg.qc_per_rev = f64::from(profile.motor.encoder_qc_per_rev);
             cfg.ends_qc = [a.min(b), a.max(b)];
             cfg.hard_stops = hard;
             cfg.following_error_window_qc = scale.to_qc(window).abs().round().max(1.0) as u32;
             cfg.bandwidth_hz = opts.bandwidth_hz;
             cfg.initial_qc = scale.to_qc(start);
-            cfg.sync_period_ms = profile.bus.sync_period_ms.clamp(1, 255) as u8;
             cfg.rated_torque_mnm = (profile.motor.nominal_torque_nm / profile.motor.gear_ratio
                 * 1000.0)
                 .round() as u32;
@@ -187,6 +196,7 @@ impl SimRig {
         let inner = Arc::new(Mutex::new(Inner {
             slots,
             plant: Plant::new(profile, opts.unlocked, opts.start_pose),
+            mechanism: opts.mechanism,
             start: Instant::now(),
             torque_per_a: profile.motor.torque_constant_nm_per_a * profile.motor.gear_ratio,
             noise: profile.sim.current_noise,
@@ -235,9 +245,14 @@ impl SimRig {
         lock(&self.inner).joints
     }
 
-    /// The platform pose [x, y, alpha], `None` where the joints do not assemble.
+    /// The platform pose [x, y, alpha], `None` where the joints do not assemble (or the
+    /// mechanism is detached).
     pub fn platform_pose(&self) -> Option<[f64; 3]> {
-        lock(&self.inner).plant.pose()
+        let g = lock(&self.inner);
+        match g.mechanism {
+            Mechanism::Attached => g.plant.pose(),
+            Mechanism::Detached => None,
+        }
     }
 
     /// Whether the mechanism binds: the joints were driven where the chains do not
@@ -277,17 +292,20 @@ impl Inner {
             s.drive.step(now, dt);
         }
         let mut q = self.joint_motion();
-        let mut torque = self.plant.update(&q);
-        self.bind_or_release();
-        if self.jam.is_some() {
-            // The held joints: the pose and torques of the configuration the sim stays in.
-            q = self.joint_motion();
+        let mut torque = [0.0; 6];
+        if self.mechanism == Mechanism::Attached {
             torque = self.plant.update(&q);
+            self.bind_or_release();
+            if self.jam.is_some() {
+                // The held joints: the pose and torques of the configuration the sim stays in.
+                q = self.joint_motion();
+                torque = self.plant.update(&q);
+            }
+            self.assembled_qc = self
+                .plant
+                .pose()
+                .map(|_| self.slots.iter().map(|s| s.drive.motor_state().0).collect());
         }
-        self.assembled_qc = self
-            .plant
-            .pose()
-            .map(|_| self.slots.iter().map(|s| s.drive.motor_state().0).collect());
         for s in &mut self.slots {
             let tau = torque[s.joint];
             let sense = s.scale.qc_per_unit.signum();
@@ -300,14 +318,14 @@ impl Inner {
             s.drive.set_current_ma(amps * 1000.0);
             s.drive.publish(now);
             flush(s);
-            let reported = s.drive.od().get_i16(0x6078, 0).unwrap_or(0);
+            let reported = s.drive.current_reported_ma();
             self.joints[s.joint] = JointSample {
                 pos: q[s.joint][0],
                 vel: q[s.joint][1],
                 acc: q[s.joint][2],
                 torque_nm: tau,
-                current_a: f64::from(reported) / 1000.0,
-                current_avg_a: f64::from(s.drive.od().get_i16(0x2027, 0).unwrap_or(0)) / 1000.0,
+                current_a: reported / 1000.0,
+                current_avg_a: s.drive.current_averaged_reported_ma() / 1000.0,
             };
         }
     }
@@ -436,6 +454,14 @@ impl DriveHandle {
     /// Blocks (or frees) the axis: the position loop stops moving it.
     pub fn set_stalled(&self, stalled: bool) {
         self.with(|d| d.set_stalled(stalled));
+    }
+    /// See [`SimDrive::force_current_ma`].
+    pub fn force_current_ma(&self, ma: Option<f64>) {
+        self.with(|d| d.force_current_ma(ma));
+    }
+    /// See [`SimDrive::set_vendor_id`].
+    pub fn set_vendor_id(&self, vendor_id: u32) {
+        self.with(|d| d.set_vendor_id(vendor_id));
     }
     /// Any other inspection or manipulation of the drive.
     pub fn with_drive<R>(&self, f: impl FnOnce(&mut SimDrive) -> R) -> R {

@@ -124,7 +124,7 @@ pub struct CommandLine {
 pub struct TaskEntry {
     pub name: String,
     pub task: Option<Task>,
-    pub error: Option<String>,
+    pub error: Option<crate::profile::ConfigError>,
 }
 
 impl TaskEntry {
@@ -154,7 +154,7 @@ impl TaskEntry {
                     Err(e) => TaskEntry {
                         name: stem,
                         task: None,
-                        error: Some(e.to_string()),
+                        error: Some(e),
                     },
                 }
             })
@@ -352,10 +352,11 @@ impl App {
             }
             Action::Cancel => vec![Command::Cancel],
             Action::ToggleAxis(i) => {
+                let axis = crate::model::UnlockSet::NONE.with(i, true);
                 if sel.unlocked.contains(i) {
-                    vec![Command::Lock(i)]
+                    vec![Command::Lock(axis)]
                 } else {
-                    vec![Command::Unlock(i)]
+                    vec![Command::Unlock(axis)]
                 }
             }
             Action::TaskUp => {

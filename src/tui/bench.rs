@@ -7,7 +7,7 @@ use crate::console::{Console, State};
 use crate::model::{Task, UnlockSet};
 use crate::plan::Plan;
 use crate::profile::{Profile, TaskFile};
-use crate::resolve::{Objective, Problem, SchemeKind, Weights};
+use crate::resolve::{FINE_SAMPLES, Objective, ProblemSpec, SchemeKind, Weights};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use std::path::{Path, PathBuf};
@@ -31,15 +31,15 @@ fn profile_path() -> PathBuf {
 pub fn demo_snapshot(profile: &Profile, tasks_dir: &Path) -> Option<Snapshot> {
     let file = TaskFile::load(&TaskFile::resolve_path("paper-line", tasks_dir)).ok()?;
     let task = Task::from_file(&file);
-    let problem = Problem::new(
+    let problem = ProblemSpec {
         profile,
-        &task,
-        UnlockSet::ALL,
-        SchemeKind::Ongoing,
-        Objective::Weighted,
-        Weights::from(&profile.cost),
-        1001,
-    );
+        task: &task,
+        unlocked: UnlockSet::ALL,
+        scheme: SchemeKind::Ongoing,
+        objective: Objective::Weighted,
+        weights: Weights::from(&profile.cost),
+    }
+    .problem(FINE_SAMPLES);
     let plan = Plan::build(&problem, &task, &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29]).ok()?;
     let mut console = Console::new(profile.clone());
     console.selection.unlocked = UnlockSet::ALL;
@@ -64,7 +64,7 @@ pub fn frame_times() -> Vec<(u16, u16, Duration)> {
     let Ok(profile) = Profile::load(&path) else {
         return Vec::new();
     };
-    let tasks_dir = crate::console::session::tasks_dir_of(&path);
+    let tasks_dir = crate::profile::TaskFile::tasks_dir_of(&path);
     let Some(snap) = demo_snapshot(&profile, &tasks_dir) else {
         return Vec::new();
     };

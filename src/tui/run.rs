@@ -34,7 +34,7 @@ impl TuiOptions {
     /// The tasks beside a profile, logs in `logs/`.
     pub fn for_profile(profile_path: &Path) -> TuiOptions {
         TuiOptions {
-            tasks_dir: crate::console::session::tasks_dir_of(profile_path),
+            tasks_dir: crate::profile::TaskFile::tasks_dir_of(profile_path),
             log_dir: PathBuf::from("logs"),
         }
     }

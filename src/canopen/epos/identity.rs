@@ -1,13 +1,10 @@
-//! Identity (0x1018) and the drive family (EPOS2 or EPOS4).
+//! Identity (0x1018).
 //!
 //! Assumption, documented: pkmctl does not decide the family from 0x1018 sub2 product
 //! codes (maxon publishes them per hardware variant and this code has no verified
 //! table). The rig profile names the family and, optionally, the expected product
-//! code; [`Identity::check`] compares. [`DriveFamily::from_ipm_probe`] gives an
-//! independent check: an SDO upload of 0x20C4 sub1 succeeds on an EPOS2 and aborts with
-//! 0x06020000 on an EPOS4, which has no IPM (CANOPEN.md, "EPOS4").
-
-use crate::canopen::sdo::AbortCode;
+//! code; [`Identity::check`] compares. [`DriveFamily::from_ipm_probe`](super::DriveFamily::from_ipm_probe)
+//! gives an independent check of the family.
 
 /// CiA vendor id of maxon motor ag.
 pub const MAXON_VENDOR_ID: u32 = 0x0000_00FB;
@@ -49,27 +46,6 @@ impl Identity {
     }
 }
 
-/// Which trajectory interface a drive offers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum DriveFamily {
-    /// EPOS2: Interpolated Position Mode with PVT records.
-    Epos2,
-    /// EPOS4: cyclic synchronous position, one target per SYNC.
-    Epos4,
-}
-
-impl DriveFamily {
-    /// The family from the outcome of an SDO upload of 0x20C4 sub1; `None` if the
-    /// outcome says nothing (any other abort).
-    pub fn from_ipm_probe(result: Result<&[u8], AbortCode>) -> Option<DriveFamily> {
-        match result {
-            Ok(_) => Some(DriveFamily::Epos2),
-            Err(AbortCode::NO_OBJECT) => Some(DriveFamily::Epos4),
-            Err(_) => None,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -96,18 +72,5 @@ mod tests {
             other.check(None),
             Err(IdentityError::Vendor { .. })
         ));
-    }
-
-    #[test]
-    fn ipm_probe_tells_epos2_from_epos4() {
-        assert_eq!(
-            DriveFamily::from_ipm_probe(Ok(&[0, 0xC0])),
-            Some(DriveFamily::Epos2)
-        );
-        assert_eq!(
-            DriveFamily::from_ipm_probe(Err(AbortCode::NO_OBJECT)),
-            Some(DriveFamily::Epos4)
-        );
-        assert_eq!(DriveFamily::from_ipm_probe(Err(AbortCode::TIMEOUT)), None);
     }
 }

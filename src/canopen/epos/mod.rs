@@ -3,13 +3,15 @@
 //! conversions. Sources: EPOS2 Firmware Specification, application note
 //! "Interpolated Position Mode", EPOS4 Firmware Specification (via CANOPEN.md).
 
+mod family;
 mod identity;
 mod ipm;
 pub mod objects;
 mod stream;
 pub mod units;
 
-pub use identity::{DriveFamily, Identity, IdentityError, MAXON_VENDOR_ID};
+pub use family::{ActualValues, DriveFamily, FamilyError, Firmware, HomingObjects, IPM_PROBE};
+pub use identity::{Identity, IdentityError, MAXON_VENDOR_ID};
 pub use ipm::{BufferStatus, PVT_TIME_MAX_MS, PVT_VELOCITY_MAX_RPM, PvtError, PvtRecord};
 pub use stream::{
     CspStreamer, DrivePoint, DriveTrajectory, IpmLevels, IpmStreamer, StreamError, StreamInput,

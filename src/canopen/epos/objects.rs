@@ -56,10 +56,20 @@ pub const IPM_USED_ENTRIES_SUB: u8 = 4;
 pub const IPM_BUFFER_CLEAR_SUB: u8 = 6;
 pub const MAX_ACCELERATION: u16 = 0x60C5;
 pub const TARGET_VELOCITY: u16 = 0x60FF;
-/// EPOS4: current actual values (sub1 averaged).
+/// EPOS4: current actual values (sub1 averaged, sub2 actual; i32 mA).
 pub const CURRENT_ACTUAL_EPOS4: u16 = 0x30D1;
 /// EPOS4 motor data (sub5 torque constant).
 pub const MOTOR_DATA_EPOS4: u16 = 0x3001;
+/// EPOS4 rated torque (mN.m at the motor), the unit of 0x6077.
+pub const RATED_TORQUE_EPOS4: u16 = 0x6076;
+/// EPOS4 velocity actual values (sub1 averaged, i32 rpm).
+pub const VELOCITY_ACTUAL_AVERAGED_EPOS4: u16 = 0x30D3;
+/// EPOS4 following error actual value (i32, qc).
+pub const FOLLOWING_ERROR_ACTUAL_EPOS4: u16 = 0x60F4;
+/// EPOS4 homing: home position (i32), home offset move distance (i32), current threshold.
+pub const HOME_POSITION_EPOS4: u16 = 0x30B0;
+pub const HOME_OFFSET_MOVE_DISTANCE_EPOS4: u16 = 0x30B1;
+pub const HOME_CURRENT_THRESHOLD_EPOS4: u16 = 0x30B2;
 
 /// 0x6007 value "quick stop" (stop when the master's heartbeat is lost).
 pub const ABORT_CONNECTION_QUICK_STOP: i16 = 3;

@@ -136,6 +136,12 @@ pub trait TrajectoryStreamer {
     fn is_finished(&self) -> bool {
         self.remaining() == 0
     }
+    /// The stream that brings the axis to rest from where this one has taken it, at
+    /// `decel_qc_per_ms2`, for a drive that follows its targets and so has no halt of its
+    /// own (CSP); `None` where the drive halts by itself (IPM: the halt bit).
+    fn halted(&self, _decel_qc_per_ms2: f64) -> Option<Box<dyn TrajectoryStreamer + Send>> {
+        None
+    }
 }
 
 /// IPM buffer levels (0x60C4 sub1, 0x20C4 sub2/sub3); EPOS2 defaults 64, 4, 60.
@@ -243,35 +249,119 @@ impl TrajectoryStreamer for IpmStreamer {
     }
 }
 
+/// Integer targets within a qc of the nearest to `x` whose second differences follow
+/// those of `x`.
+///
+/// The drive moves linearly from target to target, so each second difference of the
+/// targets is a step of its speed at a SYNC, which its position loop follows with an
+/// acceleration spike. Rounding every sample on its own adds up to +-1 qc to each
+/// difference: at a 10 ms cycle +-100 qc/s of speed steps, as large as those of the
+/// trajectory's own acceleration on the prototype's arms, and independent from axis to
+/// axis, so the closed chains see motions that do not quite agree. So the rounding is
+/// chosen for the whole stream at once (a shortest path over nearest-1, nearest,
+/// nearest+1): least squared second difference of the rounding error, some of the error
+/// itself to keep it centred. The first and the last target are the nearest (start and
+/// end exact). What is left is the resolution of integer targets: the EPOS2's PVT records,
+/// 50 ms apart and carrying their velocity, do better (see `rig::trajectory`).
+fn quantise_targets(x: &[f64]) -> Vec<i32> {
+    let n = x.len();
+    if n <= 2 {
+        return x.iter().map(|v| v.round() as i32).collect();
+    }
+    // Measured on the prototype's paper line at a 10 ms cycle: +-1 qc takes a sixth off
+    // the peak torque the arms see from the rounding; +-2 qc no more.
+    const SPREAD: usize = 1;
+    const CANDIDATES: usize = 2 * SPREAD + 1;
+    const CENTRE_WEIGHT: f64 = 0.1;
+    let fixed = |k: usize| k == 0 || k == n - 1;
+    let count = |k: usize| if fixed(k) { 1 } else { CANDIDATES };
+    let value = |k: usize, j: usize| {
+        x[k].round()
+            + if fixed(k) {
+                0.0
+            } else {
+                j as f64 - SPREAD as f64
+            }
+    };
+    let err = |k: usize, j: usize| value(k, j) - x[k];
+    // cost[k][a][b]: the least cost of targets 0..=k with candidate a at k-1, b at k.
+    let mut cost = vec![[[f64::INFINITY; CANDIDATES]; CANDIDATES]; n];
+    let mut from = vec![[[0usize; CANDIDATES]; CANDIDATES]; n];
+    for (b, c) in cost[1][0].iter_mut().enumerate().take(count(1)) {
+        *c = CENTRE_WEIGHT * (err(0, 0).powi(2) + err(1, b).powi(2));
+    }
+    for k in 2..n {
+        for a in 0..count(k - 1) {
+            for b in 0..count(k) {
+                for z in 0..count(k - 2) {
+                    let c = cost[k - 1][z][a];
+                    let d2 = err(k, b) - 2.0 * err(k - 1, a) + err(k - 2, z);
+                    let total = c + d2 * d2 + CENTRE_WEIGHT * err(k, b).powi(2);
+                    if total < cost[k][a][b] {
+                        cost[k][a][b] = total;
+                        from[k][a][b] = z;
+                    }
+                }
+            }
+        }
+    }
+    let (mut a, mut b) = (0, 0);
+    for i in 0..count(n - 2) {
+        if cost[n - 1][i][0] < cost[n - 1][a][b] {
+            a = i;
+        }
+    }
+    let mut picks = vec![0usize; n];
+    picks[n - 1] = b;
+    for k in (1..n).rev() {
+        picks[k - 1] = a;
+        let z = from[k][a][b];
+        b = a;
+        a = z;
+    }
+    picks
+        .iter()
+        .enumerate()
+        .map(|(k, &j)| value(k, j) as i32)
+        .collect()
+}
+
 /// EPOS4 CSP: one 0x607A target per SYNC on a synchronous RPDO mapping only 0x607A.
 #[derive(Clone, Debug)]
 pub struct CspStreamer {
     cob_id: u16,
     targets: Vec<i32>,
     next: usize,
+    period_ms: u32,
 }
 
 impl CspStreamer {
-    /// Samples `trajectory` every `period_ms` (0x60C2) from t = 0 to its end inclusive.
+    /// Samples `trajectory` every `period_ms` (0x60C2) from t = 0 to its end inclusive,
+    /// `lead_ms` ahead: a target sent after one SYNC applies at the next and is reached a
+    /// cycle later, so the drive stands where the trajectory is when sampled that far ahead
+    /// (past the end, the end). The targets are integers chosen for their second
+    /// differences (see `quantise_targets`).
     pub fn new(
         cob_id: u16,
         trajectory: &DriveTrajectory,
         period_ms: u32,
         qc_per_rev: f64,
+        lead_ms: f64,
     ) -> Result<CspStreamer, StreamError> {
         if period_ms == 0 {
             return Err(StreamError::ZeroPeriod);
         }
         let end = trajectory.duration_ms();
-        let mut targets = Vec::with_capacity((end / period_ms + 2) as usize);
+        let mut samples = Vec::with_capacity((end / period_ms + 2) as usize);
         let mut t = 0u32;
         loop {
             let t_eff = t.min(end);
-            let p = trajectory.position_at(f64::from(t_eff), qc_per_rev).round();
-            if !(f64::from(i32::MIN)..=f64::from(i32::MAX)).contains(&p) {
+            let p = trajectory.position_at(f64::from(t_eff) + lead_ms.max(0.0), qc_per_rev);
+            // One qc of room either side for the choice of integers.
+            if !(f64::from(i32::MIN) + 2.0..=f64::from(i32::MAX) - 2.0).contains(&p) {
                 return Err(StreamError::PositionOverflow { t_ms: t_eff });
             }
-            targets.push(p as i32);
+            samples.push(p);
             if t >= end {
                 break;
             }
@@ -279,17 +369,19 @@ impl CspStreamer {
         }
         Ok(CspStreamer {
             cob_id,
-            targets,
+            targets: quantise_targets(&samples),
             next: 0,
+            period_ms,
         })
     }
 
-    /// Streams these targets as given, one per SYNC.
-    pub fn from_targets(cob_id: u16, targets: Vec<i32>) -> CspStreamer {
+    /// Streams these targets as given, one per SYNC of `period_ms`.
+    pub fn from_targets(cob_id: u16, targets: Vec<i32>, period_ms: u32) -> CspStreamer {
         CspStreamer {
             cob_id,
             targets,
             next: 0,
+            period_ms: period_ms.max(1),
         }
     }
 
@@ -322,6 +414,42 @@ impl TrajectoryStreamer for CspStreamer {
 
     fn remaining(&self) -> usize {
         self.targets.len() - self.next
+    }
+
+    /// From the last target sent, on at the speed of the last two, slowing down by
+    /// `decel_qc_per_ms2` every cycle until at rest.
+    fn halted(&self, decel_qc_per_ms2: f64) -> Option<Box<dyn TrajectoryStreamer + Send>> {
+        let sent = &self.targets[..self.next];
+        let Some(&last) = sent.last() else {
+            return Some(Box::new(CspStreamer::from_targets(
+                self.cob_id,
+                Vec::new(),
+                self.period_ms,
+            )));
+        };
+        let h = f64::from(self.period_ms);
+        let mut v = match sent {
+            [.., a, b] => f64::from(b - a) / h,
+            _ => 0.0,
+        };
+        let dv = decel_qc_per_ms2.abs().max(f64::MIN_POSITIVE) * h;
+        let mut p = f64::from(last);
+        let mut ramp = Vec::new();
+        while v != 0.0 {
+            let v1 = if v.abs() <= dv {
+                0.0
+            } else {
+                v - dv * v.signum()
+            };
+            p += 0.5 * (v + v1) * h;
+            v = v1;
+            ramp.push(p.round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32);
+        }
+        Some(Box::new(CspStreamer::from_targets(
+            self.cob_id,
+            ramp,
+            self.period_ms,
+        )))
     }
 }
 
@@ -469,7 +597,7 @@ mod tests {
     #[test]
     fn csp_sends_one_target_per_sync_on_the_pvt_spline() {
         // 2000 qc/rev: 60 rpm = 2 qc/ms, so constant-velocity points lie on a line
-        let mut s = CspStreamer::new(0x301, &ramp(11), 2, 2000.0).unwrap();
+        let mut s = CspStreamer::new(0x301, &ramp(11), 2, 2000.0, 0.0).unwrap();
         assert_eq!(s.targets().len(), 51);
         assert_eq!(s.targets()[..4], [0, 4, 8, 12]);
         assert_eq!(*s.targets().last().unwrap(), 200);
@@ -485,6 +613,54 @@ mod tests {
     }
 
     #[test]
+    fn csp_halts_by_a_ramp_of_targets_and_ipm_by_the_drive() {
+        // 2 qc/ms after 11 targets 4 qc apart (2 ms period); 0.5 qc/ms^2: 2 cycles to rest
+        let mut s = CspStreamer::new(0x301, &ramp(100), 2, 2000.0, 0.0).unwrap();
+        s.prime();
+        for _ in 0..10 {
+            s.on_input(StreamInput::Sync).unwrap();
+        }
+        let mut h = s.halted(0.5).unwrap();
+        let f: Vec<i32> = std::iter::from_fn(|| h.on_input(StreamInput::Sync).unwrap().pop())
+            .map(|f| i32::from_le_bytes(f.payload().try_into().unwrap()))
+            .collect();
+        // 40 qc, then +3 (2 -> 1 qc/ms over 2 ms), +1 (1 -> 0)
+        assert_eq!(f, [43, 44]);
+        let ipm = IpmStreamer::new(0x401, &ramp(100), IpmLevels::default()).unwrap();
+        assert!(ipm.halted(0.5).is_none());
+    }
+
+    #[test]
+    fn csp_targets_are_rounded_for_smooth_second_differences() {
+        // A constant acceleration of 0.0246 qc/cycle^2 from a fractional start.
+        let x: Vec<f64> = (0..200)
+            .map(|k| 0.3 + 4.37 * f64::from(k) + 0.0123 * f64::from(k * k))
+            .collect();
+        let worst = |c: &[i32]| {
+            c.windows(3)
+                .zip(x.windows(3))
+                .map(|(c, x)| {
+                    let dc = f64::from(c[2] - 2 * c[1] + c[0]);
+                    (dc - (x[2] - 2.0 * x[1] + x[0])).powi(2)
+                })
+                .sum::<f64>()
+        };
+        let nearest: Vec<i32> = x.iter().map(|v| v.round() as i32).collect();
+        let chosen = quantise_targets(&x);
+        assert!(
+            worst(&chosen) < 0.5 * worst(&nearest),
+            "{} vs {}",
+            worst(&chosen),
+            worst(&nearest)
+        );
+        assert_eq!(chosen[0], nearest[0]);
+        assert_eq!(chosen[199], nearest[199]);
+        for (c, v) in chosen.iter().zip(&x) {
+            assert!((f64::from(*c) - v).abs() <= 1.5, "{c} for {v}");
+        }
+    }
+
+    #[test]
     fn hermite_matches_endpoints_and_velocities() {
         // rest to rest over 100 ms, 1000 qc: midpoint of the cubic is 500
         let t = DriveTrajectory::new(vec![pt(0, 0, 0), pt(100, 1000, 0)]).unwrap();
@@ -496,11 +672,11 @@ mod tests {
             "starts slowly from rest"
         );
         assert_eq!(
-            CspStreamer::new(0x301, &t, 0, 2000.0).unwrap_err(),
+            CspStreamer::new(0x301, &t, 0, 2000.0, 0.0).unwrap_err(),
             StreamError::ZeroPeriod
         );
         // a period that does not divide the duration still ends on the last point
-        let s = CspStreamer::new(0x301, &t, 30, 2000.0).unwrap();
+        let s = CspStreamer::new(0x301, &t, 30, 2000.0, 0.0).unwrap();
         assert_eq!(s.targets().len(), 5);
         assert_eq!(*s.targets().last().unwrap(), 1000);
     }

@@ -191,6 +191,11 @@ impl ObjectDictionary {
         self.entries.get(&(index, sub))
     }
 
+    /// Every entry, in (index, sub) order.
+    pub fn iter(&self) -> impl Iterator<Item = ((u16, u8), &Entry)> {
+        self.entries.iter().map(|(&k, e)| (k, e))
+    }
+
     pub fn has_object(&self, index: u16) -> bool {
         self.entries
             .range((index, 0)..=(index, u8::MAX))

@@ -2,7 +2,7 @@
 //! the jog target, the rig status (bus, log), faults, the last execution and the session log.
 
 use super::{block, num};
-use crate::canopen::cia402::State as DriveState;
+use crate::console::DriveState;
 use crate::console::session::Snapshot;
 use crate::tui::app::{App, JOG_TARGETS, JogTarget};
 use crate::tui::theme::Theme;
@@ -43,7 +43,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         };
         let cells: Vec<Cell> = match *target {
             JogTarget::Joint(i) => {
-                let active = i < 3 || c.selection.unlocked.contains(i - 2);
+                let active = i < 3 || c.machine().contains(i - 2);
                 let (p, prec) = (j.position[i], if i < 3 { 3 } else { 4 });
                 let live = c.connected;
                 let show = |v: f64| if live { num(v, prec) } else { "—".into() };

@@ -65,11 +65,7 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
 
 fn draw_header(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
     let c = &snap.console;
-    let right = format!(
-        " {} | {} ",
-        c.selection.unlocked.machine_name(),
-        c.state.name()
-    );
+    let right = format!(" {} | {} ", c.machine().machine_name(), c.state.name());
     let rw = (right.chars().count() as u16).min(area.width / 2);
     let [tabs_area, right_area] =
         Layout::horizontal([Constraint::Min(0), Constraint::Length(rw)]).areas(area);

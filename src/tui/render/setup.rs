@@ -25,7 +25,8 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
 
     let mut lines = Vec::new();
     for i in 1..=3 {
-        let unlocked = sel.unlocked.contains(i);
+        // The rig's pattern while connected (it is what moves), else the selection's.
+        let unlocked = c.machine().contains(i);
         let (mark, word, style, detail) = if unlocked {
             (
                 "[x]",
@@ -50,7 +51,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     }
     lines.push(Line::from(vec![
         Span::raw("machine "),
-        Span::styled(sel.unlocked.machine_name(), theme.title()),
+        Span::styled(c.machine().machine_name(), theme.title()),
     ]));
     frame.render_widget(
         Paragraph::new(lines).block(block("prismatic axes (1 2 3)", theme)),
@@ -188,7 +189,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                     )),
                 ]
             }
-            (None, Some(e)) => vec![Line::styled(e.clone(), theme.bad())],
+            (None, Some(e)) => vec![Line::styled(e.to_string(), theme.bad())],
             _ => vec![],
         },
         None => vec![],

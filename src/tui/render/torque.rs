@@ -46,7 +46,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         Some(p) => p.joint_names.clone(),
         None => (1..=3)
             .map(|i| format!("theta{i}"))
-            .chain(c.selection.unlocked.chains().map(|i| format!("delta{i}")))
+            .chain(c.machine().chains().map(|i| format!("delta{i}")))
             .collect(),
     };
     let nominal = c.profile.motor.nominal_torque_nm;

@@ -107,7 +107,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     let side_w = if area.width >= 100 { 34 } else { 26 }.min(area.width / 2);
     let [canvas_area, side] =
         Layout::horizontal([Constraint::Min(0), Constraint::Length(side_w)]).areas(area);
-    let m = Manipulator::new(&c.profile, c.selection.unlocked);
+    let m = Manipulator::new(&c.profile, c.machine());
     let shown = shown(app, snap, &m);
     let cblock = block("workspace (to scale)", theme);
     let inner = cblock.inner(canvas_area);
@@ -213,7 +213,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
             Span::raw("at "),
             Span::styled(shown.source, theme.title()),
         ]),
-        Line::from(format!("machine {}", c.selection.unlocked.machine_name())),
+        Line::from(format!("machine {}", c.machine().machine_name())),
     ];
     match &cfg {
         Some(cfg) => {

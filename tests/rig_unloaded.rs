@@ -1,6 +1,9 @@
 #![allow(clippy::needless_range_loop)] // joint-indexed arrays side by side read clearer by index
-//! The rig against the idealised fake drives of `rig::fake` on the simulated bus
-//! (paused tokio time): connect, status, home, jog, move, execute, watchdogs, e-stop.
+//! The rig against six simulated EPOS2 drives with the mechanism detached (the drives on a
+//! test bench: each motor turns its own axis, nothing binds), on the simulated bus, paused
+//! tokio time: connect, status, home, jog, move, execute, watchdogs, e-stop. The same
+//! drives as everywhere else (`sim`), as strict as a real EPOS2; tests/rig_sim.rs runs
+//! them with the manipulator attached.
 
 use std::path::Path;
 use std::time::Duration;
@@ -8,18 +11,16 @@ use std::time::Duration;
 use pkmctl::can::{CanError, Faults, SimBus, TappedFrame};
 use pkmctl::canopen::cia402::State;
 use pkmctl::model::{Task, UnlockSet};
-use pkmctl::plan::Plan;
+use pkmctl::plan::{CheckedPlan, Plan, RigStanding};
 use pkmctl::profile::{Profile, TaskFile};
 use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
-use pkmctl::rig::fake::{FakeDrive, FakeFault, FakeOptions, spawn_fake_drive};
 use pkmctl::rig::{self, Rig, RigError, RigEvent, RigState};
+use pkmctl::sim::{InjectedFault, Mechanism, SimOptions, SimRig};
 use tokio::sync::broadcast;
 
-const NODES: [u8; 6] = [1, 2, 3, 4, 5, 6];
-
-/// The rig profile with the carriages homed at the negative end of their guides, so that
-/// homing and moves travel a known distance on the fake drives, and PVT records every 10 ms
-/// so that streams are long enough to refill.
+/// The rig profile with the carriages homed at the negative end of their guides (where the
+/// simulated carriages stand, see [`drives`]), so that moves travel a known distance, and
+/// PVT records every 10 ms so that streams are long enough to refill.
 fn profile() -> Profile {
     let mut p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
     p.bus.ipm_record_ms = 10;
@@ -31,20 +32,38 @@ fn profile() -> Profile {
     p
 }
 
-fn drives(bus: &SimBus, nodes: &[u8]) -> Vec<FakeDrive> {
-    nodes
-        .iter()
-        .map(|&n| spawn_fake_drive(bus, n, FakeOptions::default()))
-        .collect()
+/// The six drives of `profile` on `bus`, detached from the mechanism, the carriages at the
+/// negative guide end (homing method 35 then reports the position they stand at).
+fn drives_of(profile: &Profile, bus: &SimBus) -> SimRig {
+    let opts = SimOptions {
+        mechanism: Mechanism::Detached,
+        start_delta_m: [-0.3; 3],
+        ..SimOptions::from_profile(profile)
+    };
+    SimRig::spawn_with(profile, bus, opts)
 }
 
-async fn connected(unlocked: UnlockSet) -> (SimBus, Vec<FakeDrive>, Rig) {
+fn drives(bus: &SimBus) -> SimRig {
+    drives_of(&profile(), bus)
+}
+
+async fn connected(unlocked: UnlockSet) -> (SimBus, SimRig, Rig) {
     let bus = SimBus::new();
-    let d = drives(&bus, &NODES);
+    let d = drives(&bus);
     let rig = rig::connect(&profile(), unlocked, Box::new(bus.connect("console")))
         .await
         .unwrap();
     (bus, d, rig)
+}
+
+/// `plan` checked against the rig as it stands (the only thing the rig executes).
+fn checked(plan: &Plan, profile: &Profile, rig: &Rig) -> CheckedPlan {
+    let standing = RigStanding {
+        unlocked: rig.config().unlocked,
+        position: std::array::from_fn(|i| rig.status().axes[i].position),
+    };
+    CheckedPlan::check(std::sync::Arc::new(plan.clone()), profile, &standing)
+        .unwrap_or_else(|f| panic!("{f:?}"))
 }
 
 fn plan_3prrr() -> Plan {
@@ -102,9 +121,9 @@ async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>) -> tokio::time:
 }
 
 #[tokio::test(start_paused = true)]
-async fn connect_to_six_fake_drives_configures_and_starts_them() {
+async fn connect_to_six_drives_configures_and_starts_them() {
     let bus = SimBus::new();
-    let _d = drives(&bus, &NODES);
+    let _d = drives(&bus);
     let mut tap = bus.tap();
     let rig = rig::connect(&profile(), UnlockSet::ALL, Box::new(bus.connect("console")))
         .await
@@ -147,7 +166,14 @@ async fn connect_to_six_fake_drives_configures_and_starts_them() {
 #[tokio::test(start_paused = true)]
 async fn connect_fails_naming_the_missing_node() {
     let bus = SimBus::new();
-    let _d = drives(&bus, &[1, 2, 3, 4, 6]);
+    // delta2's drive is set to node 50: nothing answers as node 5.
+    let mut elsewhere = profile();
+    for a in &mut elsewhere.axis {
+        if a.node_id == 5 {
+            a.node_id = 50;
+        }
+    }
+    let _d = drives_of(&elsewhere, &bus);
     let err = rig::connect(&profile(), UnlockSet::ALL, Box::new(bus.connect("console")))
         .await
         .err()
@@ -163,15 +189,8 @@ async fn connect_fails_naming_the_missing_node() {
 #[tokio::test(start_paused = true)]
 async fn connect_refuses_a_drive_that_is_not_maxon() {
     let bus = SimBus::new();
-    let mut d = drives(&bus, &[1, 2, 4, 5, 6]);
-    d.push(spawn_fake_drive(
-        &bus,
-        3,
-        FakeOptions {
-            vendor_id: 0x1234,
-            ..FakeOptions::default()
-        },
-    ));
+    let d = drives(&bus);
+    d.drive(3).unwrap().set_vendor_id(0x1234);
     let err = rig::connect(&profile(), UnlockSet::ALL, Box::new(bus.connect("console")))
         .await
         .err()
@@ -206,13 +225,14 @@ async fn jog_moves_one_axis_and_the_dead_man_stops_it() {
     let (bus, _d, rig) = connected(UnlockSet::ALL).await;
     let mut events = rig.subscribe();
     let mut tap = bus.tap();
+    let p0 = rig.status().axes[0].position;
     rig.jog(0, 1.0).await.unwrap();
     for _ in 0..5 {
         tokio::time::sleep(Duration::from_millis(100)).await;
         rig.jog(0, 1.0).await.unwrap();
     }
     assert_eq!(rig.status().state, RigState::Jogging);
-    let p = rig.status().axes[0].position;
+    let p = rig.status().axes[0].position - p0;
     assert!(
         p > 0.4 && p < 0.7,
         "about 0.5 rad after 0.5 s at 1 rad/s: {p}"
@@ -310,7 +330,9 @@ async fn emcy_from_one_drive_quick_stops_every_axis_naming_it() {
     rig.home().await.unwrap();
     let mut tap = bus.tap();
     let t0 = tokio::time::Instant::now();
-    d[4].inject(FakeFault::Emcy(0x2310));
+    d.drive(5)
+        .unwrap()
+        .inject_fault(InjectedFault::Code(0x2310));
     assert_fault_stops_all(&bus, &rig, &mut tap, t0, "delta2 (node 5): EMCY 0x2310").await;
     assert_eq!(rig.status().faults[0].code, Some(0x2310));
     rig.fault_reset().await.unwrap();
@@ -321,7 +343,7 @@ async fn emcy_from_one_drive_quick_stops_every_axis_naming_it() {
 async fn lost_heartbeat_quick_stops_every_axis_naming_the_drive() {
     let (bus, d, rig) = connected(UnlockSet::ALL).await;
     let mut tap = bus.tap();
-    d[1].inject(FakeFault::SilenceHeartbeat);
+    d.drive(2).unwrap().set_heartbeat_muted(true);
     // the last heartbeat of node 2 was at most 50 ms ago; detection at 150 ms after it
     let last_hb = wait_frame(&mut tap, Duration::from_millis(1), |t| {
         t.frame.id() == 0x702
@@ -371,7 +393,8 @@ async fn execute_streams_the_plan_and_locked_axes_get_no_motion_frames() {
     rig.home().await.unwrap();
     rig.move_to(plan.start_position(), 2.0).await.unwrap();
     let mut events = rig.subscribe();
-    let report = rig.execute(&plan).await.unwrap();
+    let on_rig = checked(&plan, &profile(), &rig);
+    let report = rig.execute(&on_rig).await.unwrap();
     assert!(
         (report.duration_s - plan.duration_s()).abs() < 0.05,
         "{report:?}"
@@ -422,7 +445,7 @@ async fn execute_streams_the_plan_and_locked_axes_get_no_motion_frames() {
     drop(bus);
 
     let (_bus2, _d2, rig2) = connected(UnlockSet::from_chains(&[1]).unwrap()).await;
-    let e = rig2.execute(&plan).await.unwrap_err();
+    let e = rig2.execute(&on_rig).await.unwrap_err();
     assert!(matches!(e, RigError::Refused(_)), "{e}");
 }
 
@@ -502,7 +525,7 @@ async fn following_error_stops_every_axis_within_the_reaction_time() {
     let r = rig.clone();
     let mv = tokio::spawn(async move { r.move_to(target, 1.0).await });
     tokio::time::sleep(Duration::from_millis(100)).await;
-    d[3].inject(FakeFault::Stall);
+    d.drive(4).unwrap().set_stalled(true);
     let e = mv.await.unwrap().unwrap_err();
     assert!(e.to_string().contains("delta1 (node 4)"), "{e}");
     let emcy = wait_frame(&mut tap, Duration::from_millis(1), |_| true).await;
@@ -532,4 +555,27 @@ async fn stop_halts_a_move_and_keeps_homing() {
     assert_eq!(s.state, RigState::Stopped);
     assert!(s.homed);
     assert!(s.axes[0].position > 0.0 && s.axes[0].position < 1.0);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_forced_motor_current_shows_as_that_axis_torque_and_nothing_else_draws_any() {
+    let (_bus, d, rig) = connected(UnlockSet::ALL).await;
+    rig.home().await.unwrap();
+    d.drive(1).unwrap().force_current_ma(Some(1000.0));
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let s = rig.status();
+    let p = profile();
+    // 1 A x Kt x gear at the joint.
+    let tau = p.motor.torque_constant_nm_per_a * p.motor.gear_ratio;
+    assert!((s.axes[0].current_a - 1.0).abs() < 1e-3, "{:?}", s.axes[0]);
+    assert!((s.axes[0].torque_nm - tau).abs() < 1e-3, "{:?}", s.axes[0]);
+    for a in &s.axes[1..] {
+        assert_eq!(a.current_a, 0.0, "detached: no load current on {}", a.name);
+    }
+    // Without a mechanism there is no platform, and nothing to jam.
+    assert!(d.platform_pose().is_none());
+    d.drive(1).unwrap().force_current_ma(None);
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    assert_eq!(rig.status().axes[0].current_a, 0.0);
+    assert_eq!(d.jam_count(), 0);
 }

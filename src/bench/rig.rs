@@ -1,14 +1,15 @@
-//! Figures for `pkmctl bench`: e-stop latency on the simulated bus and the bus load of
-//! streaming a plan.
+//! Figures of the rig for `pkmctl bench`: e-stop latency on the simulated bus and the bus
+//! load of streaming a plan.
 
 use std::time::{Duration, Instant};
 
-use super::fake::{FakeOptions, spawn_fake_drives};
-use super::{RigConfig, RigError, connect};
 use crate::can::{Frame, FrameKind, SimBus};
+use crate::canopen::epos::DriveFamily;
 use crate::model::UnlockSet;
 use crate::plan::Plan;
-use crate::profile::{DriveModel, Profile};
+use crate::profile::Profile;
+use crate::rig::{RigConfig, RigError, connect};
+use crate::sim::{Mechanism, SimOptions, SimRig};
 
 /// Bits on the wire of one CAN 2.0A frame, with the worst-case stuff-bit estimate:
 /// 47 fixed bits + 8 per data byte, plus one stuff bit per 4 bits of the 34 + 8n bits
@@ -42,30 +43,32 @@ pub fn streaming_bus_load(profile: &Profile, plan: &Plan) -> (f64, f64, f64) {
         bits += hz * f64::from(bits_of_len(len));
     };
     add(sync_hz, 0);
-    add(6.0 * sync_hz, 6);
     add(7.0 * hb_hz, 1);
     let unlocked: UnlockSet = plan.unlocked;
     let cfg = RigConfig::new(profile, unlocked).ok();
     for j in 0..6 {
         let (active, drive) = match &cfg {
             Some(c) => (c.axes[j].active, c.axes[j].drive),
-            None => (j < 3 || unlocked.contains(j - 2), DriveModel::Epos2),
+            None => (j < 3 || unlocked.contains(j - 2), DriveFamily::Epos2),
         };
+        // The feedback TPDO of every drive at every SYNC.
+        let feedback_bits: u32 = drive
+            .feedback_tpdo()
+            .iter()
+            .map(|e| u32::from(e.bits))
+            .sum();
+        add(sync_hz, feedback_bits / 8);
         if !active {
             continue;
         }
-        match drive {
-            DriveModel::Epos2 => {
-                add(record_hz, 8);
-                add(record_hz * 4.0 / 56.0, 4);
-            }
-            DriveModel::Epos4 => add(sync_hz, 4),
+        for (hz, len) in drive.streaming_frames(sync_hz, record_hz) {
+            add(hz, len);
         }
     }
     (frames, bits, bits / 1e6)
 }
 
-/// E-stop latencies measured in wall-clock time on a simulated bus with fake drives.
+/// E-stop latencies measured in wall-clock time on a simulated bus with simulated drives.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EstopLatency {
     pub runs: usize,
@@ -79,11 +82,12 @@ pub struct EstopLatency {
 pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatency, RigError> {
     let bus = SimBus::new();
     let nodes: Vec<u8> = profile.axis.iter().map(|a| a.node_id).collect();
-    let opts = FakeOptions {
-        qc_per_motor_rev: f64::from(profile.motor.encoder_qc_per_rev),
-        ..FakeOptions::default()
+    // The drives alone (no mechanism): the figure is the rig's, not the plant's.
+    let opts = SimOptions {
+        mechanism: Mechanism::Detached,
+        ..SimOptions::from_profile(profile)
     };
-    let _drives = spawn_fake_drives(&bus, &nodes, &opts);
+    let _sim = SimRig::spawn_with(profile, &bus, opts);
     let rig = connect(profile, UnlockSet::NONE, Box::new(bus.connect("console"))).await?;
     let rpdo1: Vec<u16> = nodes.iter().map(|&n| 0x200 + u16::from(n)).collect();
     let mut lat = Vec::with_capacity(runs);

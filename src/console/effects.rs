@@ -1,0 +1,167 @@
+//! What the console asks of its driver (effects) and what the driver tells it back (events),
+//! with the errors events carry.
+
+use super::opener::ConnectError;
+use super::{PlatformDof, Selection, State};
+use crate::model::UnlockSet;
+use crate::plan::jog::JogStepError;
+use crate::plan::transfer::TransferError;
+use crate::plan::{CheckedPlan, Plan, PlanningError};
+use crate::resolve::{ParetoPoint, Progress};
+pub use crate::rig::DriveState;
+use crate::rig::RigError;
+use std::fmt;
+use std::sync::Arc;
+
+/// Work for the driver.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    StartOptimiser(Selection),
+    /// Start Pareto sweep `id` of the selection over `points` weight pairs.
+    StartPareto {
+        id: u64,
+        selection: Selection,
+        points: usize,
+    },
+    CancelOptimiser,
+    /// Connect the rig with this lock pattern.
+    Connect(UnlockSet),
+    Home,
+    Jog {
+        axis: usize,
+        velocity: f64,
+    },
+    JogPlatform {
+        dof: PlatformDof,
+        velocity: f64,
+    },
+    JogStop,
+    /// Plan the move from where the rig stands (`from`) to the start of `target`.
+    PlanMoveToStart {
+        target: Arc<Plan>,
+        from: [f64; 6],
+    },
+    /// Run the checked move to the start.
+    MoveToStart(CheckedPlan),
+    Execute(CheckedPlan),
+    Stop,
+    EStop(String),
+    FaultReset,
+    Disconnect,
+    /// A state change to record (and flush the log at).
+    Transition {
+        from: State,
+        to: State,
+        reason: String,
+    },
+    Quit,
+}
+
+/// Outcomes fed back by the driver.
+#[derive(Debug, Clone)]
+pub enum Event {
+    Progress(Progress),
+    Planned(Result<Box<Plan>, PlanningError>),
+    /// One optimum of Pareto sweep `id`, in weight order.
+    ParetoPoint(u64, ParetoPoint),
+    /// Sweep `id` has ended (Err: cancelled or failed).
+    ParetoDone(u64, Result<(), PlanningError>),
+    /// The rig is connected and holds this lock pattern (its own, whatever was asked).
+    Connected(Result<UnlockSet, ConnectError>),
+    Homed(Result<(), RigError>),
+    JogEnded(Result<(), JogError>),
+    /// The move to the start, planned (not yet checked).
+    MoveToStartPlanned(Result<Box<Plan>, TransferError>),
+    MovedToStart(Result<(), RigError>),
+    Executed(Result<Execution, RigError>),
+    Stopped(String),
+    /// A watchdog or drive fault: every axis has been stopped by the rig.
+    Fault(String),
+    /// The rig reports its axes (theta1..3 rad, delta1..3 m) and measured torques.
+    Joints(JointView),
+    ResetDone(Result<(), RigError>),
+    Disconnected(String),
+    /// Something the operator should know that changes no state (a warning).
+    Notice(String),
+}
+
+/// Why a jog ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JogEnd {
+    /// The operator's `jog stop`.
+    Operator,
+    /// No jog command within the dead-man time.
+    DeadMan,
+}
+
+impl fmt::Display for JogEnd {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            JogEnd::Operator => "jog stop",
+            JogEnd::DeadMan => "dead-man: no jog command within the timeout",
+        })
+    }
+}
+
+/// Why a jog failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum JogError {
+    /// The rig refused or failed the jog.
+    #[error("{0}")]
+    Rig(RigError),
+    /// The rig failed to stop the jog.
+    #[error("{why}: {source}")]
+    Stop { why: JogEnd, source: RigError },
+    #[error("platform jog: {0}")]
+    Platform(PlatformJogError),
+}
+
+/// Why a platform jog failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum PlatformJogError {
+    #[error("{0}")]
+    Step(JogStepError),
+    #[error("{0}")]
+    Rig(RigError),
+}
+
+/// Measured joint state as the console shows it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct JointView {
+    pub t_s: f64,
+    pub position: [f64; 6],
+    pub velocity: [f64; 6],
+    pub current_a: [f64; 6],
+    pub torque_nm: [f64; 6],
+    pub setpoint: [f64; 6],
+    /// CiA 402 state of each drive from its last statusword (None before the first).
+    pub drive_state: [Option<DriveState>; 6],
+}
+
+/// The Pareto sweep the console has run or is running.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ParetoSweep {
+    /// Bumped at every start: outcomes of an older sweep are ignored.
+    pub id: u64,
+    /// Weight pairs asked for.
+    pub total: usize,
+    /// The optimima so far, in weight order (w1 = 0 first).
+    pub points: Vec<ParetoPoint>,
+    pub running: bool,
+}
+
+impl ParetoSweep {
+    /// Which points are on the front (`resolve::pareto::on_front`).
+    pub fn front(&self) -> Vec<bool> {
+        crate::resolve::pareto::on_front(&self.points)
+    }
+}
+
+/// The outcome of an execution: measured peaks beside the predicted ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Execution {
+    pub duration_s: f64,
+    pub measured_peak_nm: [f64; 6],
+    pub predicted_peak_nm: [f64; 6],
+    pub peak_following_error: [f64; 6],
+}

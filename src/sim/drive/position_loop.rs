@@ -1,0 +1,66 @@
+//! The motor's position loop and the following-error watch.
+
+use super::{Demand, SimDrive};
+use crate::canopen::cia402::State;
+use crate::canopen::emcy::{codes, error_register as register};
+use crate::canopen::epos::objects as obj;
+
+impl SimDrive {
+    /// Moves the demand velocity towards `target` (qc/s) at `accel` (qc/s^2).
+    pub(super) fn ramp_velocity(&mut self, target: f64, accel: f64, dt: f64) {
+        let dv = (target - self.demand.v).clamp(-accel * dt, accel * dt);
+        let v0 = self.demand.v;
+        self.demand.v += dv;
+        self.demand.a = dv / dt;
+        self.demand.p += 0.5 * (v0 + self.demand.v) * dt;
+    }
+
+    /// Critically damped second-order loop with velocity and acceleration feed-forward,
+    /// integrated in 4 sub-steps (semi-implicit Euler).
+    pub(super) fn loop_step(&mut self, dt: f64, start: Demand) {
+        if self.stalled {
+            self.vel = 0.0;
+            self.acc = 0.0;
+            return;
+        }
+        let wn = std::f64::consts::TAU * self.cfg.bandwidth_hz;
+        let end = self.demand;
+        let n = 4;
+        let h = dt / f64::from(n);
+        let mut acc_sum = 0.0;
+        for k in 1..=n {
+            // The set-point moves within the tick too (linear between tick ends), so the
+            // loop sees no staircase and the acceleration no ripple.
+            let f = f64::from(k) / f64::from(n);
+            let lerp = |a: f64, b: f64| a + (b - a) * f;
+            let (dp, dv, da) = (
+                lerp(start.p, end.p) - self.offset,
+                lerp(start.v, end.v),
+                lerp(start.a, end.a),
+            );
+            let a = da + wn * wn * (dp - self.pos) + 2.0 * wn * (dv - self.vel);
+            self.vel += a * h;
+            self.pos += self.vel * h;
+            acc_sum += a;
+            if self.cfg.hard_stops {
+                let [lo, hi] = self.cfg.ends_qc;
+                if self.pos < lo || self.pos > hi {
+                    self.pos = self.pos.clamp(lo, hi);
+                    self.vel = 0.0;
+                }
+            }
+        }
+        self.acc = acc_sum / f64::from(n);
+    }
+
+    pub(super) fn check_following_error(&mut self) {
+        if self.dsm.state() != State::OperationEnabled {
+            return;
+        }
+        let window = self.u32_or(obj::FOLLOWING_ERROR_WINDOW, 0, 2000);
+        let err = (self.demand.p - self.position_qc()).abs();
+        if window != 0 && err > f64::from(window) {
+            self.raise_fault(codes::FOLLOWING_ERROR, register::DEVICE_PROFILE);
+        }
+    }
+}

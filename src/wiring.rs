@@ -1,0 +1,89 @@
+//! The wiring at the top of the library, beside `cli`: a bus URI opened into a rig. It alone
+//! (with `cli`) puts `can`, `sim` and `rig` together: `sim` and `sim:NAME` start a simulated
+//! rig on a fresh in-process bus at every connect (or connect to a bus the caller runs one on);
+//! a hardware URI is locked first (two consoles commanding one rig would fight over it), then
+//! opened. The session is handed the opener and never learns which.
+
+use crate::can::{BusLock, SimBus};
+use crate::console::opener::{ConnectError, KeepAlive, OpenFuture, Opened, RigOpener};
+use crate::console::session::{self, SessionHandle, SessionHooks, SessionOptions};
+use crate::model::UnlockSet;
+use crate::profile::Profile;
+use crate::sim::{SimOptions, SimRig};
+use std::sync::Arc;
+
+/// Opens the rig of one bus URI for one profile.
+#[derive(Clone)]
+pub struct BusOpener {
+    uri: String,
+    profile: Profile,
+    sim_bus: Option<SimBus>,
+}
+
+impl BusOpener {
+    pub fn new(uri: &str, profile: &Profile) -> BusOpener {
+        BusOpener {
+            uri: uri.to_string(),
+            profile: profile.clone(),
+            sim_bus: None,
+        }
+    }
+
+    /// A `sim` URI connects to `bus`, where the caller runs a simulated rig (and keeps it, to
+    /// inject faults and watch the drives), instead of a fresh bus and rig at every connect.
+    pub fn on_sim_bus(mut self, bus: SimBus) -> BusOpener {
+        self.sim_bus = Some(bus);
+        self
+    }
+}
+
+impl RigOpener for BusOpener {
+    fn open(&self, unlocked: UnlockSet) -> OpenFuture {
+        let this = self.clone();
+        Box::pin(async move { this.open_now(unlocked).await })
+    }
+}
+
+impl BusOpener {
+    async fn open_now(self, unlocked: UnlockSet) -> Result<Opened, ConnectError> {
+        let is_sim = self.uri == "sim" || self.uri.starts_with("sim:");
+        let (transport, keep_alive) = if is_sim {
+            let (bus, sim) = match self.sim_bus {
+                Some(bus) => (bus, None),
+                None => {
+                    let bus = SimBus::new();
+                    let mut opts = SimOptions::from_profile(&self.profile);
+                    opts.unlocked = unlocked;
+                    let sim = SimRig::spawn_with(&self.profile, &bus, opts);
+                    (bus, Some(sim))
+                }
+            };
+            let t = crate::can::open_with_sim(&self.uri, &bus)
+                .await
+                .map_err(ConnectError::bus)?;
+            (t, KeepAlive::new(sim))
+        } else {
+            let lock = BusLock::acquire(&self.uri).map_err(ConnectError::bus)?;
+            let t = crate::can::open(&self.uri)
+                .await
+                .map_err(ConnectError::bus)?;
+            (t, KeepAlive::new(lock))
+        };
+        let rig = crate::rig::connect(&self.profile, unlocked, transport).await?;
+        Ok(Opened { rig, keep_alive })
+    }
+}
+
+/// A session on the bus of `opts.bus_uri` (the production session).
+pub fn spawn_session(opts: SessionOptions) -> (SessionHandle, tokio::task::JoinHandle<()>) {
+    spawn_session_with(opts, SessionHooks::default())
+}
+
+/// A session on the bus of `opts.bus_uri`, with seams set (see [`SessionHooks`]).
+pub fn spawn_session_with(
+    opts: SessionOptions,
+    hooks: SessionHooks,
+) -> (SessionHandle, tokio::task::JoinHandle<()>) {
+    let opener = Arc::new(BusOpener::new(&opts.bus_uri, &opts.profile));
+    session::spawn(opts, opener, hooks)
+}
