@@ -6,7 +6,6 @@ pub mod bench;
 pub mod can;
 pub mod canopen;
 pub mod console;
-pub mod faults;
 pub mod model;
 pub mod plan;
 pub mod profile;

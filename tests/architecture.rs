@@ -40,7 +40,6 @@ const ALLOWED: &[(&str, &[&str])] = &[
         &["can", "sim", "rig", "console", "model", "profile"],
     ),
     ("bench", &["*"]),
-    ("faults", &["*"]),
 ];
 
 fn src() -> PathBuf {
@@ -296,7 +295,7 @@ fn the_harness_is_imported_by_nothing_below_it() {
     // Redundant with the table (no row but the top layer's allows them), said on its own
     // because it is the rule most easily broken: a test seam that imports the campaign.
     let modules = modules();
-    let harness = ["bench", "faults"];
+    let harness = ["bench"];
     for (name, files) in &modules {
         if harness.contains(&name.as_str()) || name == "wiring" {
             continue;

@@ -27,6 +27,23 @@ fn plan_for(p: &Profile, chains: &[u8], kind: SchemeKind, x: &[f64]) -> Plan {
     Plan::build(&prob, &task, x).unwrap()
 }
 
+/// A console that has planned the 3PRRR ongoing scheme (the paper's deltas), and the plan.
+fn planned_3prrr_ongoing() -> (Console, Plan) {
+    let p = profile();
+    let mut c = Console::new(p.clone());
+    cmd(&mut c, "unlock 1,2,3").unwrap();
+    cmd(&mut c, "scheme ongoing").unwrap();
+    cmd(&mut c, "optimise").unwrap();
+    let plan = plan_for(
+        &p,
+        &[1, 2, 3],
+        SchemeKind::Ongoing,
+        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
+    );
+    c.event(Event::Planned(Ok(Box::new(plan.clone()))));
+    (c, plan)
+}
+
 fn cmd(c: &mut Console, line: &str) -> Result<Vec<Effect>, Refusal> {
     let mut all = Vec::new();
     for k in parse_command(line).unwrap() {
@@ -411,18 +428,7 @@ fn the_lock_pattern_is_refused_while_connecting_and_connected() {
 /// what it asked for.
 #[test]
 fn the_console_takes_the_rigs_lock_pattern_from_its_report() {
-    let p = profile();
-    let mut c = Console::new(p.clone());
-    cmd(&mut c, "unlock 1,2,3").unwrap();
-    cmd(&mut c, "scheme ongoing").unwrap();
-    cmd(&mut c, "optimise").unwrap();
-    let plan = plan_for(
-        &p,
-        &[1, 2, 3],
-        SchemeKind::Ongoing,
-        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
-    );
-    c.event(Event::Planned(Ok(Box::new(plan.clone()))));
+    let (mut c, plan) = planned_3prrr_ongoing();
     cmd(&mut c, "connect").unwrap();
     let rig = UnlockSet::from_chains(&[1]).unwrap();
     c.event(Event::Connected(Ok(rig)));
@@ -455,18 +461,7 @@ fn the_console_takes_the_rigs_lock_pattern_from_its_report() {
 /// after a stop does not run.
 #[test]
 fn the_move_to_start_runs_only_checked_and_only_while_moving() {
-    let p = profile();
-    let mut c = Console::new(p.clone());
-    cmd(&mut c, "unlock 1,2,3").unwrap();
-    cmd(&mut c, "scheme ongoing").unwrap();
-    cmd(&mut c, "optimise").unwrap();
-    let plan = plan_for(
-        &p,
-        &[1, 2, 3],
-        SchemeKind::Ongoing,
-        &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29],
-    );
-    c.event(Event::Planned(Ok(Box::new(plan.clone()))));
+    let (mut c, plan) = planned_3prrr_ongoing();
     cmd(&mut c, "connect").unwrap();
     connected(&mut c);
     cmd(&mut c, "home").unwrap();

@@ -14,14 +14,14 @@
 //! measured torque held to that band instead: the drives' currents are what they report,
 //! the ranking of Table 5 is not reproduced on EPOS4 at this cycle.
 
+use pkmctl::bench::fixtures;
 use pkmctl::can::{SimBus, TappedFrame};
 use pkmctl::console::Command;
 use pkmctl::console::session::{self, SessionOptions};
-use pkmctl::model::{Task, UnlockSet};
+use pkmctl::model::UnlockSet;
 use pkmctl::plan::transfer::transfer_plan;
-use pkmctl::plan::{CheckedPlan, Plan, RigStanding};
-use pkmctl::profile::{Profile, TaskFile};
-use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use pkmctl::plan::{CheckedPlan, Plan};
+use pkmctl::profile::Profile;
 use pkmctl::rig::{self, RigEvent, RigState};
 use pkmctl::script::{Reporter, ScriptLine, parse_script, run_script};
 use pkmctl::sim::SimRig;
@@ -159,28 +159,18 @@ async fn the_paper_experiment_runs_on_six_simulated_epos4_in_csp() {
     }
 }
 
-fn checked(plan: &Plan, profile: &Profile, rig: &rig::Rig) -> CheckedPlan {
-    let standing = RigStanding {
-        unlocked: rig.config().unlocked,
-        position: std::array::from_fn(|i| rig.status().axes[i].position),
-    };
-    CheckedPlan::check(std::sync::Arc::new(plan.clone()), profile, &standing)
-        .unwrap_or_else(|f| panic!("{f:?}"))
+fn checked(plan: &Plan, profile: &Profile, rig: &pkmctl::rig::Rig) -> CheckedPlan {
+    fixtures::checked(plan, profile, rig).unwrap_or_else(|f| panic!("{f:?}"))
 }
 
 fn plan_3prrr(profile: &Profile) -> Plan {
-    let task =
-        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
-    let problem = Problem::new(
+    // The paper's deltas with the third carriage nearer its stroke centre.
+    fixtures::paper_line_plan(
         profile,
-        &task,
-        UnlockSet::ALL,
-        SchemeKind::Ongoing,
-        Objective::Weighted,
-        Weights::from(&profile.cost),
-        1001,
-    );
-    Plan::build(&problem, &task, &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25]).unwrap()
+        Path::new("profiles/tasks"),
+        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
+    )
+    .unwrap()
 }
 
 /// The frames of a run: CSP targets (4 bytes on RPDO2, 0x300 + id) per drive, and anything

@@ -5,26 +5,21 @@
 use std::path::Path;
 use std::time::Duration;
 
+use pkmctl::bench::fixtures;
 use pkmctl::can::{SimBus, TappedFrame};
 use pkmctl::canopen::cia402::State;
-use pkmctl::model::{Manipulator, Task, UnlockSet};
+use pkmctl::model::{Manipulator, UnlockSet};
 use pkmctl::plan::transfer::transfer_plan;
-use pkmctl::plan::{CheckedPlan, Plan, RigStanding};
-use pkmctl::profile::{AxisKind, DriveFamily, Profile, TaskFile};
-use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use pkmctl::plan::{CheckedPlan, Plan};
+use pkmctl::profile::{AxisKind, DriveFamily, Profile};
 use pkmctl::rig::{self, Rig, RigEvent, RigState};
 use pkmctl::sim::{InjectedFault, SimOptions, SimRig};
 use tokio::sync::broadcast;
 use tokio::time::Instant;
 
 /// `plan` checked against the rig as it stands (the only thing the rig executes).
-fn checked(plan: &Plan, profile: &Profile, rig: &Rig) -> CheckedPlan {
-    let standing = RigStanding {
-        unlocked: rig.config().unlocked,
-        position: std::array::from_fn(|i| rig.status().axes[i].position),
-    };
-    CheckedPlan::check(std::sync::Arc::new(plan.clone()), profile, &standing)
-        .unwrap_or_else(|f| panic!("{f:?}"))
+fn checked(plan: &Plan, profile: &Profile, rig: &pkmctl::rig::Rig) -> CheckedPlan {
+    fixtures::checked(plan, profile, rig).unwrap_or_else(|f| panic!("{f:?}"))
 }
 
 /// The prototype's profile, with the revolute homes where the simulated arms stand at
@@ -79,18 +74,13 @@ async fn setup(unlocked: UnlockSet) -> Setup {
 }
 
 fn plan_3prrr(profile: &Profile) -> Plan {
-    let task =
-        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
-    let problem = Problem::new(
+    // The paper's deltas with the third carriage nearer its stroke centre.
+    fixtures::paper_line_plan(
         profile,
-        &task,
-        UnlockSet::ALL,
-        SchemeKind::Ongoing,
-        Objective::Weighted,
-        Weights::from(&profile.cost),
-        1001,
-    );
-    Plan::build(&problem, &task, &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25]).unwrap()
+        Path::new("profiles/tasks"),
+        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
+    )
+    .unwrap()
 }
 
 async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>, within: Duration) -> Instant {

@@ -8,12 +8,12 @@
 use std::path::Path;
 use std::time::Duration;
 
+use pkmctl::bench::fixtures;
 use pkmctl::can::{CanError, Faults, SimBus, TappedFrame};
 use pkmctl::canopen::cia402::State;
-use pkmctl::model::{Task, UnlockSet};
-use pkmctl::plan::{CheckedPlan, Plan, RigStanding};
-use pkmctl::profile::{Profile, TaskFile};
-use pkmctl::resolve::{Objective, Problem, SchemeKind, Weights};
+use pkmctl::model::UnlockSet;
+use pkmctl::plan::{CheckedPlan, Plan};
+use pkmctl::profile::Profile;
 use pkmctl::rig::{self, Rig, RigError, RigEvent, RigState};
 use pkmctl::sim::{InjectedFault, Mechanism, SimOptions, SimRig};
 use tokio::sync::broadcast;
@@ -57,29 +57,19 @@ async fn connected(unlocked: UnlockSet) -> (SimBus, SimRig, Rig) {
 }
 
 /// `plan` checked against the rig as it stands (the only thing the rig executes).
-fn checked(plan: &Plan, profile: &Profile, rig: &Rig) -> CheckedPlan {
-    let standing = RigStanding {
-        unlocked: rig.config().unlocked,
-        position: std::array::from_fn(|i| rig.status().axes[i].position),
-    };
-    CheckedPlan::check(std::sync::Arc::new(plan.clone()), profile, &standing)
-        .unwrap_or_else(|f| panic!("{f:?}"))
+fn checked(plan: &Plan, profile: &Profile, rig: &pkmctl::rig::Rig) -> CheckedPlan {
+    fixtures::checked(plan, profile, rig).unwrap_or_else(|f| panic!("{f:?}"))
 }
 
 fn plan_3prrr() -> Plan {
     let profile = profile();
-    let task =
-        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
-    let problem = Problem::new(
+    // The paper's deltas with the third carriage nearer its stroke centre.
+    fixtures::paper_line_plan(
         &profile,
-        &task,
-        UnlockSet::ALL,
-        SchemeKind::Ongoing,
-        Objective::Weighted,
-        Weights::from(&profile.cost),
-        1001,
-    );
-    Plan::build(&problem, &task, &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25]).unwrap()
+        Path::new("profiles/tasks"),
+        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
+    )
+    .unwrap()
 }
 
 /// Frames from the tap until `cond` holds for one of them, or `timeout` on the sim clock.

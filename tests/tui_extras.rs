@@ -2,10 +2,11 @@
 //! the README capture kept in step with the screens.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use pkmctl::bench::tui as bench;
 use pkmctl::console::{Command, State};
 use pkmctl::model::{Manipulator, Task, UnlockSet};
 use pkmctl::profile::{Profile, TaskFile};
-use pkmctl::tui::{App, TaskEntry, View, bench, capture, forward_kinematics, keymap};
+use pkmctl::tui::{App, TaskEntry, View, capture, forward_kinematics, keymap};
 use std::path::Path;
 
 fn profile() -> Profile {

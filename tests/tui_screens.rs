@@ -3,13 +3,14 @@
 //! to a `Console` directly, as the session would, so every screen is deterministic.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use pkmctl::bench::tui as bench;
 use pkmctl::canopen::cia402::State as Drive;
 use pkmctl::console::session::Snapshot;
 use pkmctl::console::{Command, Console, JointView, ParetoSweep, State};
 use pkmctl::model::UnlockSet;
 use pkmctl::profile::Profile;
 use pkmctl::resolve::{ParetoPoint, Phase, Progress, SchemeKind};
-use pkmctl::tui::{App, TaskEntry, View, bench, capture};
+use pkmctl::tui::{App, TaskEntry, View, capture};
 use std::path::Path;
 use std::sync::Arc;
 

@@ -1,7 +1,6 @@
 //! CAN frames and the transport trait, with backends chosen by a URI string:
 //! `sim`, `socketcan:IFACE`, `slcan:/dev/ttyXXX[@BITRATE]`, `slcan+tcp:HOST:PORT[@BITRATE]`.
 
-pub mod bench;
 mod frame;
 pub mod lock;
 mod prng;

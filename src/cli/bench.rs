@@ -56,7 +56,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
         BenchKind::Bus => bench_bus(&a),
         BenchKind::Faults => bench_faults(&a),
         BenchKind::Tui => {
-            for (w, h, d) in pkmctl::tui::bench::frame_times() {
+            for (w, h, d) in pkmctl::bench::tui::frame_times() {
                 println!(
                     "draw one frame at {w}x{h}: {:.3} ms (median)",
                     d.as_secs_f64() * 1e3
@@ -145,7 +145,7 @@ fn bench_study(a: &BenchArgs) -> anyhow::Result<i32> {
 }
 
 fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
-    let r = pkmctl::can::bench::run(200_000);
+    let r = pkmctl::bench::bus::run(200_000);
     println!(
         "slcan codec (encode + decode): {:>12.0} frames/s",
         r.slcan_codec_frames_per_s
@@ -164,18 +164,12 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         lat.median.as_secs_f64() * 1e6,
         lat.max.as_secs_f64() * 1e6
     );
-    let task = load_task("paper-line", &a.profile.profile)?;
-    let p = ProblemSpec {
-        profile: &profile,
-        task: &task,
-        unlocked: UnlockSet::ALL,
-        scheme: SchemeKind::Ongoing,
-        objective: Objective::Weighted,
-        weights: Weights::from(&profile.cost),
-    }
-    .problem(FINE_SAMPLES);
-    let plan = pkmctl::plan::Plan::build(&p, &task, &[0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29])
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let tasks = pkmctl::profile::TaskFile::tasks_dir_of(&a.profile.profile);
+    let plan = pkmctl::bench::fixtures::paper_line_plan(
+        &profile,
+        &tasks,
+        &[0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29],
+    )?;
     let (fps, bps, frac) = pkmctl::bench::rig::streaming_bus_load(&profile, &plan);
     println!(
         "bus load streaming the 3PRRR ongoing plan ({} ms PVT records, {} ms SYNC): {:.0} frames/s, {:.1} kbit/s = {:.1} % of {} kbit/s ({:.1} % of the 1 Mbit/s physical limit)",
@@ -191,7 +185,7 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
 }
 
 fn bench_faults(a: &BenchArgs) -> anyhow::Result<i32> {
-    use pkmctl::faults::{Campaign, TABLE_HEADER, matrix, run_case_blocking};
+    use pkmctl::bench::faults::{Campaign, TABLE_HEADER, matrix, run_case_blocking};
     let logs = std::env::temp_dir().join(format!("pkmctl-bench-faults-{}", std::process::id()));
     let campaign = Campaign::new(&a.profile.profile, &logs)?;
     let p = &campaign.profile;

@@ -49,15 +49,7 @@ pub struct ProfileArg {
 
 /// `profiles/usp-3prrr.toml` of the working directory, else of the source tree.
 pub fn default_profile() -> PathBuf {
-    let local = PathBuf::from("profiles/usp-3prrr.toml");
-    if local.exists() {
-        local
-    } else {
-        PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/profiles/usp-3prrr.toml"
-        ))
-    }
+    pkmctl::profile::default_profile_path()
 }
 
 /// The tasks folder beside a profile.

@@ -148,3 +148,17 @@ pub(crate) fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), Inva
         ))
     }
 }
+
+/// The prototype's shipped profile: `profiles/usp-3prrr.toml` of the working directory, else
+/// of the source tree pkmctl was built from.
+pub fn default_profile_path() -> std::path::PathBuf {
+    let local = std::path::PathBuf::from("profiles/usp-3prrr.toml");
+    if local.exists() {
+        local
+    } else {
+        std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/profiles/usp-3prrr.toml"
+        ))
+    }
+}

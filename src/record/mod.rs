@@ -7,6 +7,8 @@
 //! - [`reader`]: [`read_log`] of complete and truncated files.
 //! - [`report`]: the text report, Table 5-style per execution, and [`log_command`].
 
+mod file;
+mod flush;
 pub mod messages;
 pub mod naming;
 pub mod reader;

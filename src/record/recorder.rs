@@ -7,18 +7,19 @@
 //! unflushed data. Write errors put the recorder in [`RecorderState::Failed`]; it then
 //! drops what it is sent and never panics.
 
-use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, BufWriter};
+use std::io;
 use std::panic::{self, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, Weak};
 use std::thread::{self, JoinHandle, ThreadId};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use super::messages::{LogMessage, MESSAGE_ENCODING, SCHEMA_ENCODING, Topic};
+use super::file::Session;
+pub use super::flush::{FlushPolicy, ManualClock, MonotonicClock, SystemClock};
+use super::messages::LogMessage;
 use super::naming::log_file_name;
 
 /// Why the recorder cannot start, or why it refused or lost a message.
@@ -89,43 +90,6 @@ pub enum ChunkCompression {
     Lz4,
 }
 
-/// A monotonic clock, injectable so that periodic flushing is testable without sleeping.
-pub trait MonotonicClock: Send + Sync + 'static {
-    fn now(&self) -> Duration;
-}
-
-/// The process's monotonic clock.
-#[derive(Debug)]
-pub struct SystemClock(Instant);
-
-impl Default for SystemClock {
-    fn default() -> Self {
-        SystemClock(Instant::now())
-    }
-}
-
-impl MonotonicClock for SystemClock {
-    fn now(&self) -> Duration {
-        self.0.elapsed()
-    }
-}
-
-/// A clock that moves only when told to (tests).
-#[derive(Debug, Default)]
-pub struct ManualClock(AtomicU64);
-
-impl ManualClock {
-    pub fn advance(&self, by: Duration) {
-        self.0.fetch_add(by.as_nanos() as u64, Ordering::SeqCst);
-    }
-}
-
-impl MonotonicClock for ManualClock {
-    fn now(&self) -> Duration {
-        Duration::from_nanos(self.0.load(Ordering::SeqCst))
-    }
-}
-
 /// Recorder settings.
 #[derive(Clone)]
 pub struct RecorderOptions {
@@ -166,50 +130,6 @@ impl std::fmt::Debug for RecorderOptions {
             .field("chunk_size", &self.chunk_size)
             .field("quota_bytes", &self.quota_bytes)
             .finish_non_exhaustive()
-    }
-}
-
-/// When to close a chunk: pure logic, driven by the thread with its clock.
-#[derive(Clone, Debug)]
-pub struct FlushPolicy {
-    interval: Duration,
-    last_flush: Duration,
-    dirty: bool,
-}
-
-impl FlushPolicy {
-    pub fn new(interval: Duration, now: Duration) -> FlushPolicy {
-        FlushPolicy {
-            interval,
-            last_flush: now,
-            dirty: false,
-        }
-    }
-
-    /// A message was written.
-    pub fn on_write(&mut self) {
-        self.dirty = true;
-    }
-
-    /// A flush happened at `now`.
-    pub fn on_flush(&mut self, now: Duration) {
-        self.last_flush = now;
-        self.dirty = false;
-    }
-
-    /// Whether unflushed data has waited a full interval.
-    pub fn due(&self, now: Duration) -> bool {
-        self.dirty && now.saturating_sub(self.last_flush) >= self.interval
-    }
-
-    /// How long the thread may sleep before the next flush could be due.
-    pub fn wait(&self, now: Duration) -> Duration {
-        if self.dirty {
-            self.interval
-                .saturating_sub(now.saturating_sub(self.last_flush))
-        } else {
-            self.interval
-        }
     }
 }
 
@@ -372,190 +292,6 @@ fn start_on_file(
             path,
         }),
     })
-}
-
-/// An MCAP error with its causes (the I/O error itself, e.g. "No space left on device").
-fn mcap_message(e: &mcap::McapError) -> String {
-    let mut message = e.to_string();
-    let mut source = std::error::Error::source(e);
-    while let Some(s) = source {
-        message.push_str(": ");
-        message.push_str(&s.to_string());
-        source = s.source();
-    }
-    message
-}
-
-type McapWriter = mcap::Writer<BufWriter<LogFile>>;
-
-/// The log file, with the quota of [`RecorderOptions::quota_bytes`]: a write that would pass
-/// it writes what fits and then fails with ENOSPC, as a full disk does.
-struct LogFile {
-    file: File,
-    cap: Option<Arc<AtomicU64>>,
-}
-
-impl io::Write for LogFile {
-    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let room = match &self.cap {
-            Some(cap) => cap.load(Ordering::Relaxed),
-            None => u64::MAX,
-        };
-        if room == 0 && !buf.is_empty() {
-            return Err(io::Error::from_raw_os_error(libc::ENOSPC));
-        }
-        let n = buf.len().min(usize::try_from(room).unwrap_or(usize::MAX));
-        let n = self.file.write(&buf[..n])?;
-        if let Some(cap) = &self.cap {
-            let _ = cap.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |c| {
-                Some(c.saturating_sub(n as u64))
-            });
-        }
-        Ok(n)
-    }
-    fn flush(&mut self) -> io::Result<()> {
-        self.file.flush()
-    }
-}
-
-impl io::Seek for LogFile {
-    fn seek(&mut self, to: io::SeekFrom) -> io::Result<u64> {
-        self.file.seek(to)
-    }
-}
-
-struct Session {
-    path: PathBuf,
-    writer: Option<McapWriter>,
-    sync: Option<File>,
-    channels: BTreeMap<Topic, u16>,
-    sequence: u32,
-    written: u64,
-}
-
-impl Session {
-    fn fail(&self, e: impl std::fmt::Display) -> WriteError {
-        WriteError {
-            path: self.path.clone(),
-            message: e.to_string(),
-        }
-    }
-
-    fn fail_mcap(&self, e: mcap::McapError) -> WriteError {
-        WriteError {
-            path: self.path.clone(),
-            message: mcap_message(&e),
-        }
-    }
-
-    fn open(path: PathBuf, file: File, options: &RecorderOptions) -> Result<Session, WriteError> {
-        let fail = |e: &mcap::McapError| WriteError {
-            path: path.clone(),
-            message: mcap_message(e),
-        };
-        let sync = file.try_clone().ok();
-        let compression = match options.compression {
-            ChunkCompression::None => None,
-            ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
-            ChunkCompression::Lz4 => Some(mcap::Compression::Lz4),
-        };
-        let mut writer = mcap::WriteOptions::new()
-            .profile("")
-            .library(concat!("pkmctl ", env!("CARGO_PKG_VERSION")))
-            .compression(compression)
-            .compression_threads(0)
-            .chunk_size(Some(options.chunk_size))
-            .create(BufWriter::new(LogFile {
-                file,
-                cap: options.quota_bytes.clone(),
-            }))
-            .map_err(|e| fail(&e))?;
-        let mut channels = BTreeMap::new();
-        for topic in Topic::ALL {
-            let schema = writer
-                .add_schema(
-                    topic.schema_name(),
-                    SCHEMA_ENCODING,
-                    topic.schema().as_bytes(),
-                )
-                .map_err(|e| fail(&e))?;
-            let channel = writer
-                .add_channel(schema, topic.name(), MESSAGE_ENCODING, &BTreeMap::new())
-                .map_err(|e| fail(&e))?;
-            channels.insert(topic, channel);
-        }
-        // Schemas and channels first, in a chunk of their own, so a truncated file is readable.
-        writer.flush().map_err(|e| fail(&e))?;
-        Ok(Session {
-            path,
-            writer: Some(writer),
-            sync,
-            channels,
-            sequence: 0,
-            written: 0,
-        })
-    }
-
-    fn write(
-        &mut self,
-        log_time: u64,
-        publish_time: u64,
-        msg: &LogMessage,
-    ) -> Result<(), WriteError> {
-        let data = msg.to_json().map_err(|e| self.fail(e))?;
-        let channel_id = self.channels[&msg.topic()];
-        self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader {
-            channel_id,
-            sequence: self.sequence,
-            log_time,
-            publish_time,
-        };
-        let Some(w) = self.writer.as_mut() else {
-            return Err(self.fail("already finished"));
-        };
-        match w.write_to_known_channel(&header, &data) {
-            Ok(()) => {
-                self.written += 1;
-                Ok(())
-            }
-            Err(e) => Err(self.fail_mcap(e)),
-        }
-    }
-
-    fn flush(&mut self) -> Result<(), WriteError> {
-        let Some(w) = self.writer.as_mut() else {
-            return Ok(());
-        };
-        if let Err(e) = w.flush() {
-            return Err(self.fail_mcap(e));
-        }
-        if let Some(f) = &self.sync {
-            f.sync_data().map_err(|e| self.fail(e))?;
-        }
-        Ok(())
-    }
-
-    fn finish(&mut self) -> Result<(), WriteError> {
-        let Some(mut w) = self.writer.take() else {
-            return Ok(());
-        };
-        w.finish().map_err(|e| self.fail_mcap(e))?;
-        let mut buf = w.into_inner();
-        io::Write::flush(&mut buf).map_err(|e| self.fail(e))?;
-        if let Some(f) = &self.sync {
-            f.sync_all().map_err(|e| self.fail(e))?;
-        }
-        Ok(())
-    }
-
-    /// Drops the writer without writing more (after a failure), never panicking.
-    fn abandon(&mut self) {
-        if let Some(w) = self.writer.take() {
-            // into_inner skips the finish that Drop would attempt.
-            let _ = panic::catch_unwind(AssertUnwindSafe(|| drop(w.into_inner())));
-        }
-    }
 }
 
 fn run(

@@ -34,7 +34,7 @@ pub use crate::can::{Frame, FrameKind};
 pub use crate::canopen::cia402::State as DriveState;
 use crate::canopen::sdo::AbortCode;
 use crate::model::UnlockSet;
-use crate::plan::CheckedPlan;
+use crate::plan::{CheckedPlan, RigStanding};
 use crate::profile::Profile;
 
 pub use axis::{AxisConfig, AxisUnits};
@@ -376,6 +376,16 @@ impl Rig {
 
     pub fn config(&self) -> &RigConfig {
         &self.config
+    }
+
+    /// The rig as a plan's check sees it: the lock pattern it holds and where its axes
+    /// stand now (theta1..3 rad, delta1..3 m, from the last feedback).
+    pub fn standing(&self) -> RigStanding {
+        let status = self.status.borrow();
+        RigStanding {
+            unlocked: self.config.unlocked,
+            position: std::array::from_fn(|i| status.axes.get(i).map_or(0.0, |a| a.position)),
+        }
     }
 
     async fn call<T>(&self, make: impl FnOnce(Reply<T>) -> Cmd) -> Result<T, RigError> {

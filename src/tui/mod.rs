@@ -3,7 +3,6 @@
 //! script mode sends; `draw` reads state and changes nothing; `run` owns the terminal.
 
 mod app;
-pub mod bench;
 mod capture;
 mod geometry;
 pub mod keymap;

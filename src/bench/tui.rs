@@ -1,46 +1,23 @@
 //! `pkmctl bench tui`: the time to draw one frame into a TestBackend.
 
-use super::app::{App, TaskEntry, View};
-use super::render::draw;
 use crate::console::session::Snapshot;
 use crate::console::{Console, State};
-use crate::model::{Task, UnlockSet};
-use crate::plan::Plan;
-use crate::profile::{Profile, TaskFile};
-use crate::resolve::{FINE_SAMPLES, Objective, ProblemSpec, SchemeKind, Weights};
+use crate::model::UnlockSet;
+use crate::profile::Profile;
+use crate::resolve::SchemeKind;
+use crate::tui::{App, TaskEntry, View, draw};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-fn profile_path() -> PathBuf {
-    let local = PathBuf::from("profiles/usp-3prrr.toml");
-    if local.exists() {
-        local
-    } else {
-        PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/profiles/usp-3prrr.toml"
-        ))
-    }
-}
 
 /// A snapshot with the paper's 3PRRR ongoing plan on the paper's line (Table 5 decision
 /// variables, rounded), as the tests and the README use.
 pub fn demo_snapshot(profile: &Profile, tasks_dir: &Path) -> Option<Snapshot> {
-    let file = TaskFile::load(&TaskFile::resolve_path("paper-line", tasks_dir)).ok()?;
-    let task = Task::from_file(&file);
-    let problem = ProblemSpec {
-        profile,
-        task: &task,
-        unlocked: UnlockSet::ALL,
-        scheme: SchemeKind::Ongoing,
-        objective: Objective::Weighted,
-        weights: Weights::from(&profile.cost),
-    }
-    .problem(FINE_SAMPLES);
-    let plan = Plan::build(&problem, &task, &[0.036, 0.142, 0.29, 0.088, 0.091, 0.29]).ok()?;
+    let plan =
+        super::fixtures::paper_line_plan(profile, tasks_dir, &super::fixtures::PAPER_3PRRR_ONGOING)
+            .ok()?;
     let mut console = Console::new(profile.clone());
     console.selection.unlocked = UnlockSet::ALL;
     console.selection.scheme = SchemeKind::Ongoing;
@@ -60,7 +37,7 @@ pub fn demo_snapshot(profile: &Profile, tasks_dir: &Path) -> Option<Snapshot> {
 
 /// (width, height, median frame time) at 80x24 and 200x60, over every view.
 pub fn frame_times() -> Vec<(u16, u16, Duration)> {
-    let path = profile_path();
+    let path = crate::profile::default_profile_path();
     let Ok(profile) = Profile::load(&path) else {
         return Vec::new();
     };

@@ -1,332 +1,28 @@
-//! The fault campaign: every fault of the matrix injected into a whole session (console,
-//! rig, simulated drives on the simulated bus, recorder) during connect, homing, jog or
-//! execution, and what came of it — the state and reason the console reached, how long the
-//! rig took to notice and to bring every axis to rest with its power stage off (on the sim
-//! clock), whether the session log holds the fault, and whether a reset recovers.
-//!
-//! Each case runs on a paused tokio clock (build the runtime with
-//! [`paused_runtime`]), except the slcan adapter case, which needs real TCP and so runs in
-//! real time. `pkmctl bench faults` prints [`matrix`] run through [`run_case`]; the tests
-//! run the same cases and assert on [`Outcome::failures`].
+//! One case of the campaign on a paused clock: a session on the simulated rig brought to the
+//! case's phase, its fault injected as its row says, the outcome judged against the row's
+//! expectation, the fault lifted, and a reset tried.
 
+use super::{Campaign, Case, Expect, Injection, Outcome, Phase, paused_runtime};
 use crate::can::{Faults, SimBus};
 use crate::console::session::{self, SessionHandle, SessionHooks, SessionOptions, Snapshot};
-use crate::console::{Command, Selection, State};
-use crate::plan::{Plan, PlanningError};
+use crate::console::{Command, State};
 use crate::profile::{AxisKind, Profile};
 use crate::record::{RecorderOptions, read_log};
 use crate::resolve::SchemeKind;
-use crate::sim::{DriveHandle, InjectedFault, SimRig};
+use crate::sim::{DriveHandle, SimRig};
 use crate::wiring::BusOpener;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::time::Instant;
 
-/// What goes wrong.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// delta2's drive (node 5) stops sending heartbeats.
-    HeartbeatLost,
-    /// theta2's drive (node 2) reports a following error (EMCY 0x8611).
-    FollowingError,
-    /// theta2's drive reports an IPM buffer underflow (EMCY 0xFF0C).
-    BufferUnderflow,
-    /// theta2's drive reports over-current (EMCY 0x2310).
-    OverCurrent,
-    /// theta2's drive reports its negative limit switch (EMCY 0xFF06).
-    LimitSwitch,
-    /// The bus goes bus-off: no frame gets through any more.
-    BusOff,
-    /// The controllers report error passive (frames still flow).
-    ErrorPassive,
-    /// This percentage of frames is lost.
-    FrameLoss(u8),
-    /// theta3's drive (node 3) does not answer SDO during connect.
-    SdoTimeout,
-    /// theta3's drive refuses the TPDO2 mapping (0x1A01) with an SDO abort during connect.
-    SdoAbort,
-    /// delta1's drive (node 4) power-cycles: boot-up frame, configuration lost.
-    DriveReboot,
-    /// The slcan adapter's TCP connection closes.
-    SlcanClosed,
-    /// The operator's terminal hangs up.
-    Sighup,
-    /// pkmctl is asked to terminate.
-    Sigterm,
-    /// The TUI panics while drawing.
-    TuiPanic,
-    /// The disk holding the session log fills up.
-    LogDiskFull,
-    /// The session log cannot be created.
-    LogUnwritable,
-    /// The operator cancels the optimiser.
-    OptimiserCancel,
-}
-
-impl Fault {
-    pub fn name(&self) -> String {
-        match self {
-            Fault::HeartbeatLost => "heartbeat lost (delta2)".into(),
-            Fault::FollowingError => "EMCY following error (theta2)".into(),
-            Fault::BufferUnderflow => "EMCY IPM buffer underflow (theta2)".into(),
-            Fault::OverCurrent => "EMCY over-current (theta2)".into(),
-            Fault::LimitSwitch => "EMCY limit switch (theta2)".into(),
-            Fault::BusOff => "bus-off".into(),
-            Fault::ErrorPassive => "error passive".into(),
-            Fault::FrameLoss(p) => format!("{p} % frame loss"),
-            Fault::SdoTimeout => "SDO timeout (theta3)".into(),
-            Fault::SdoAbort => "SDO abort 0x06040041 (theta3)".into(),
-            Fault::DriveReboot => "drive reboot (delta1)".into(),
-            Fault::SlcanClosed => "slcan adapter TCP closed".into(),
-            Fault::Sighup => "SIGHUP (terminal lost)".into(),
-            Fault::Sigterm => "SIGTERM".into(),
-            Fault::TuiPanic => "panic in the TUI".into(),
-            Fault::LogDiskFull => "log disk full".into(),
-            Fault::LogUnwritable => "log file unwritable".into(),
-            Fault::OptimiserCancel => "optimiser cancelled".into(),
-        }
-    }
-
-    /// Whether the console can still reach the drives after this fault; if not, the drives
-    /// stop on their own heartbeat watchdog (0x1016) and the deadline counts from the fault.
-    fn cuts_the_bus(&self) -> bool {
-        matches!(self, Fault::BusOff | Fault::SlcanClosed)
-    }
-
-    /// What the reason must name.
-    fn names(&self) -> &'static [&'static str] {
-        match self {
-            Fault::HeartbeatLost => &["delta2", "heartbeat"],
-            Fault::FollowingError => &["theta2", "0x8611"],
-            Fault::BufferUnderflow => &["theta2", "0xFF0C"],
-            Fault::OverCurrent => &["theta2", "0x2310"],
-            Fault::LimitSwitch => &["theta2", "0xFF06"],
-            Fault::BusOff => &["bus-off"],
-            Fault::ErrorPassive => &["error passive"],
-            Fault::FrameLoss(_) => &[],
-            Fault::SdoTimeout => &["theta3", "timeout"],
-            Fault::SdoAbort => &["theta3", "0x06040041"],
-            Fault::DriveReboot => &["delta1", "boot-up"],
-            Fault::SlcanClosed => &["closed"],
-            Fault::Sighup => &["SIGHUP"],
-            Fault::Sigterm => &["SIGTERM"],
-            Fault::TuiPanic => &["panic"],
-            Fault::LogDiskFull => &["session log failed", "No space left"],
-            Fault::LogUnwritable => &["cannot record"],
-            Fault::OptimiserCancel => &["cancelled"],
-        }
-    }
-}
-
-/// When the fault strikes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    Connect,
-    Homing,
-    Jog,
-    Execution,
-    Planning,
-}
-
-impl Phase {
-    pub fn name(&self) -> &'static str {
-        match self {
-            Phase::Connect => "connect",
-            Phase::Homing => "homing",
-            Phase::Jog => "jog",
-            Phase::Execution => "execution",
-            Phase::Planning => "planning",
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Case {
-    pub fault: Fault,
-    pub phase: Phase,
-}
-
-impl Case {
-    /// A stable identifier, e.g. `heartbeat-lost@execution`, for `--case` and test names.
-    pub fn id(&self) -> String {
-        let f: String = self
-            .fault
-            .name()
-            .split(" (")
-            .next()
-            .unwrap_or("")
-            .to_lowercase()
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
-            .collect();
-        let f = f.split('-').filter(|s| !s.is_empty()).collect::<Vec<_>>();
-        format!("{}@{}", f.join("-"), self.phase.name())
-    }
-}
-
-/// Every case of the campaign.
-pub fn matrix() -> Vec<Case> {
-    let on_the_bus = [
-        Fault::HeartbeatLost,
-        Fault::FollowingError,
-        Fault::BufferUnderflow,
-        Fault::OverCurrent,
-        Fault::LimitSwitch,
-        Fault::BusOff,
-        Fault::ErrorPassive,
-        Fault::FrameLoss(1),
-        Fault::FrameLoss(10),
-        Fault::FrameLoss(50),
-        Fault::DriveReboot,
-    ];
-    let mut out = Vec::new();
-    for phase in [Phase::Execution, Phase::Jog, Phase::Homing] {
-        for fault in on_the_bus {
-            out.push(Case { fault, phase });
-        }
-    }
-    for fault in [Fault::SdoTimeout, Fault::SdoAbort, Fault::LogUnwritable] {
-        out.push(Case {
-            fault,
-            phase: Phase::Connect,
-        });
-    }
-    for fault in [
-        Fault::SlcanClosed,
-        Fault::Sighup,
-        Fault::Sigterm,
-        Fault::TuiPanic,
-        Fault::LogDiskFull,
-    ] {
-        out.push(Case {
-            fault,
-            phase: Phase::Execution,
-        });
-    }
-    out.push(Case {
-        fault: Fault::OptimiserCancel,
-        phase: Phase::Planning,
-    });
-    out
-}
-
-/// What a case came to.
-#[derive(Debug, Clone)]
-pub struct Outcome {
-    pub case: Case,
-    /// The console's state after the fault (before any reset).
-    pub state: State,
-    pub reason: String,
-    /// From the fault to the console faulted or e-stopped, s (sim clock).
-    pub detected_s: Option<f64>,
-    /// From the detection (or the fault, where the bus is cut) to every axis at rest with
-    /// its power stage off, s.
-    pub stopped_s: Option<f64>,
-    /// The deadline `stopped_s` is held to, s.
-    pub deadline_s: f64,
-    /// Whether the session log holds the fault.
-    pub logged: bool,
-    /// None: no reset attempted (not safe, or the console has exited).
-    pub recovered: Option<bool>,
-    /// What the criteria found wrong; empty means the case passed.
-    pub failures: Vec<String>,
-    pub note: String,
-}
-
-impl Outcome {
-    pub fn passed(&self) -> bool {
-        self.failures.is_empty()
-    }
-
-    /// One row of the table `pkmctl bench faults` prints.
-    pub fn row(&self) -> String {
-        let ms = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |s| format!("{:.1}", s * 1e3));
-        format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
-            self.case.fault.name(),
-            self.case.phase.name(),
-            self.state,
-            ms(self.detected_s),
-            ms(self.stopped_s),
-            if self.logged { "yes" } else { "no" },
-            match self.recovered {
-                Some(true) => "yes",
-                Some(false) => "no",
-                None => "n/a",
-            },
-            if self.passed() {
-                self.note.clone()
-            } else {
-                format!("FAILED: {}", self.failures.join("; "))
-            }
-        )
-    }
-}
-
-pub const TABLE_HEADER: &str = "| fault | injected during | console | detected (ms) | all axes stopped (ms) | in the log | reset recovers | note |\n|---|---|---|---|---|---|---|---|";
-
-/// A current-thread tokio runtime on a paused clock: the sim and the watchdogs run on
-/// simulated time, as fast as the machine allows, and the same on every run.
-pub fn paused_runtime() -> std::io::Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .start_paused(true)
-        .build()
-}
-
-/// What every case shares: the profile, where logs go, and the plan (optimised once).
-pub struct Campaign {
-    pub profile: Profile,
-    pub profile_path: PathBuf,
-    pub log_root: PathBuf,
-    plan: Arc<OnceLock<Result<Plan, PlanningError>>>,
-}
-
-impl Campaign {
-    pub fn new(profile_path: &Path, log_root: &Path) -> anyhow::Result<Campaign> {
-        let profile = Profile::load(profile_path)?;
-        Ok(Campaign {
-            profile,
-            profile_path: profile_path.to_path_buf(),
-            log_root: log_root.to_path_buf(),
-            plan: Arc::new(OnceLock::new()),
-        })
-    }
-
-    /// Plans through the optimiser the first time, then hands out the same plan.
-    fn planner(&self) -> session::Planner {
-        let cache = self.plan.clone();
-        let profile = self.profile.clone();
-        let tasks = crate::profile::TaskFile::tasks_dir_of(&self.profile_path);
-        Arc::new(move |sel: &Selection| {
-            cache
-                .get_or_init(|| {
-                    let (tx, _rx) = tokio::sync::mpsc::unbounded_channel();
-                    crate::console::optimiser::plan_selection(
-                        &profile,
-                        &tasks,
-                        sel,
-                        &AtomicBool::new(false),
-                        &tx,
-                    )
-                })
-                .clone()
-        })
-    }
-
-    fn log_dir(&self, case: &Case) -> PathBuf {
-        self.log_root.join(case.id().replace('@', "-at-"))
-    }
-}
-
 /// The simulated rig's drives, as the session spawns them.
 #[derive(Clone, Default)]
-struct Drives(Arc<Mutex<Vec<DriveHandle>>>);
+pub(super) struct Drives(Arc<Mutex<Vec<DriveHandle>>>);
 
 impl Drives {
-    fn of(sim: &SimRig) -> Drives {
+    pub(super) fn of(sim: &SimRig) -> Drives {
         Drives(Arc::new(Mutex::new(
             sim.nodes()
                 .iter()
@@ -360,8 +56,9 @@ impl Drives {
 /// Runs one case (not the slcan one: see [`run_slcan_case`]) on the current runtime, which
 /// should be [`paused_runtime`].
 pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
-    if case.fault == Fault::SlcanClosed {
-        return run_slcan_case(c).await;
+    let inj = case.fault.injection;
+    if case.real_time() {
+        return super::run_slcan_case(c, case).await;
     }
     let mut profile = c.profile.clone();
     if case.phase == Phase::Homing {
@@ -378,13 +75,13 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
     sim_opts.unlocked = crate::model::UnlockSet::ALL;
     let sim = SimRig::spawn_with(&profile, &bus, sim_opts);
     let drives = Drives::of(&sim);
-    if case.fault == Fault::SdoAbort
-        && let Some(d) = drives.get(3)
+    if let Injection::SdoRefused { node, index, abort } = inj
+        && let Some(d) = drives.get(node)
     {
-        d.refuse_sdo(Some((0x1A01, 0x0604_0041)));
+        d.refuse_sdo(Some((index, abort)));
     }
     let cap = Arc::new(AtomicU64::new(u64::MAX));
-    let log_dir = if case.fault == Fault::LogUnwritable {
+    let log_dir = if inj == Injection::LogUnwritable {
         // A directory below a regular file cannot be created, even by root.
         let blocker = c.log_dir(&case);
         let _ = std::fs::remove_dir_all(&blocker);
@@ -398,7 +95,7 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
     };
     let opener = Arc::new(BusOpener::new("sim", &profile).on_sim_bus(bus.clone()));
     let hooks = SessionHooks {
-        planner: (case.fault != Fault::OptimiserCancel).then(|| c.planner()),
+        planner: (inj != Injection::OptimiserCancel).then(|| c.planner()),
         recorder: Some(RecorderOptions {
             quota_bytes: Some(cap.clone()),
             ..RecorderOptions::default()
@@ -428,31 +125,31 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
 }
 
 /// detected_s, stopped_s, deadline_s, recovered.
-type Parts = (Option<f64>, Option<f64>, f64, Option<bool>);
+pub(super) type Parts = (Option<f64>, Option<f64>, f64, Option<bool>);
 
-struct Run {
-    handle: SessionHandle,
-    drives: Drives,
-    bus: SimBus,
-    profile: Profile,
-    case: Case,
-    failures: Vec<String>,
-    note: String,
-    cap: Arc<AtomicU64>,
+pub(super) struct Run {
+    pub(super) handle: SessionHandle,
+    pub(super) drives: Drives,
+    pub(super) bus: SimBus,
+    pub(super) profile: Profile,
+    pub(super) case: Case,
+    pub(super) failures: Vec<String>,
+    pub(super) note: String,
+    pub(super) cap: Arc<AtomicU64>,
     /// The TUI loop of the terminal cases, its inputs, and the trigger of its panic.
-    tui: Option<tokio::task::JoinHandle<()>>,
-    tui_inputs: Option<tokio::sync::mpsc::UnboundedSender<crate::tui::Input>>,
-    panic_now: Arc<tokio::sync::Notify>,
+    pub(super) tui: Option<tokio::task::JoinHandle<()>>,
+    pub(super) tui_inputs: Option<tokio::sync::mpsc::UnboundedSender<crate::tui::Input>>,
+    pub(super) panic_now: Arc<tokio::sync::Notify>,
     /// The console after the fault, before any reset.
-    faulted_state: Option<State>,
-    faulted_reason: Option<String>,
+    pub(super) faulted_state: Option<State>,
+    pub(super) faulted_reason: Option<String>,
 }
 
 /// How long a step may take on the sim clock before the case is failed.
 const STEP: Duration = Duration::from_secs(30);
 
 impl Run {
-    fn new(
+    pub(super) fn new(
         handle: SessionHandle,
         drives: Drives,
         bus: SimBus,
@@ -481,7 +178,7 @@ impl Run {
         self.failures.push(what.into());
     }
 
-    async fn cmd(&mut self, c: Command) -> bool {
+    pub(super) async fn cmd(&mut self, c: Command) -> bool {
         if let Err(r) = self.handle.submit(c).await {
             self.fail(format!("refused: {r}"));
             return false;
@@ -490,7 +187,7 @@ impl Run {
     }
 
     /// Wait for a state other than `busy`; true if it is `want`.
-    async fn settle(&mut self, want: State) -> bool {
+    pub(super) async fn settle(&mut self, want: State) -> bool {
         let snap = self.wait_not_transient().await;
         if snap.console.state != want {
             self.fail(format!(
@@ -520,7 +217,7 @@ impl Run {
         }
     }
 
-    async fn plan(&mut self) -> bool {
+    pub(super) async fn plan(&mut self) -> bool {
         for c in [
             Command::Unlock(crate::model::UnlockSet::ALL),
             Command::Scheme(SchemeKind::Ongoing),
@@ -533,7 +230,7 @@ impl Run {
         self.settle(State::Planned).await
     }
 
-    async fn connect_home(&mut self) -> bool {
+    pub(super) async fn connect_home(&mut self) -> bool {
         self.cmd(Command::Connect).await
             && self.settle(State::Connected).await
             && self.cmd(Command::Home).await
@@ -547,7 +244,7 @@ impl Run {
             None => return (None, None, 0.0, None),
         };
         let (detected, stopped) = self.watch(injected).await;
-        if matches!(case.fault, Fault::FrameLoss(_)) && detected.is_none() {
+        if case.fault.expect == Expect::RideThroughOrStop && detected.is_none() {
             // Riding through the losses: let the motion end as it would.
             let _ = self.wait_not_transient().await;
         }
@@ -556,7 +253,7 @@ impl Run {
         let snap = self.handle.snapshot();
         let detected_s = detected.map(|t| (t - injected).as_secs_f64());
         let stopped_s = stopped.map(|t| {
-            let from = if case.fault.cuts_the_bus() {
+            let from = if case.fault.injection.cuts_the_bus() {
                 injected
             } else {
                 detected.unwrap_or(injected)
@@ -575,13 +272,13 @@ impl Run {
     async fn prepare_and_inject(&mut self) -> Option<(Instant, f64)> {
         let case = self.case;
         let reaction = self.profile.limits.reaction_time_s;
-        let deadline = if case.fault.cuts_the_bus() {
+        let deadline = if case.fault.injection.cuts_the_bus() {
             // Nothing reaches the drives: their consumer of our heartbeat stops them.
             f64::from(self.profile.bus.heartbeat_timeout_ms) / 1e3 + reaction
         } else {
             reaction
         };
-        if case.fault == Fault::OptimiserCancel {
+        if case.fault.injection == Injection::OptimiserCancel {
             // Choose the 3PRRR first (the lock pattern is fixed while connected), then
             // optimise on the connected rig and cancel at once.
             for c in [
@@ -605,10 +302,11 @@ impl Run {
         if case.phase == Phase::Connect {
             let at = Instant::now();
             // The SDO abort is armed on the drive and the unwritable log dir made at setup.
-            if case.fault == Fault::SdoTimeout {
+            if let Injection::SdoSilent { node } = case.fault.injection {
+                let response = 0x580 + u16::from(node);
                 self.bus.set_faults(Faults {
                     drop_fraction: 1.0,
-                    ids: Some(0x583..=0x583),
+                    ids: Some(response..=response),
                     ..Faults::default()
                 });
             }
@@ -628,7 +326,7 @@ impl Run {
         if !ready {
             return None;
         }
-        if matches!(case.fault, Fault::Sighup | Fault::Sigterm | Fault::TuiPanic) {
+        if case.fault.injection.needs_tui() {
             self.start_tui();
         }
         match case.phase {
@@ -688,38 +386,37 @@ impl Run {
     }
 
     fn inject(&mut self) {
-        match self.case.fault {
-            Fault::HeartbeatLost => self.drive(5).set_heartbeat_muted(true),
-            Fault::FollowingError => self.drive(2).inject_fault(InjectedFault::FollowingError),
-            Fault::BufferUnderflow => self
-                .drive(2)
-                .inject_fault(InjectedFault::Code(crate::canopen::emcy::codes::IPM_BUFFER)),
-            Fault::OverCurrent => self.drive(2).inject_fault(InjectedFault::OverCurrent),
-            Fault::LimitSwitch => self.drive(2).inject_fault(InjectedFault::NegativeLimit),
-            Fault::BusOff => self.bus.set_bus_off(true),
-            Fault::ErrorPassive => self.bus.set_error_passive(),
-            Fault::FrameLoss(p) => self.bus.set_drop_fraction(f64::from(p) / 100.0),
-            Fault::DriveReboot => self.drive(4).reboot(),
+        match self.case.fault.injection {
+            Injection::HeartbeatMuted { node } => self.drive(node).set_heartbeat_muted(true),
+            Injection::DriveFault { node, fault } => self.drive(node).inject_fault(fault),
+            Injection::BusOff => self.bus.set_bus_off(true),
+            Injection::ErrorPassive => self.bus.set_error_passive(),
+            Injection::FrameLoss { percent } => {
+                self.bus.set_drop_fraction(f64::from(percent) / 100.0)
+            }
+            Injection::DriveReboot { node } => self.drive(node).reboot(),
             // What the TUI's signal forwarder sends on these signals.
-            Fault::Sighup => self.tui_input(crate::tui::Input::Lost(crate::tui::SIGHUP.into())),
-            Fault::Sigterm => self.tui_input(crate::tui::Input::Lost(crate::tui::SIGTERM.into())),
-            Fault::TuiPanic => self.panic_now.notify_one(),
+            Injection::TerminalSignal { signal } => {
+                self.tui_input(crate::tui::Input::Lost(signal.into()))
+            }
+            Injection::TuiPanic => self.panic_now.notify_one(),
             // The disk is full from now on.
-            Fault::LogDiskFull => self.cap.store(0, Ordering::SeqCst),
-            Fault::SdoTimeout
-            | Fault::SdoAbort
-            | Fault::LogUnwritable
-            | Fault::SlcanClosed
-            | Fault::OptimiserCancel => {}
+            Injection::LogDiskFull => self.cap.store(0, Ordering::SeqCst),
+            // Armed before the phase (at setup or at the connect), or run apart.
+            Injection::SdoSilent { .. }
+            | Injection::SdoRefused { .. }
+            | Injection::LogUnwritable
+            | Injection::SlcanClosed
+            | Injection::OptimiserCancel => {}
         }
     }
 
     /// Polls every millisecond of sim time: when the console reached faulted or e-stopped,
     /// when every axis was at rest and off. Ends early if the motion ends without a fault.
-    async fn watch(&self, injected: Instant) -> (Option<Instant>, Option<Instant>) {
+    pub(super) async fn watch(&self, injected: Instant) -> (Option<Instant>, Option<Instant>) {
         let mut detected = None;
         let mut stopped = None;
-        let loss = matches!(self.case.fault, Fault::FrameLoss(_));
+        let loss = self.case.fault.expect == Expect::RideThroughOrStop;
         // Losses may strike late: a homing runs for seconds.
         let horizon = injected + if loss { STEP } else { Duration::from_secs(3) };
         let expects_stop = !matches!(self.case.phase, Phase::Connect | Phase::Planning);
@@ -748,7 +445,7 @@ impl Run {
         (detected, stopped)
     }
 
-    fn judge(
+    pub(super) fn judge(
         &mut self,
         snap: &Snapshot,
         detected_s: Option<f64>,
@@ -759,8 +456,8 @@ impl Run {
         let st = snap.console.state;
         let reason = snap.console.reason.clone();
         let expect_stop = !matches!(case.phase, Phase::Connect | Phase::Planning);
-        match case.fault {
-            Fault::OptimiserCancel => {
+        match case.fault.expect {
+            Expect::NoPlan { .. } => {
                 if st.is_transient() || snap.console.plan.is_some() {
                     self.fail(format!("still {st} with a plan after cancel"));
                 }
@@ -769,25 +466,26 @@ impl Run {
                 }
                 self.note = "no plan; nothing moves".into();
             }
-            Fault::LogUnwritable => {
-                if !self.note.contains("cannot record") {
+            Expect::ConnectRefused { names } => {
+                if let Some(n) = names.iter().find(|n| !self.note.contains(*n)) {
                     self.fail(format!(
-                        "connect was not refused for the unwritable log ({st}: {reason})"
+                        "connect was not refused naming `{n}` ({st}: {reason}; {})",
+                        self.note
                     ));
                 }
                 if snap.console.connected {
                     self.fail("connected to the rig without a session log");
                 }
             }
-            Fault::FrameLoss(_) if st == State::Done || st == State::Ready => {
+            Expect::RideThroughOrStop if st == State::Done || st == State::Ready => {
                 // The protocol rode through the losses (SDO and heartbeats have margins).
                 self.note = format!("rode through: {}", reason);
             }
-            _ => {
+            Expect::Stop { .. } | Expect::RideThroughOrStop => {
                 if !matches!(st, State::Faulted | State::EStopped) {
                     self.fail(format!("console {st} ({reason}), not faulted or e-stopped"));
                 }
-                for n in case.fault.names() {
+                for n in case.fault.expect.names() {
                     if !reason.contains(n) && !snap.console.faults.iter().any(|f| f.contains(n)) {
                         self.fail(format!("the reason does not name `{n}`: {reason}"));
                     }
@@ -808,7 +506,7 @@ impl Run {
                 } else if !self.drives.all_at_rest() {
                     self.fail("an axis moved");
                 }
-                if case.fault.cuts_the_bus() {
+                if case.fault.injection.cuts_the_bus() {
                     self.note = "stopped by the drives' own heartbeat watchdog (0x1016)".into();
                 }
             }
@@ -817,7 +515,7 @@ impl Run {
 
     async fn recover(&mut self) -> Option<bool> {
         let case = self.case;
-        if matches!(case.fault, Fault::Sighup | Fault::Sigterm | Fault::TuiPanic) {
+        if case.fault.injection.ends_the_console() {
             // The console has left (that is the reaction); a restart is the recovery.
             return None;
         }
@@ -825,17 +523,18 @@ impl Run {
         if !matches!(st, State::Faulted | State::EStopped) {
             return None;
         }
-        match case.fault {
-            Fault::HeartbeatLost => self.drive(5).set_heartbeat_muted(false),
-            Fault::FrameLoss(_) => self.bus.set_drop_fraction(0.0),
-            Fault::BusOff => self.bus.set_bus_off(false),
-            Fault::SdoTimeout => self.bus.set_faults(Faults::default()),
-            Fault::SdoAbort => {
-                if let Some(d) = self.drives.get(3) {
+        // Lift the fault; a drive's own fault is cleared by the reset itself.
+        match case.fault.injection {
+            Injection::HeartbeatMuted { node } => self.drive(node).set_heartbeat_muted(false),
+            Injection::FrameLoss { .. } => self.bus.set_drop_fraction(0.0),
+            Injection::BusOff => self.bus.set_bus_off(false),
+            Injection::SdoSilent { .. } => self.bus.set_faults(Faults::default()),
+            Injection::SdoRefused { node, .. } => {
+                if let Some(d) = self.drives.get(node) {
                     d.refuse_sdo(None);
                 }
             }
-            Fault::LogDiskFull => {
+            Injection::LogDiskFull => {
                 // While the disk is full a reset must be refused (no new log can be written).
                 if self.handle.submit(Command::Reset).await.is_ok() {
                     self.fail("reset accepted while the log disk is full");
@@ -851,8 +550,10 @@ impl Run {
         }
         let snap = self.wait_not_transient().await;
         let mut st = snap.console.state;
-        let needs_reconnect = matches!(case.fault, Fault::DriveReboot | Fault::BusOff)
-            || (snap.console.connected && st == State::Faulted);
+        let needs_reconnect = matches!(
+            case.fault.injection,
+            Injection::DriveReboot { .. } | Injection::BusOff
+        ) || (snap.console.connected && st == State::Faulted);
         if needs_reconnect && snap.console.connected {
             let _ = self.handle.submit(Command::Disconnect).await;
             tokio::time::sleep(Duration::from_millis(100)).await;
@@ -877,15 +578,17 @@ impl Run {
         Some(st == State::Ready)
     }
 
-    fn outcome(&mut self, parts: Parts) -> Outcome {
+    pub(super) fn outcome(&mut self, parts: Parts) -> Outcome {
         let (detected_s, stopped_s, deadline_s, recovered) = parts;
         let snap = self.handle.snapshot();
         let logged = self.log_holds_fault(&snap);
-        let rode_through = matches!(self.case.fault, Fault::FrameLoss(_)) && detected_s.is_none();
-        if !logged && self.case.fault != Fault::LogUnwritable && !rode_through {
+        let expect = self.case.fault.expect;
+        let rode_through = expect == Expect::RideThroughOrStop && detected_s.is_none();
+        let refused = matches!(expect, Expect::ConnectRefused { .. });
+        if !logged && !refused && !rode_through {
             self.fail("the session log does not hold the fault");
         }
-        if recovered == Some(false) && self.case.fault != Fault::LogUnwritable {
+        if recovered == Some(false) && !refused {
             self.fail(format!(
                 "reset did not recover ({}: {})",
                 snap.console.state, snap.console.reason
@@ -948,15 +651,15 @@ impl Run {
         let Ok(summary) = read_log(path) else {
             return false;
         };
-        let names = self.case.fault.names();
+        let names = self.case.fault.expect.names();
         summary.faults.iter().any(|f| {
             let text = format!("{} {}", f.source, f.text);
             names.is_empty() || names.iter().any(|n| text.contains(n))
-        }) || (self.case.fault == Fault::OptimiserCancel
+        }) || (matches!(self.case.fault.expect, Expect::NoPlan { .. })
             && summary.messages.iter().any(|m| {
                 m.message
                     .as_ref()
-                    .is_some_and(|x| format!("{x:?}").contains("cancelled"))
+                    .is_some_and(|x| names.iter().any(|n| format!("{x:?}").contains(n)))
             }))
     }
 }
@@ -973,7 +676,7 @@ impl Drives {
 /// Runs `case` on the runtime it needs: a paused clock, or real time for the slcan case
 /// (real TCP does not mix with a paused clock).
 pub fn run_case_blocking(c: &Campaign, case: Case) -> anyhow::Result<Outcome> {
-    let rt = if case.fault == Fault::SlcanClosed {
+    let rt = if case.real_time() {
         tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
@@ -982,120 +685,4 @@ pub fn run_case_blocking(c: &Campaign, case: Case) -> anyhow::Result<Outcome> {
         paused_runtime()?
     };
     Ok(rt.block_on(run_case(c, case)))
-}
-
-/// The slcan adapter case, in real time: the simulated drives sit behind a second slcan
-/// client of an slcan TCP hub (as behind a USB-CAN adapter on the rig), the console
-/// connects with `slcan+tcp:`; the fault closes the hub, cutting both TCP connections.
-pub async fn run_slcan_case(c: &Campaign) -> Outcome {
-    use crate::can::CanTransport;
-    use crate::can::slcan::{SlcanHub, SlcanTransport};
-    let case = Case {
-        fault: Fault::SlcanClosed,
-        phase: Phase::Execution,
-    };
-    let fail_early = |why: String| Outcome {
-        case,
-        state: State::Idle,
-        reason: why.clone(),
-        detected_s: None,
-        stopped_s: None,
-        deadline_s: 0.0,
-        logged: false,
-        recovered: None,
-        failures: vec![why],
-        note: String::new(),
-    };
-    let hub = match SlcanHub::start().await {
-        Ok(h) => h,
-        Err(e) => return fail_early(format!("slcan hub: {e}")),
-    };
-    // Real time on a shared machine: heartbeats with more slack than the rig's 150 ms (600 ms
-    // timeout), so a busy scheduler is not taken for a lost drive before the fault.
-    let mut profile = c.profile.clone();
-    profile.bus.heartbeat_period_ms = 100;
-    profile.bus.heartbeat_timeout_ms = 600;
-    let bus = SimBus::new();
-    let mut opts = crate::sim::SimOptions::from_profile(&profile);
-    opts.unlocked = crate::model::UnlockSet::ALL;
-    let sim = SimRig::spawn_with(&profile, &bus, opts);
-    let adapter = match SlcanTransport::open_tcp(
-        &hub.uri(),
-        &hub.addr().to_string(),
-        crate::can::Bitrate::B1M,
-    )
-    .await
-    {
-        Ok(a) => Arc::new(a),
-        Err(e) => return fail_early(format!("rig-side adapter: {e}")),
-    };
-    let port = Arc::new(bus.connect("adapter"));
-    // The adapter on the rig side relays between its TCP line and the drives' bus.
-    let (a, p) = (adapter.clone(), port.clone());
-    let up = tokio::spawn(async move {
-        while let Ok(f) = p.recv().await {
-            if a.send(f).await.is_err() {
-                break;
-            }
-        }
-    });
-    let (a, p) = (adapter.clone(), port.clone());
-    let down = tokio::spawn(async move {
-        while let Ok(f) = a.recv().await {
-            if p.send(f).await.is_err() {
-                break;
-            }
-        }
-    });
-    let drives = Drives::of(&sim);
-    let log_dir = c.log_dir(&case);
-    let _ = std::fs::remove_dir_all(&log_dir);
-    let (handle, join) = crate::wiring::spawn_session_with(
-        SessionOptions {
-            profile: profile.clone(),
-            profile_path: c.profile_path.clone(),
-            bus_uri: hub.uri(),
-            log_dir: Some(log_dir),
-        },
-        SessionHooks {
-            planner: Some(c.planner()),
-            ..SessionHooks::default()
-        },
-    );
-    let no_quota = Arc::new(AtomicU64::new(u64::MAX));
-    let mut run = Run::new(handle, drives, bus, profile.clone(), case, no_quota);
-    let mut hub = Some(hub);
-    let parts = async {
-        let reaction = run.profile.limits.reaction_time_s;
-        let deadline_s = f64::from(run.profile.bus.heartbeat_timeout_ms) / 1e3 + reaction;
-        if !(run.plan().await
-            && run.connect_home().await
-            && run.cmd(Command::GoToStart).await
-            && run.settle(State::Ready).await
-            && run.cmd(Command::Execute).await)
-        {
-            return (None, None, deadline_s, None);
-        }
-        tokio::time::sleep(Duration::from_millis(400)).await;
-        let injected = Instant::now();
-        drop(hub.take());
-        let (detected, stopped) = run.watch(injected).await;
-        tokio::time::sleep(Duration::from_millis(300)).await;
-        let snap = run.handle.snapshot();
-        run.faulted_state = Some(snap.console.state);
-        run.faulted_reason = Some(snap.console.reason.clone());
-        let detected_s = detected.map(|t| (t - injected).as_secs_f64());
-        let stopped_s = stopped.map(|t| (t - injected).as_secs_f64());
-        run.judge(&snap, detected_s, stopped_s, deadline_s);
-        // Recovery needs the adapter back: a new connection, which is the operator's call.
-        (detected_s, stopped_s, deadline_s, None)
-    }
-    .await;
-    let _ = run.handle.submit(Command::Quit).await;
-    let _ = tokio::time::timeout(Duration::from_secs(10), join).await;
-    let out = run.outcome(parts);
-    up.abort();
-    down.abort();
-    drop(sim);
-    out
 }

@@ -4,8 +4,8 @@
 
 use std::time::{Duration, Instant};
 
-use super::slcan::codec::{self, Command, Decoder, Event};
-use super::{Frame, SimBus};
+use crate::can::slcan::codec::{self, Command, Decoder, Event};
+use crate::can::{Frame, SimBus};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BenchReport {
