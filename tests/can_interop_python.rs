@@ -1,6 +1,6 @@
-//! pkmctl and python-can talking through the slcan hub. Needs a Python with
-//! python-can and pyserial (`.ci/interop-deps.sh`; `PKMCTL_PYTHON` picks the
-//! interpreter, default `python3`). Without them the test fails and says so.
+//! pkmctl and python-can talking through the slcan hub. Needs python-can and pyserial:
+//! `PKMCTL_PYTHON`, else `python3` if it has them, else a venv the tests set up under
+//! target/ (tests/interop/python.rs). Without Python and pip the test fails and says so.
 
 #[path = "interop/python.rs"]
 mod python;

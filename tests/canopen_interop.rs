@@ -4,9 +4,9 @@
 //! slcan hub — pkmctl through its `slcan+tcp:` transport, python through
 //! python-can's `slcan` interface on `socket://`. Real time, bounded timeouts.
 //!
-//! Needs python-can, canopen and pyserial: `.ci/interop-deps.sh` installs them
-//! (`PKMCTL_PYTHON` picks the interpreter, default `python3`). Without them the
-//! tests fail and say so; they are never skipped.
+//! Needs python-can, canopen and pyserial: `PKMCTL_PYTHON`, else `python3` if it has
+//! them, else a venv the tests set up under target/ (tests/interop/python.rs). Without
+//! Python and pip the tests fail and say so; they are never skipped.
 
 #[path = "interop/python.rs"]
 mod python;

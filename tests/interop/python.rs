@@ -8,12 +8,119 @@
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-/// The interpreter: `$PKMCTL_PYTHON`, else `python3` from `PATH`.
+/// Every module the interop peers import (import names).
+pub const MODULES: &[&str] = &["can", "canopen", "serial", "mcap"];
+
+/// The interpreter: `$PKMCTL_PYTHON`; else `python3` from `PATH` if it has the peers'
+/// packages; else a venv under target/ with the pinned packages of
+/// `tests/interop/requirements.txt`, made the first time (one test binary makes it while the
+/// others wait on a lock file), so `cargo test` needs nothing but Python with pip.
 pub fn python() -> String {
-    std::env::var("PKMCTL_PYTHON").unwrap_or_else(|_| "python3".into())
+    if let Ok(p) = std::env::var("PKMCTL_PYTHON") {
+        return p;
+    }
+    static PYTHON: OnceLock<String> = OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            if missing_modules("python3", MODULES).is_some_and(|m| m.is_empty()) {
+                "python3".into()
+            } else {
+                provisioned_venv()
+            }
+        })
+        .clone()
+}
+
+/// The venv of the interop tests under target/, created and filled if it lacks a module.
+fn provisioned_venv() -> String {
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let dir = root.join("interop-venv");
+    let bin = dir.join("bin").join("python");
+    let bin_s = bin.to_string_lossy().into_owned();
+    let _ = std::fs::create_dir_all(root);
+    let lock_path = root.join("interop-venv.lock");
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .unwrap_or_else(|e| panic!("cannot open {}: {e}", lock_path.display()));
+    // Held until the venv is complete; another test binary waits here.
+    // SAFETY: flock on a descriptor this function owns for its whole call.
+    let locked = unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX) };
+    assert_eq!(locked, 0, "cannot lock {}", lock_path.display());
+    if bin.exists() && missing_modules(&bin_s, MODULES).is_some_and(|m| m.is_empty()) {
+        return bin_s;
+    }
+    let run = |what: &str, cmd: &mut Command| {
+        let out = cmd
+            .stdin(Stdio::null())
+            .output()
+            .unwrap_or_else(|e| panic!("{what}: cannot run it ({e}); {FIX}"));
+        assert!(
+            out.status.success(),
+            "{what} failed ({}):\n{}{}\n{FIX}",
+            out.status,
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    eprintln!(
+        "interop tests: setting up {} with tests/interop/requirements.txt (once)",
+        dir.display()
+    );
+    if !bin.exists() {
+        run(
+            "python3 -m venv",
+            Command::new("python3").arg("-m").arg("venv").arg(&dir),
+        );
+    }
+    run(
+        "pip install -r tests/interop/requirements.txt",
+        Command::new(&bin)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "-r",
+            ])
+            .arg(script("requirements.txt"))
+            .env("PIP_ROOT_USER_ACTION", "ignore"),
+    );
+    bin_s
+}
+
+/// What the interop tests need, and how to get it.
+const FIX: &str = "the interop tests need Python 3 with pip (and its venv module): they install \
+    python-can, canopen, pyserial and mcap (tests/interop/requirements.txt) into a venv under \
+    target/ themselves; or run `.ci/interop-deps.sh`, or point PKMCTL_PYTHON at a Python that \
+    has them";
+
+/// The modules of `modules` that `python` cannot import; None if it does not run.
+fn missing_modules(python: &str, modules: &[&str]) -> Option<Vec<String>> {
+    let probe = "import importlib.util, sys\n\
+        print(' '.join(m for m in sys.argv[1:] if importlib.util.find_spec(m) is None))";
+    let out = Command::new(python)
+        .arg("-c")
+        .arg(probe)
+        .args(modules)
+        .stdin(Stdio::null())
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    Some(
+        String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .map(str::to_owned)
+            .collect(),
+    )
 }
 
 /// A script in `tests/interop/`.
@@ -24,31 +131,14 @@ pub fn script(name: &str) -> String {
 /// Panics, naming the fix, unless `python` runs and can import every module in
 /// `modules` (import names: `can`, `canopen`, `serial`).
 pub fn require_modules(python: &str, modules: &[&str]) {
-    const FIX: &str = "the interop tests need python-can, canopen, pyserial and mcap: run \
-        `.ci/interop-deps.sh` (it installs the pinned versions with pip), or point \
-        PKMCTL_PYTHON at a Python that has them";
-    let probe = "import importlib.util, sys\n\
-        print(' '.join(m for m in sys.argv[1:] if importlib.util.find_spec(m) is None))";
-    let out = Command::new(python)
-        .arg("-c")
-        .arg(probe)
-        .args(modules)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run Python `{python}` ({e}); {FIX}"));
-    let missing = String::from_utf8_lossy(&out.stdout)
-        .split_whitespace()
-        .collect::<Vec<_>>()
-        .join(", ");
-    assert!(
-        out.status.success(),
-        "Python `{python}` failed to check its modules: {}\n{FIX}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(
-        missing.is_empty(),
-        "Python `{python}` cannot import {missing}; {FIX}"
-    );
+    match missing_modules(python, modules) {
+        None => panic!("cannot run Python `{python}` or it failed to check its modules; {FIX}"),
+        Some(missing) => assert!(
+            missing.is_empty(),
+            "Python `{python}` cannot import {}; {FIX}",
+            missing.join(", ")
+        ),
+    }
 }
 
 /// A running Python peer. Its stdout and stderr are collected for failure messages;
