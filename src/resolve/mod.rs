@@ -2,6 +2,7 @@
 //! resulting trajectory; the optimiser (global then local) finds the best decision variables.
 //! CPU-heavy: runs on rayon/std threads, never on the async runtime.
 
+mod nested;
 mod objective;
 mod optimise;
 pub mod pareto;
@@ -9,8 +10,9 @@ mod samplings;
 mod scheme;
 pub mod study;
 
+pub use nested::optimise;
 pub use objective::{CostEval, Objective, ObjectiveParseError, Problem, Weights};
-pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, optimise};
+pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, search};
 pub use pareto::ParetoPoint;
 pub use samplings::{COARSE_SAMPLES, FINE_SAMPLES, MID_SAMPLES, ProblemSpec, Samplings};
 pub use scheme::{DeltaSampler, SamplerKind, Scheme, SchemeKind, SchemeParseError, ongoing_deltas};

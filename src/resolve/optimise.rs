@@ -52,6 +52,12 @@ pub struct OptimiseOptions {
     pub stall_generations: usize,
     /// Run the population on the rayon pool (both cores).
     pub parallel: bool,
+    /// Points to start from besides the random population (the optima of contained schemes,
+    /// lifted): the result is never worse than the best of them on the fine sampling.
+    pub warm_starts: Vec<Vec<f64>>,
+    /// At most this many evaluations in the local phase (Nelder-Mead and the compass polish);
+    /// unbounded by default.
+    pub local_budget: usize,
 }
 
 impl Default for OptimiseOptions {
@@ -62,6 +68,8 @@ impl Default for OptimiseOptions {
             max_generations: 300,
             stall_generations: 25,
             parallel: true,
+            warm_starts: Vec::new(),
+            local_budget: usize::MAX,
         }
     }
 }
@@ -97,15 +105,49 @@ impl Rng {
     }
 }
 
+/// Counts, reports, and keeps the best point seen scored on the fine sampling: the phases
+/// search on coarser samplings, whose costs are not the fine one, so each phase's best is
+/// offered here and the answer (and every reported cost) is the lowest fine score so far,
+/// which never rises.
 struct Tracker<'a> {
     start: Instant,
     evaluations: usize,
     history: Vec<(usize, f64)>,
     progress: &'a mut dyn FnMut(&Progress),
+    fine: &'a Problem,
+    ws: Workspace,
+    best: Option<(Vec<f64>, CostEval)>,
+    /// The last point offered, so an unchanged best is not scored again.
+    last_offered: Vec<f64>,
+    /// The evaluation count at which the local phase stops.
+    local_end: usize,
 }
 
 impl Tracker<'_> {
-    fn report(&mut self, phase: Phase, iteration: usize, best: &(Vec<f64>, CostEval)) {
+    /// `x`, scored on the fine sampling, becomes the best if it is lower.
+    fn offer(&mut self, x: &[f64]) {
+        if self.best.is_some() && x == self.last_offered.as_slice() {
+            return;
+        }
+        self.last_offered = x.to_vec();
+        let e = self.fine.cost(x, &mut self.ws);
+        self.evaluations += 1;
+        self.offer_scored(x, e);
+    }
+
+    /// As [`offer`](Self::offer), for a point already scored on the fine sampling.
+    fn offer_scored(&mut self, x: &[f64], e: CostEval) {
+        self.last_offered = x.to_vec();
+        if self.best.as_ref().is_none_or(|b| e.cost < b.1.cost) {
+            self.best = Some((x.to_vec(), e));
+        }
+    }
+
+    fn report(&mut self, phase: Phase, iteration: usize, phase_best: &(Vec<f64>, CostEval)) {
+        self.offer(&phase_best.0);
+        let Some(best) = self.best.clone() else {
+            return;
+        };
         self.history.push((self.evaluations, best.1.cost));
         (self.progress)(&Progress {
             phase,
@@ -114,7 +156,7 @@ impl Tracker<'_> {
             best_cost: best.1.cost,
             torque_term: best.1.torque_term,
             kappa_term: best.1.kappa_term,
-            best_x: best.0.clone(),
+            best_x: best.0,
             elapsed_s: self.start.elapsed().as_secs_f64(),
         });
     }
@@ -131,9 +173,11 @@ fn score_all(problem: &Problem, xs: &[Vec<f64>], parallel: bool) -> Vec<CostEval
     }
 }
 
-/// Minimise `fine`'s objective: the global phase scores on `coarse` (same problem, fewer samples),
-/// Nelder-Mead runs on `mid`, the final polish and the answer on `fine`. `cancel` is polled every iteration (well under 100 ms).
-pub fn optimise(
+/// Minimise `fine`'s objective for its own scheme alone (see [`super::optimise`] for the
+/// nested search): the global phase scores on `coarse` (same problem, fewer samples),
+/// Nelder-Mead runs on `mid`, the final polish and the answer on `fine`. `cancel` is polled
+/// every iteration (well under 100 ms).
+pub fn search(
     coarse: &Problem,
     mid: &Problem,
     fine: &Problem,
@@ -146,6 +190,11 @@ pub fn optimise(
         evaluations: 0,
         history: Vec::new(),
         progress,
+        fine,
+        ws: Workspace::new(),
+        best: None,
+        last_offered: Vec::new(),
+        local_end: usize::MAX,
     };
     let bounds = fine.bounds();
     let dim = bounds.len();
@@ -162,7 +211,9 @@ pub fn optimise(
     let lo: Vec<f64> = bounds.iter().map(|b| b[0]).collect();
     let hi: Vec<f64> = bounds.iter().map(|b| b[1]).collect();
 
-    // Global phase: DE/rand/1/bin with dithered F, on the coarse sampling.
+    // Global phase: DE/rand/1/bin with dithered F, on the coarse sampling. The warm starts
+    // take the first places of the population (selection keeps them until beaten) and are
+    // scored on the fine sampling at once, so the answer is never worse than they are.
     let mut pop: Vec<Vec<f64>> = (0..np)
         .map(|_| {
             (0..dim)
@@ -170,6 +221,11 @@ pub fn optimise(
                 .collect()
         })
         .collect();
+    for w in opts.warm_starts.iter().filter(|w| w.len() == dim) {
+        let mut member = w.clone();
+        project(&mut member, &lo, &hi);
+        t.offer(&member);
+    }
     let mut scores = score_all(coarse, &pop, opts.parallel);
     t.evaluations += np;
     let argmin = |s: &[CostEval]| {
@@ -272,6 +328,7 @@ pub fn optimise(
     }
     // Nelder-Mead on the coarse sampling from each start, then a compass polish of the best on
     // the fine sampling (the fine cost differs from the coarse one by ~1e-4 relative).
+    t.local_end = t.evaluations.saturating_add(opts.local_budget);
     let mut coarse_best: Option<(Vec<f64>, CostEval)> = None;
     let mut iteration = 0;
     for x0 in starts {
@@ -295,12 +352,16 @@ pub fn optimise(
             coarse_best = Some(local);
         }
     }
+    // Polish the local phase's best on the fine sampling; and the best seen, where that is
+    // another point and lower (a warm start can be): the better of the two polishes stands.
     let x0 = coarse_best.map_or(best.0, |b| b.0);
     let e0 = fine.cost(&x0, &mut ws);
     t.evaluations += 1;
-    let best = compass(
+    let seen = t.best.clone();
+    t.offer_scored(&x0, e0);
+    let mut best = compass(
         fine,
-        (x0, e0),
+        (x0.clone(), e0),
         &lo,
         &hi,
         1e-4,
@@ -309,9 +370,27 @@ pub fn optimise(
         &mut iteration,
         cancel,
     );
+    if let Some(seen) = seen.filter(|s| s.0 != x0 && s.1.cost < e0.cost) {
+        t.offer_scored(&best.0, best.1);
+        let other = compass(
+            fine,
+            seen,
+            &lo,
+            &hi,
+            1e-4,
+            &mut ws,
+            &mut t,
+            &mut iteration,
+            cancel,
+        );
+        if other.1.cost < best.1.cost {
+            best = other;
+        }
+    }
     if cancel.load(Ordering::Relaxed) {
         cancelled = true;
     }
+    t.offer_scored(&best.0, best.1);
     t.report(
         if cancelled {
             Phase::Cancelled
@@ -321,6 +400,7 @@ pub fn optimise(
         iteration,
         &best,
     );
+    let best = t.best.clone().unwrap_or(best);
     finish(t, best, cancelled)
 }
 
@@ -368,7 +448,7 @@ fn nelder_mead(
         }
         let before = best.1.cost;
         for _ in 0..200 * dim {
-            if cancel.load(Ordering::Relaxed) {
+            if cancel.load(Ordering::Relaxed) || t.evaluations >= t.local_end {
                 return best;
             }
             simplex.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
@@ -461,7 +541,7 @@ fn compass(
     let mut best = start;
     let mut step = first_step;
     while step > 1e-6 {
-        if cancel.load(Ordering::Relaxed) {
+        if cancel.load(Ordering::Relaxed) || t.evaluations >= t.local_end {
             break;
         }
         let mut improved = false;

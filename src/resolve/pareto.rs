@@ -3,8 +3,9 @@
 //! and the points no other point beats in both are the front. The `pareto` command line and
 //! the console's `pareto` command both run it.
 
+use super::nested::optimise;
 use super::objective::{Objective, Problem};
-use super::optimise::{OptimiseOptions, optimise};
+use super::optimise::OptimiseOptions;
 use std::sync::atomic::AtomicBool;
 
 /// One optimum of the sweep. Infeasible optima have infinite max torque and kappa.

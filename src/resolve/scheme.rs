@@ -197,6 +197,84 @@ impl Scheme {
         }
     }
 
+    /// The decision variables `x` of `from` (same machine, a scheme this one contains) as this
+    /// scheme's, giving the same motion of every axis: prepositioning's delta as ongoing's
+    /// delta0 = deltaf, ongoing's line as a spline's via points on it (a natural cubic spline
+    /// through collinear, equally spaced points is that line), a spline's values at this
+    /// spline's knots (the same spline where the knots of `from` are a subset, K+1 a multiple
+    /// of J+1: a natural spline is also the natural spline of its values at finer knots).
+    /// None where this scheme cannot hold `from`'s motion.
+    pub fn lift(&self, from: &Scheme, x: &[f64]) -> Option<Vec<f64>> {
+        let m = self.unlocked.len();
+        if from.unlocked != self.unlocked || x.len() != from.n_vars() {
+            return None;
+        }
+        // Each chain's delta as a function of the path parameter s in [0, 1].
+        let at = |k: usize, s: f64| -> f64 {
+            match from.kind {
+                SchemeKind::Prepositioning => x[k],
+                SchemeKind::Ongoing => x[k] + (x[m + k] - x[k]) * s,
+                SchemeKind::OngoingSpline { via } => {
+                    let mut pts = [0.0; 10];
+                    for (p, v) in pts.iter_mut().enumerate().take(via + 2) {
+                        *v = x[p * m + k];
+                    }
+                    natural_spline(&pts[..via + 2], s).0
+                }
+                SchemeKind::None => f64::NAN,
+            }
+        };
+        let exact = match (from.kind, self.kind) {
+            (a, b) if a == b => true,
+            (SchemeKind::Prepositioning, _) => true,
+            (SchemeKind::Ongoing, SchemeKind::OngoingSpline { .. }) => true,
+            (SchemeKind::OngoingSpline { via: j }, SchemeKind::OngoingSpline { via: k }) => {
+                (k + 1) % (j + 1) == 0
+            }
+            _ => false,
+        };
+        if !exact || m == 0 {
+            return None;
+        }
+        let points = match self.kind {
+            SchemeKind::None => return None,
+            SchemeKind::Prepositioning => 1,
+            SchemeKind::Ongoing => 2,
+            SchemeKind::OngoingSpline { via } => via + 2,
+        };
+        let mut out = vec![0.0; points * m];
+        // Clamped to the stroke: a knot value computed one rounding past its end would make
+        // the warm start infeasible.
+        let [lo, hi] = self.stroke_m;
+        for p in 0..points {
+            let s = if points == 1 {
+                0.0
+            } else {
+                p as f64 / (points - 1) as f64
+            };
+            for k in 0..m {
+                out[p * m + k] = at(k, s).clamp(lo, hi);
+            }
+        }
+        Some(out)
+    }
+
+    /// The schemes this one contains (their every motion is one of its own), whose optima warm
+    /// start it: prepositioning in ongoing, ongoing in every spline, spline:K in spline:2K+1.
+    pub fn contained(&self) -> Vec<SchemeKind> {
+        match self.kind {
+            SchemeKind::None | SchemeKind::Prepositioning => vec![],
+            SchemeKind::Ongoing => vec![SchemeKind::Prepositioning],
+            SchemeKind::OngoingSpline { via } => {
+                let mut v = vec![SchemeKind::Ongoing];
+                if via >= 3 && via % 2 == 1 {
+                    v.push(SchemeKind::OngoingSpline { via: (via - 1) / 2 });
+                }
+                v
+            }
+        }
+    }
+
     /// An initial guess: every variable at `delta`.
     pub fn constant(&self, delta: f64) -> Vec<f64> {
         vec![delta; self.n_vars()]
@@ -297,15 +375,15 @@ fn natural_spline(y: &[f64], s: f64) -> (f64, f64, f64) {
     }
     let s = s.clamp(0.0, 1.0);
     let k = ((s / h) as usize).min(n - 2);
-    let (a, bb) = ((k + 1) as f64 * h - s, s - k as f64 * h);
-    let val = mm[k] * a * a * a / (6.0 * h)
-        + mm[k + 1] * bb * bb * bb / (6.0 * h)
-        + (y[k] / h - mm[k] * h / 6.0) * a
-        + (y[k + 1] / h - mm[k + 1] * h / 6.0) * bb;
-    let der = -mm[k] * a * a / (2.0 * h) + mm[k + 1] * bb * bb / (2.0 * h)
-        - (y[k] / h - mm[k] * h / 6.0)
-        + (y[k + 1] / h - mm[k + 1] * h / 6.0);
-    let dd = mm[k] * a / h + mm[k + 1] * bb / h;
+    // The segment as the chord plus the curvature terms: a line (every M zero) is then the
+    // chord itself, to the bit, so a constant delta at its stroke end never rounds past it.
+    let u = ((s - k as f64 * h) / h).clamp(0.0, 1.0);
+    let w = 1.0 - u;
+    let chord = y[k + 1] - y[k];
+    let val =
+        y[k] + chord * u + h * h / 6.0 * (mm[k] * (w * w * w - w) + mm[k + 1] * (u * u * u - u));
+    let der = chord / h + h / 6.0 * (mm[k + 1] * (3.0 * u * u - 1.0) - mm[k] * (3.0 * w * w - 1.0));
+    let dd = mm[k] * w + mm[k + 1] * u;
     (val, der, dd)
 }
 
@@ -411,6 +489,73 @@ mod tests {
                 assert_eq!(sampler.stroke_violation(&d), excursion, "{kind} at {t}");
             }
         }
+    }
+
+    /// A lifted optimum moves every axis as it did: the contained scheme's deltas, rates and
+    /// accelerations at every time, to rounding.
+    #[test]
+    fn a_lifted_point_moves_the_axes_as_the_scheme_it_came_from() {
+        let x_prep = [0.12, -0.05];
+        let x_ongoing = [0.1, -0.2, -0.1, 0.05];
+        let x_spline1 = vec![0.0, 0.02, 0.1, -0.03, -0.05, 0.04];
+        let cases: Vec<(SchemeKind, Vec<f64>, SchemeKind)> = vec![
+            (
+                SchemeKind::Ongoing,
+                x_ongoing.to_vec(),
+                SchemeKind::OngoingSpline { via: 1 },
+            ),
+            (
+                SchemeKind::Ongoing,
+                x_ongoing.to_vec(),
+                SchemeKind::OngoingSpline { via: 8 },
+            ),
+            (
+                SchemeKind::OngoingSpline { via: 1 },
+                x_spline1.clone(),
+                SchemeKind::OngoingSpline { via: 3 },
+            ),
+            (
+                SchemeKind::OngoingSpline { via: 1 },
+                x_spline1.clone(),
+                SchemeKind::OngoingSpline { via: 7 },
+            ),
+            (
+                SchemeKind::Prepositioning,
+                x_prep.to_vec(),
+                SchemeKind::Ongoing,
+            ),
+        ];
+        for (from_kind, x, to_kind) in cases {
+            let (from, to) = (scheme(from_kind, &[1, 3]), scheme(to_kind, &[1, 3]));
+            let y = to
+                .lift(&from, &x)
+                .unwrap_or_else(|| panic!("{from_kind} in {to_kind}"));
+            assert_eq!(y.len(), to.n_vars());
+            for k in 0..=40 {
+                let t = f64::from(k) / 40.0;
+                let (a, b) = (from.deltas(&x, t), to.deltas(&y, t));
+                for i in 0..3 {
+                    let ok = (a.delta_m[i] - b.delta_m[i]).abs() < 1e-12
+                        && (a.delta_dot[i] - b.delta_dot[i]).abs() < 1e-9
+                        && (a.delta_ddot[i] - b.delta_ddot[i]).abs() < 1e-7;
+                    assert!(
+                        ok,
+                        "{from_kind} in {to_kind} at t {t}, chain {}: {a:?} {b:?}",
+                        i + 1
+                    );
+                }
+            }
+        }
+        // Not contained: spline:2 in spline:3 (1/3 is not a knot of spline:3).
+        let (a, b) = (
+            scheme(SchemeKind::OngoingSpline { via: 2 }, &[1]),
+            scheme(SchemeKind::OngoingSpline { via: 3 }, &[1]),
+        );
+        assert_eq!(b.lift(&a, &[0.0, 0.1, 0.0, 0.1]), None);
+        assert_eq!(
+            scheme(SchemeKind::OngoingSpline { via: 7 }, &[1]).contained(),
+            [SchemeKind::Ongoing, SchemeKind::OngoingSpline { via: 3 }]
+        );
     }
 
     #[test]

@@ -1,0 +1,117 @@
+//! Nested warm starts (issue 15 point 1): every scheme starts from the optima of the schemes it
+//! contains, so a richer scheme never plans worse than one it contains — ongoing-spline:K than
+//! ongoing for every K in 1..8, spline:2J+1 than spline:J, on every shipped task. The
+//! guarantee is structural (it holds for any search budget), so the searches here are short.
+
+use pkmctl::model::{Task, UnlockSet};
+use pkmctl::profile::{Profile, TaskFile};
+use pkmctl::resolve::*;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// A short search: the containment holds whatever the budget.
+fn opts() -> OptimiseOptions {
+    OptimiseOptions {
+        seed: 3,
+        population: Some(16),
+        max_generations: 4,
+        stall_generations: 2,
+        local_budget: 300,
+        ..OptimiseOptions::default()
+    }
+}
+
+fn cost(p: &Profile, task: &Task, unlocked: UnlockSet, scheme: SchemeKind) -> f64 {
+    let s = ProblemSpec {
+        profile: p,
+        task,
+        unlocked,
+        scheme,
+        objective: Objective::Weighted,
+        weights: Weights::from(&p.cost),
+    }
+    .samplings(opts());
+    let r = optimise(
+        &s.coarse,
+        &s.mid,
+        &s.fine,
+        &s.opts,
+        &AtomicBool::new(false),
+        &mut |_| {},
+    );
+    assert!(!r.cancelled);
+    r.eval.cost
+}
+
+/// `richer` is no worse than `contained`, to the rounding of the lift.
+fn no_worse(task: &str, richer: (SchemeKind, f64), contained: (SchemeKind, f64)) {
+    assert!(
+        richer.1 <= contained.1 * (1.0 + 1e-9),
+        "{task}: {} costs {:.6}, more than {} at {:.6}",
+        richer.0,
+        richer.1,
+        contained.0,
+        contained.1
+    );
+}
+
+#[test]
+fn a_richer_scheme_never_plans_worse_than_one_it_contains_on_every_shipped_task() {
+    let p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let mut tasks: Vec<_> = std::fs::read_dir("profiles/tasks")
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    tasks.sort();
+    assert!(tasks.len() >= 4, "the shipped tasks: {tasks:?}");
+    for path in tasks {
+        let name = path.file_stem().unwrap().to_string_lossy().into_owned();
+        let task = Task::from_file(&TaskFile::load(&path).unwrap());
+        let unlocked = UnlockSet::ALL;
+        let ongoing = (
+            SchemeKind::Ongoing,
+            cost(&p, &task, unlocked, SchemeKind::Ongoing),
+        );
+        let mut spline = Vec::new();
+        for via in 1..=8 {
+            let kind = SchemeKind::OngoingSpline { via };
+            let c = (kind, cost(&p, &task, unlocked, kind));
+            no_worse(&name, c, ongoing);
+            spline.push(c);
+        }
+        // spline:J in spline:2J+1 (J = 1..3; K = 3, 5, 7).
+        for j in 1..=3 {
+            no_worse(&name, spline[2 * j], spline[j - 1]);
+        }
+    }
+}
+
+/// The lift is exact: the contained optimum, lifted, scores the same in the richer scheme.
+#[test]
+fn the_ongoing_optimum_scores_the_same_as_a_spline_through_its_line() {
+    let p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let task =
+        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
+    let spec = |scheme| ProblemSpec {
+        profile: &p,
+        task: &task,
+        unlocked: UnlockSet::ALL,
+        scheme,
+        objective: Objective::Weighted,
+        weights: Weights::from(&p.cost),
+    };
+    let x = [0.0361, 0.1419, 0.3, 0.0876, 0.0905, 0.3];
+    let ongoing = spec(SchemeKind::Ongoing).problem(FINE_SAMPLES);
+    let mut ws = pkmctl::model::Workspace::new();
+    let want = ongoing.cost(&x, &mut ws).cost;
+    for via in 1..=8 {
+        let spline = spec(SchemeKind::OngoingSpline { via }).problem(FINE_SAMPLES);
+        let y = spline.scheme.lift(&ongoing.scheme, &x).unwrap();
+        let got = spline.cost(&y, &mut ws).cost;
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "spline:{via}: {got} vs {want}"
+        );
+    }
+}
