@@ -115,3 +115,59 @@ fn the_ongoing_optimum_scores_the_same_as_a_spline_through_its_line() {
         );
     }
 }
+
+/// The Pareto sweep (issue 15 point 5): each weight pair starts from its neighbour's optimum,
+/// so no optimum scores worse at its own weights than its neighbour's does; the front holds
+/// only non-dominated optima, in weight order.
+#[test]
+fn the_pareto_sweep_warm_starts_from_its_neighbour_and_keeps_only_the_front() {
+    use pkmctl::resolve::pareto::{front, sweep};
+    let p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let task =
+        Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
+    let s = ProblemSpec {
+        profile: &p,
+        task: &task,
+        unlocked: UnlockSet::ALL,
+        scheme: SchemeKind::Ongoing,
+        objective: Objective::Weighted,
+        weights: Weights::from(&p.cost),
+    }
+    .samplings(opts());
+    let mut seen = 0;
+    let pts = sweep(
+        &s.coarse,
+        &s.mid,
+        &s.fine,
+        6,
+        &s.opts,
+        &AtomicBool::new(false),
+        &mut |_| seen += 1,
+    )
+    .unwrap();
+    assert_eq!((pts.len(), seen), (6, 6));
+    let mut ws = pkmctl::model::Workspace::new();
+    for k in 1..pts.len() {
+        let mut at_k = s.fine.clone();
+        at_k.weights.w_torque = pts[k].w_torque;
+        at_k.weights.w_kappa = pts[k].w_kappa;
+        let own = at_k.cost(&pts[k].x, &mut ws).cost;
+        let neighbour = at_k.cost(&pts[k - 1].x, &mut ws).cost;
+        assert!(
+            own <= neighbour * (1.0 + 1e-9),
+            "w1 {}: its optimum {own} is worse than its neighbour's {neighbour}",
+            pts[k].w_torque
+        );
+    }
+    let f = front(&pts);
+    assert!(!f.is_empty());
+    for (i, a) in f.iter().enumerate() {
+        for b in &f {
+            let dominates = b.max_torque_nm <= a.max_torque_nm
+                && b.max_kappa <= a.max_kappa
+                && (b.max_torque_nm < a.max_torque_nm || b.max_kappa < a.max_kappa);
+            assert!(!dominates, "front point {i} is dominated");
+        }
+    }
+    assert!(f.windows(2).all(|w| w[0].w_torque < w[1].w_torque));
+}

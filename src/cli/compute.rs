@@ -532,43 +532,49 @@ pub struct ParetoArgs {
 }
 
 pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
-    use pkmctl::resolve::pareto::{on_front, sweep_point, weight_of};
-    use rayon::prelude::*;
+    use pkmctl::resolve::pareto::{front, sweep};
     let s = a.machine.setup()?;
     if a.points < 2 {
         bail!("--points: expected at least 2, got {}", a.points);
     }
     let sm = s.samplings(a.seed);
     let cancel = AtomicBool::new(false);
-    let pts: Vec<_> = (0..a.points)
-        .into_par_iter()
-        .filter_map(|k| {
-            let w = weight_of(k, a.points);
-            sweep_point(&sm.coarse, &sm.mid, &sm.fine, w, &sm.opts, &cancel)
-        })
-        .collect();
-    let front = on_front(&pts);
+    let Some(pts) = sweep(
+        &sm.coarse,
+        &sm.mid,
+        &sm.fine,
+        a.points,
+        &sm.opts,
+        &cancel,
+        &mut |_| {},
+    ) else {
+        bail!("the Pareto sweep was cancelled");
+    };
+    // Only the non-dominated optima, in weight order.
+    let front = front(&pts);
+    let dropped = pts.len() - front.len();
     if a.machine.json {
-        let v: Vec<serde_json::Value> = pts
+        let v: Vec<serde_json::Value> = front
             .iter()
-            .zip(&front)
-            .map(|(p, f)| json!({"w_torque": p.w_torque, "w_kappa": p.w_kappa, "max_torque_nm": p.max_torque_nm, "max_kappa": p.max_kappa, "front": f}))
+            .map(|p| json!({"w_torque": p.w_torque, "w_kappa": p.w_kappa, "max_torque_nm": p.max_torque_nm, "max_kappa": p.max_kappa, "x": p.x}))
             .collect();
         println!("{}", serde_json::Value::Array(v));
     } else {
         println!("{} {} {}", s.unlocked.machine_name(), s.unlocked, s.kind);
         println!(
-            "{:>6} {:>6} {:>12} {:>10}  front",
+            "{:>6} {:>6} {:>12} {:>10}",
             "w1", "w2", "max |tau|", "max kappa"
         );
-        for (p, f) in pts.iter().zip(&front) {
+        for p in &front {
             println!(
-                "{:>6.2} {:>6.2} {:>12.4} {:>10.4}  {}",
-                p.w_torque,
-                p.w_kappa,
-                p.max_torque_nm,
-                p.max_kappa,
-                if *f { "*" } else { "" }
+                "{:>6.2} {:>6.2} {:>12.4} {:>10.4}",
+                p.w_torque, p.w_kappa, p.max_torque_nm, p.max_kappa,
+            );
+        }
+        if dropped > 0 {
+            println!(
+                "({dropped} of {} weight pairs gave a dominated or repeated optimum, not shown)",
+                pts.len()
             );
         }
     }

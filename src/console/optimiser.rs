@@ -5,7 +5,7 @@ use super::{Event, Selection};
 use crate::model::Task;
 use crate::plan::{Plan, PlanningError, optimise_plan};
 use crate::profile::{Profile, TaskFile};
-use crate::resolve::pareto::{sweep_point, weight_of};
+use crate::resolve::pareto::sweep;
 use crate::resolve::{OptimiseOptions, Phase, ProblemSpec, Samplings};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -68,13 +68,13 @@ pub fn run_pareto(
     cancel: &AtomicBool,
     ev: &mpsc::UnboundedSender<Event>,
 ) {
-    let r = sweep(profile, tasks_dir, sel, points, cancel, &mut |p| {
+    let r = run_sweep(profile, tasks_dir, sel, points, cancel, &mut |p| {
         let _ = ev.send(Event::ParetoPoint(id, p));
     });
     let _ = ev.send(Event::ParetoDone(id, r));
 }
 
-fn sweep(
+fn run_sweep(
     profile: &Profile,
     tasks_dir: &Path,
     sel: &Selection,
@@ -83,21 +83,15 @@ fn sweep(
     on_point: &mut dyn FnMut(crate::resolve::ParetoPoint),
 ) -> Result<(), PlanningError> {
     let (_, s) = load(profile, tasks_dir, sel)?;
-    for k in 0..points {
-        if cancel.load(Ordering::SeqCst) {
-            return Err(PlanningError::Cancelled);
-        }
-        match sweep_point(
-            &s.coarse,
-            &s.mid,
-            &s.fine,
-            weight_of(k, points),
-            &s.opts,
-            cancel,
-        ) {
-            Some(p) => on_point(p),
-            None => return Err(PlanningError::Cancelled),
-        }
-    }
-    Ok(())
+    sweep(
+        &s.coarse,
+        &s.mid,
+        &s.fine,
+        points,
+        &s.opts,
+        cancel,
+        &mut |p| on_point(p.clone()),
+    )
+    .map(|_| ())
+    .ok_or(PlanningError::Cancelled)
 }

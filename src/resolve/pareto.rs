@@ -33,16 +33,62 @@ pub fn weight_of(k: usize, n: usize) -> f64 {
     k as f64 / (n - 1) as f64
 }
 
+/// The whole sweep: `n` weight pairs in weight order (w1 = 0 first), each warm-started from
+/// its neighbour's optimum; `on_point` sees every optimum as it is found. Returns every
+/// optimum in weight order ([`front`] keeps the non-dominated ones); None when cancelled.
+pub fn sweep(
+    coarse: &Problem,
+    mid: &Problem,
+    fine: &Problem,
+    n: usize,
+    opts: &OptimiseOptions,
+    cancel: &AtomicBool,
+    on_point: &mut dyn FnMut(&ParetoPoint),
+) -> Option<Vec<ParetoPoint>> {
+    let mut points: Vec<ParetoPoint> = Vec::with_capacity(n);
+    for k in 0..n {
+        let warm = points
+            .last()
+            .filter(|p| p.feasible())
+            .map(|p| p.x.as_slice());
+        let p = sweep_point(coarse, mid, fine, weight_of(k, n), warm, opts, cancel)?;
+        on_point(&p);
+        points.push(p);
+    }
+    Some(points)
+}
+
+/// The optima no other optimum beats in both max torque and max kappa, in weight order; of
+/// equal optima the first.
+pub fn front(points: &[ParetoPoint]) -> Vec<ParetoPoint> {
+    let mut out: Vec<ParetoPoint> = Vec::new();
+    for (p, on) in points.iter().zip(on_front(points)) {
+        let repeated = out
+            .iter()
+            .any(|q| q.max_torque_nm == p.max_torque_nm && q.max_kappa == p.max_kappa);
+        if on && !repeated {
+            out.push(p.clone());
+        }
+    }
+    out
+}
+
 /// Optimise the weighted cost at torque weight `w_torque` (kappa weight `1 - w_torque`), the
-/// norms of `fine`'s weights kept. None when cancelled.
+/// norms of `fine`'s weights kept, from `warm` (a neighbour's optimum) besides its own search.
+/// None when cancelled.
 pub fn sweep_point(
     coarse: &Problem,
     mid: &Problem,
     fine: &Problem,
     w_torque: f64,
+    warm: Option<&[f64]>,
     opts: &OptimiseOptions,
     cancel: &AtomicBool,
 ) -> Option<ParetoPoint> {
+    let mut opts = opts.clone();
+    if let Some(x) = warm {
+        opts.warm_starts.push(x.to_vec());
+    }
     let weighted = |p: &Problem| {
         let mut p = p.clone();
         p.objective = Objective::Weighted;
@@ -51,7 +97,7 @@ pub fn sweep_point(
         p
     };
     let (c, m, f) = (weighted(coarse), weighted(mid), weighted(fine));
-    let r = optimise(&c, &m, &f, opts, cancel, &mut |_| {});
+    let r = optimise(&c, &m, &f, &opts, cancel, &mut |_| {});
     if r.cancelled {
         return None;
     }
@@ -110,6 +156,10 @@ mod tests {
             pt(f64::INFINITY, f64::INFINITY),
         ];
         assert_eq!(on_front(&pts), vec![true, true, false, true, false]);
+        // The front itself: in order, the equal point once.
+        let f = front(&pts);
+        assert_eq!(f.len(), 2);
+        assert_eq!((f[0].max_torque_nm, f[1].max_torque_nm), (0.2, 0.18));
         assert_eq!(weight_of(0, 11), 0.0);
         assert_eq!(weight_of(10, 11), 1.0);
         assert!((weight_of(3, 11) - 0.3).abs() < 1e-12);
