@@ -8,7 +8,7 @@ use crate::profile::{Profile, TaskFile};
 use crate::resolve::pareto::sweep;
 use crate::resolve::{OptimiseOptions, Phase, ProblemSpec, Samplings};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 use tokio::sync::mpsc;
 
