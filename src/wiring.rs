@@ -64,7 +64,9 @@ impl BusOpener {
             (t, KeepAlive::new(sim))
         } else {
             let lock = BusLock::acquire(&self.uri).map_err(ConnectError::bus)?;
-            let t = crate::can::open(&self.uri)
+            let timeout =
+                std::time::Duration::from_millis(u64::from(self.profile.bus.connect_timeout_ms));
+            let t = crate::can::open_within(&self.uri, timeout)
                 .await
                 .map_err(ConnectError::bus)?;
             (t, KeepAlive::new(lock))
@@ -72,6 +74,28 @@ impl BusOpener {
         let rig = crate::rig::connect(&self.profile, unlocked, transport).await?;
         Ok(Opened { rig, keep_alive })
     }
+}
+
+/// A bus URI that names no bus pkmctl can open, and where it came from.
+#[derive(Debug, thiserror::Error)]
+#[error("{origin}: {source}")]
+pub struct BusUriError {
+    /// `--bus` or `bus.uri`.
+    pub origin: &'static str,
+    #[source]
+    pub source: crate::can::OpenError,
+}
+
+/// The bus URI of a session: `flag` (`--bus`) when given, else the profile's `bus.uri`. Its
+/// form is checked here, so that a bad one is refused before any session or log exists (the
+/// device itself is opened at connect).
+pub fn bus_uri(flag: Option<&str>, profile: &Profile) -> Result<String, BusUriError> {
+    let (origin, uri) = match flag {
+        Some(uri) => ("--bus", uri),
+        None => ("bus.uri", profile.bus.uri.trim()),
+    };
+    crate::can::CanUri::parse(uri).map_err(|source| BusUriError { origin, source })?;
+    Ok(uri.to_string())
 }
 
 /// A session on the bus of `opts.bus_uri` (the production session).

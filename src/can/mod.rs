@@ -69,6 +69,14 @@ pub enum OpenError {
         #[source]
         source: std::io::Error,
     },
+    #[error(
+        "cannot connect to slcan adapter at {addr} ({uri}): no connection within {timeout_ms} ms (bus.connect_timeout_ms)"
+    )]
+    ConnectTimeout {
+        uri: String,
+        addr: String,
+        timeout_ms: u64,
+    },
     #[error("slcan adapter ({uri}) refused command \"{command}\" (BEL)")]
     AdapterRejected { uri: String, command: String },
     #[error("slcan adapter ({uri}) did not answer command \"{command}\" within {timeout_ms} ms")]
@@ -146,8 +154,20 @@ fn split_bitrate(rest: &str) -> Result<(&str, Bitrate), String> {
     }
 }
 
+/// How long [`open`] waits for a network adapter to accept the connection (the profile's
+/// `bus.connect_timeout_ms` by default).
+pub const DEFAULT_CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// Open a hardware bus by URI. `sim` needs a bus handle: use [`open_with_sim`].
 pub async fn open(uri: &str) -> Result<Box<dyn CanTransport>, OpenError> {
+    open_within(uri, DEFAULT_CONNECT_TIMEOUT).await
+}
+
+/// [`open`], giving a network adapter (`slcan+tcp:`) `connect_timeout` to accept the connection.
+pub async fn open_within(
+    uri: &str,
+    connect_timeout: std::time::Duration,
+) -> Result<Box<dyn CanTransport>, OpenError> {
     match CanUri::parse(uri)? {
         CanUri::Sim { .. } => Err(OpenError::SimNeedsBus {
             uri: uri.to_owned(),
@@ -159,7 +179,7 @@ pub async fn open(uri: &str) -> Result<Box<dyn CanTransport>, OpenError> {
             slcan::SlcanTransport::open_serial(uri, &path, bitrate).await?,
         )),
         CanUri::SlcanTcp { addr, bitrate } => Ok(Box::new(
-            slcan::SlcanTransport::open_tcp(uri, &addr, bitrate).await?,
+            slcan::SlcanTransport::open_tcp_within(uri, &addr, bitrate, connect_timeout).await?,
         )),
     }
 }

@@ -49,7 +49,7 @@ pub fn machine_line() -> String {
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
-    println!("{}", machine_line());
+    outln!("{}", machine_line())?;
     match a.what {
         BenchKind::Model => bench_model(&a),
         BenchKind::Study => bench_study(&a),
@@ -57,10 +57,10 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
         BenchKind::Faults => bench_faults(&a),
         BenchKind::Tui => {
             for (w, h, d) in pkmctl::bench::tui::frame_times() {
-                println!(
+                outln!(
                     "draw one frame at {w}x{h}: {:.3} ms (median)",
                     d.as_secs_f64() * 1e3
-                );
+                )?;
             }
             Ok(0)
         }
@@ -80,10 +80,10 @@ fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
             vec![0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29],
         ),
     ];
-    println!(
+    outln!(
         "full evaluation (inverse kinematics, rates, generalised forces, friction, kappa) at {FINE_SAMPLES} samples, single thread, {}:",
         pkmctl::model::batched_evaluation()
-    );
+    )?;
     for (name, unlocked, kind, x) in cases {
         let p = ProblemSpec {
             profile: &profile,
@@ -110,10 +110,10 @@ fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
             let ns = t0.elapsed().as_secs_f64() * 1e9 / (n as f64 * FINE_SAMPLES as f64);
             best = best.min(ns);
         }
-        println!(
+        outln!(
             "  {name:<24} {best:>8.1} ns/sample  ({:.1} us per {FINE_SAMPLES}-sample trajectory)",
             best * FINE_SAMPLES as f64 / 1e3
-        );
+        )?;
     }
     Ok(0)
 }
@@ -133,37 +133,37 @@ fn bench_study(a: &BenchArgs) -> anyhow::Result<i32> {
     }
     walls.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (wall, rows) = &walls[1];
-    print!("{}", super::compute::study_table(rows, *wall));
+    out!("{}", super::compute::study_table(rows, *wall))?;
     let evals: usize = rows.iter().map(|r| r.evaluations).sum();
-    println!(
+    outln!(
         "study (7 rows, seed 1): median of 3 runs {:.3} s wall, {} evaluations, on {} threads",
         wall,
         evals,
         rayon::current_num_threads()
-    );
+    )?;
     Ok(0)
 }
 
 fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
     let r = pkmctl::bench::bus::run(200_000);
-    println!(
+    outln!(
         "slcan codec (encode + decode): {:>12.0} frames/s",
         r.slcan_codec_frames_per_s
-    );
-    println!(
+    )?;
+    outln!(
         "sim bus (send -> receive):     {:>12.0} frames/s",
         r.sim_bus_frames_per_s
-    );
+    )?;
     let profile = load_profile(&a.profile.profile)?;
     let rt = tokio::runtime::Runtime::new()?;
     let lat = rt.block_on(pkmctl::bench::rig::estop_latency(&profile, 50))?;
-    println!(
+    outln!(
         "e-stop latency (Rig::estop -> last quick-stop frame handed to the transport, {} runs): min {:.1} us, median {:.1} us, max {:.1} us",
         lat.runs,
         lat.min.as_secs_f64() * 1e6,
         lat.median.as_secs_f64() * 1e6,
         lat.max.as_secs_f64() * 1e6
-    );
+    )?;
     let tasks = pkmctl::profile::TaskFile::tasks_dir_of(&a.profile.profile);
     let plan = pkmctl::bench::fixtures::paper_line_plan(
         &profile,
@@ -171,7 +171,7 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         &[0.036, 0.142, 0.29, 0.0876, 0.0905, 0.29],
     )?;
     let (fps, bps, frac) = pkmctl::bench::rig::streaming_bus_load(&profile, &plan);
-    println!(
+    outln!(
         "bus load streaming the 3PRRR ongoing plan ({} ms PVT records, {} ms SYNC): {:.0} frames/s, {:.1} kbit/s = {:.1} % of {} kbit/s ({:.1} % of the 1 Mbit/s physical limit)",
         profile.bus.ipm_record_ms,
         profile.bus.sync_period_ms,
@@ -180,7 +180,7 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         100.0 * bps / f64::from(profile.bus.bitrate_bps),
         profile.bus.bitrate_bps / 1000,
         100.0 * frac
-    );
+    )?;
     Ok(0)
 }
 
@@ -189,16 +189,16 @@ fn bench_faults(a: &BenchArgs) -> anyhow::Result<i32> {
     let logs = std::env::temp_dir().join(format!("pkmctl-bench-faults-{}", std::process::id()));
     let campaign = Campaign::new(&a.profile.profile, &logs)?;
     let p = &campaign.profile;
-    println!(
+    outln!(
         "profile {}: reaction time {:.0} ms, drive heartbeat timeout {} ms; times on the sim clock \
          (the slcan case in real time); logs in {}",
         p.name,
         p.limits.reaction_time_s * 1e3,
         p.bus.heartbeat_timeout_ms,
         logs.display()
-    );
-    println!();
-    println!("{TABLE_HEADER}");
+    )?;
+    outln!()?;
+    outln!("{TABLE_HEADER}")?;
     let mut failed = 0;
     let cases = matrix();
     for case in &cases {
@@ -206,13 +206,13 @@ fn bench_faults(a: &BenchArgs) -> anyhow::Result<i32> {
         if !out.passed() {
             failed += 1;
         }
-        println!("{}", out.row());
+        outln!("{}", out.row())?;
     }
-    println!();
-    println!(
+    outln!()?;
+    outln!(
         "{} cases, {} passed, {failed} failed",
         cases.len(),
         cases.len() - failed
-    );
+    )?;
     Ok(if failed == 0 { 0 } else { 1 })
 }

@@ -3,6 +3,7 @@
 use super::{ProfileArg, load_profile, load_task};
 use anyhow::{Context, bail};
 use clap::Args;
+use pkmctl::console::{PARETO_POINTS, PARETO_RANGE};
 use pkmctl::model::{Task, UnlockSet};
 use pkmctl::plan::{Plan, PlanSummary};
 use pkmctl::profile::Profile;
@@ -13,24 +14,25 @@ use pkmctl::resolve::{
 };
 use serde_json::json;
 use std::io::IsTerminal;
+use std::ops::RangeInclusive;
 use std::sync::atomic::AtomicBool;
 
 #[derive(Args, Debug, Clone)]
 pub struct WeightArgs {
     /// Weight of the torque term (w1); default from the profile.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub w_torque: Option<f64>,
     /// Weight of the kappa term (w2); default from the profile.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub w_kappa: Option<f64>,
     /// Torque normaliser tau_max (N.m).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub torque_norm: Option<f64>,
     /// Kappa normaliser kappa_max.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub kappa_norm: Option<f64>,
     /// Energy normaliser (J).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub energy_norm: Option<f64>,
 }
 
@@ -130,12 +132,34 @@ pub struct EvaluateArgs {
     /// Ongoing-spline: all K+2 points per axis, points major (m).
     #[arg(long, allow_hyphen_values = true)]
     pub points: Option<String>,
-    /// Samples of the task.
-    #[arg(long, default_value_t = FINE_SAMPLES)]
-    pub samples: usize,
+    /// Samples of the task (2 to 100000).
+    #[arg(long, default_value_t = FINE_SAMPLES.to_string(), allow_negative_numbers = true)]
+    pub samples: String,
     /// Add per-sample arrays t_s, theta_rad, delta_m, tau_nm, kappa to the JSON.
     #[arg(long)]
     pub trace: bool,
+}
+
+/// The most samples `evaluate` takes: a trace of 100000 samples is already some 40 MB of JSON.
+pub const MAX_SAMPLES: usize = 100_000;
+
+/// A count as typed (`1001`, `1e3`, `-3`), within `range`; the error names the flag, what was
+/// typed and the bound it broke.
+fn count(flag: &str, text: &str, range: RangeInclusive<usize>) -> anyhow::Result<usize> {
+    let (lo, hi) = (*range.start(), *range.end());
+    let v = text
+        .trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite() && v.fract() == 0.0)
+        .with_context(|| format!("--{flag} {text}: expected a whole number in {lo}..={hi}"))?;
+    if v < lo as f64 {
+        bail!("--{flag} {text}: at least {lo}");
+    }
+    if v > hi as f64 {
+        bail!("--{flag} {text}: at most {hi}");
+    }
+    Ok(v as usize)
 }
 
 fn parse_list(flag: &str, s: &str, expected: usize) -> anyhow::Result<Vec<f64>> {
@@ -230,14 +254,12 @@ fn problem(s: &Setup, samples: usize) -> Problem {
 
 pub fn evaluate(a: EvaluateArgs) -> anyhow::Result<i32> {
     let s = a.machine.setup()?;
-    if a.samples < 2 {
-        bail!("--samples: expected at least 2, got {}", a.samples);
-    }
+    let samples = count("samples", &a.samples, 2..=MAX_SAMPLES)?;
     let x = decision_vars(&a, &s)?;
-    let prob = problem(&s, a.samples);
+    let prob = problem(&s, samples);
     match Plan::build(&prob, &s.task, &x) {
         Ok(plan) => {
-            print_plan(&plan, a.machine.json, a.trace);
+            print_plan(&plan, a.machine.json, a.trace)?;
             Ok(0)
         }
         Err(e) => report_unreachable(&e.to_string(), &s, a.machine.json),
@@ -246,17 +268,17 @@ pub fn evaluate(a: EvaluateArgs) -> anyhow::Result<i32> {
 
 fn report_unreachable(msg: &str, s: &Setup, json: bool) -> anyhow::Result<i32> {
     if json {
-        println!(
+        outln!(
             "{}",
             json!({"error": msg, "unlock": s.unlocked.to_vec(), "scheme": s.kind.to_string()})
-        );
+        )?;
     } else {
-        eprintln!("pkmctl: unreachable: {msg}");
+        errln!("pkmctl: unreachable: {msg}");
     }
     Ok(2)
 }
 
-fn print_plan(plan: &Plan, json: bool, trace: bool) {
+fn print_plan(plan: &Plan, json: bool, trace: bool) -> anyhow::Result<()> {
     let summary = plan.summary();
     if json {
         let mut v = serde_json::to_value(&summary).unwrap_or_default();
@@ -275,10 +297,11 @@ fn print_plan(plan: &Plan, json: bool, trace: bool) {
                     .collect::<Vec<_>>()
             );
         }
-        println!("{v}");
+        outln!("{v}")?;
     } else {
-        print!("{}", plan_text(&summary));
+        out!("{}", plan_text(&summary))?;
     }
+    Ok(())
 }
 
 fn opt(v: Option<f64>, prec: usize) -> String {
@@ -368,19 +391,19 @@ pub fn optimise_plan(
         &cancel,
         &mut |p| {
             if tty && (p.phase != Phase::Global || p.iteration % 10 == 0) {
-                eprint!(
+                super::out::write_err(format_args!(
                     "\r{:<6} iter {:>4}  evals {:>6}  best {:.5}  {:.2} s   ",
                     p.phase.to_string(),
                     p.iteration,
                     p.evaluations,
                     p.best_cost,
                     p.elapsed_s
-                );
+                ));
             }
         },
     );
     if tty {
-        eprintln!();
+        errln!();
     }
     let mut plan = Plan::build(fine, &s.task, &r.x)?;
     plan.evaluations = r.evaluations;
@@ -394,16 +417,16 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<i32> {
         Ok(plan) => {
             if !plan.cost.feasible() {
                 if a.machine.json {
-                    println!(
+                    outln!(
                         "{}",
                         json!({"error": "no feasible plan: every candidate was unreachable, singular or outside the stroke"})
-                    );
+                    )?;
                 } else {
-                    eprintln!("pkmctl: no feasible plan found");
+                    errln!("pkmctl: no feasible plan found");
                 }
                 return Ok(2);
             }
-            print_plan(&plan, a.machine.json, false);
+            print_plan(&plan, a.machine.json, false)?;
             Ok(0)
         }
         Err(e) => report_unreachable(&e.to_string(), &s, a.machine.json),
@@ -475,9 +498,9 @@ pub fn study(a: StudyArgs) -> anyhow::Result<i32> {
                 })
             })
             .collect();
-        println!("{}", serde_json::Value::Array(v));
+        outln!("{}", serde_json::Value::Array(v))?;
     } else {
-        print!("{}", study_table(&rows, wall));
+        out!("{}", study_table(&rows, wall))?;
     }
     Ok(0)
 }
@@ -524,9 +547,9 @@ pub fn study_table(rows: &[StudyRow], wall_s: f64) -> String {
 pub struct ParetoArgs {
     #[command(flatten)]
     pub machine: MachineArgs,
-    /// Number of weight pairs from w1 = 0 to w1 = 1 (w2 = 1 - w1).
-    #[arg(long, default_value_t = 11)]
-    pub points: usize,
+    /// Number of weight pairs from w1 = 0 to w1 = 1 (w2 = 1 - w1), 2 to 101.
+    #[arg(long, default_value_t = PARETO_POINTS.to_string(), allow_negative_numbers = true)]
+    pub points: String,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
@@ -535,15 +558,13 @@ pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
     use pkmctl::resolve::pareto::{on_front, sweep_point, weight_of};
     use rayon::prelude::*;
     let s = a.machine.setup()?;
-    if a.points < 2 {
-        bail!("--points: expected at least 2, got {}", a.points);
-    }
+    let points = count("points", &a.points, PARETO_RANGE)?;
     let sm = s.samplings(a.seed);
     let cancel = AtomicBool::new(false);
-    let pts: Vec<_> = (0..a.points)
+    let pts: Vec<_> = (0..points)
         .into_par_iter()
         .filter_map(|k| {
-            let w = weight_of(k, a.points);
+            let w = weight_of(k, points);
             sweep_point(&sm.coarse, &sm.mid, &sm.fine, w, &sm.opts, &cancel)
         })
         .collect();
@@ -554,22 +575,22 @@ pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
             .zip(&front)
             .map(|(p, f)| json!({"w_torque": p.w_torque, "w_kappa": p.w_kappa, "max_torque_nm": p.max_torque_nm, "max_kappa": p.max_kappa, "front": f}))
             .collect();
-        println!("{}", serde_json::Value::Array(v));
+        outln!("{}", serde_json::Value::Array(v))?;
     } else {
-        println!("{} {} {}", s.unlocked.machine_name(), s.unlocked, s.kind);
-        println!(
+        outln!("{} {} {}", s.unlocked.machine_name(), s.unlocked, s.kind)?;
+        outln!(
             "{:>6} {:>6} {:>12} {:>10}  front",
             "w1", "w2", "max |tau|", "max kappa"
-        );
+        )?;
         for (p, f) in pts.iter().zip(&front) {
-            println!(
+            outln!(
                 "{:>6.2} {:>6.2} {:>12.4} {:>10.4}  {}",
                 p.w_torque,
                 p.w_kappa,
                 p.max_torque_nm,
                 p.max_kappa,
                 if *f { "*" } else { "" }
-            );
+            )?;
         }
     }
     Ok(0)

@@ -1,5 +1,7 @@
 //! Command-line front end: parses arguments (clap) and calls the library.
 
+#[macro_use]
+mod out;
 mod bench;
 mod compute;
 mod run;
@@ -86,8 +88,10 @@ pub fn main() -> i32 {
     };
     match result {
         Ok(code) => code,
+        // The reader of our output has what it wanted (`| head`): stop quietly, as `ls` does.
+        Err(e) if e.downcast_ref::<out::StdoutClosed>().is_some() => 0,
         Err(e) => {
-            eprintln!("pkmctl: {}", error_text(&e));
+            errln!("pkmctl: {}", error_text(&e));
             if e.downcast_ref::<pkmctl::profile::ConfigError>().is_some() {
                 2
             } else {

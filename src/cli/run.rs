@@ -3,7 +3,9 @@
 use super::ProfileArg;
 use clap::Args;
 use pkmctl::console::session::SessionOptions;
-use pkmctl::script::{JsonReporter, Reporter, TextReporter, parse_script, run_script};
+use pkmctl::script::{
+    JsonReporter, Output, Reporter, ScriptError, TextReporter, parse_script, run_script,
+};
 use pkmctl::wiring::spawn_session;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -25,37 +27,52 @@ pub struct RunArgs {
     pub json: bool,
 }
 
+/// What stopped a script before its end.
+const STDOUT_CLOSED: &str = "stdout closed (its reader went away)";
+
+/// `pkmctl run`: 0 when the script ran to its end; 1 when it failed, or was stopped by a
+/// signal (SIGINT, SIGTERM, SIGHUP: e-stopped, named in the log) or by its stdout closing
+/// (e-stopped if anything moved); 2 for a script that does not parse.
 pub fn run(a: RunArgs) -> anyhow::Result<i32> {
     let src = std::fs::read_to_string(&a.file)
         .map_err(|e| anyhow::anyhow!("{}: cannot read script: {e}", a.file.display()))?;
     let lines = match parse_script(&src, &a.file) {
         Ok(l) => l,
         Err(e) => {
-            eprintln!("pkmctl: {e}");
+            errln!("pkmctl: {e}");
             return Ok(2);
         }
     };
     let profile = super::load_profile(&a.profile.profile)?;
-    let bus_uri = a.bus.clone().unwrap_or_else(|| profile.bus.uri.clone());
+    // A bad --bus is refused here, before a session or a log exists.
+    let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
+        // Signals first: from here on SIGINT, SIGTERM and SIGHUP stop the rig, not the process.
+        let signals = pkmctl::tui::terminal_signals()?;
+        super::out::watch_stdout();
         let (handle, join) = spawn_session(SessionOptions {
             profile,
             profile_path: a.profile.profile.clone(),
             bus_uri,
             log_dir: Some(a.log_dir.clone()),
         });
-        let mut text = TextReporter {
-            tty: std::io::stderr().is_terminal(),
+        let out: Output = Box::new(super::out::Stdout);
+        let mut rep: Box<dyn Reporter> = if a.json {
+            Box::new(JsonReporter::new(out))
+        } else {
+            Box::new(TextReporter::new(std::io::stderr().is_terminal(), out))
         };
-        let mut json = JsonReporter;
-        let rep: &mut dyn Reporter = if a.json { &mut json } else { &mut text };
-        // SIGHUP (the SSH session dropped) or SIGTERM: e-stop with the signal as reason, then
-        // leave as after any failure (quit stops motion and closes the log).
-        let signals = pkmctl::tui::terminal_signals()?;
+        let stopped = |message: String| ScriptError {
+            file: a.file.clone(),
+            line: 0,
+            column: 0,
+            message,
+        };
         let result = tokio::select! {
-            r = run_script(&lines, &a.file, &handle, rep) => r,
+            biased;
             why = signals => {
+                // e-stop with the signal as reason, then leave as after any failure.
                 let reason = format!("operator terminal lost: {why}");
                 handle.estop_because(&reason);
                 let _ = handle
@@ -63,34 +80,52 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
                         s.console.state == pkmctl::console::State::EStopped
                     })
                     .await;
-                Err(pkmctl::script::ScriptError {
-                    file: a.file.clone(),
-                    line: 0,
-                    column: 0,
-                    message: reason,
-                })
+                Err(stopped(reason))
             }
+            () = super::out::closed() => Err(stopped(stop_for_closed_stdout(&handle).await)),
+            r = run_script(&lines, &a.file, &handle, rep.as_mut()) => match r {
+                // The last lines went nowhere: the run did not report its end.
+                Ok(()) if super::out::is_closed() => {
+                    Err(stopped(stop_for_closed_stdout(&handle).await))
+                }
+                r => r,
+            },
         };
         // Leave safely whatever happened: quit stops motion and closes the log.
         let _ = handle.submit(pkmctl::console::Command::Quit).await;
         let _ = join.await;
         if let Some(p) = &handle.snapshot().log_path {
-            eprintln!("log: {}", p.display());
+            errln!("log: {}", p.display());
         }
         match result {
             Ok(()) => Ok(0),
             Err(e) => {
-                eprintln!("pkmctl: {e}");
+                errln!("pkmctl: {e}");
                 let snap = handle.snapshot();
                 let n = snap.log_lines.len();
-                eprintln!("last session events:");
+                errln!("last session events:");
                 for l in &snap.log_lines[n.saturating_sub(8)..] {
-                    eprintln!("  {l}");
+                    errln!("  {l}");
                 }
                 Ok(1)
             }
         }
     })
+}
+
+/// stdout has closed under a run: nobody reads what the rig does any more. e-stop if anything
+/// moves, and say why in the log either way; the caller quits.
+async fn stop_for_closed_stdout(handle: &pkmctl::console::session::SessionHandle) -> String {
+    handle.note(STDOUT_CLOSED);
+    if handle.snapshot().console.state.is_motion() {
+        handle.estop_because(STDOUT_CLOSED);
+        let _ = handle
+            .wait_until(std::time::Duration::from_secs(5), |s| {
+                s.console.state == pkmctl::console::State::EStopped
+            })
+            .await;
+    }
+    STDOUT_CLOSED.to_string()
 }
 
 #[derive(Args, Debug)]
@@ -102,7 +137,7 @@ pub struct LogArgs {
 }
 
 pub fn log(a: LogArgs) -> anyhow::Result<i32> {
-    print!("{}", pkmctl::record::log_command(&a.file, a.json)?);
+    out!("{}", pkmctl::record::log_command(&a.file, a.json)?)?;
     Ok(0)
 }
 
@@ -121,7 +156,7 @@ pub struct TuiArgs {
 pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
     let profile_path = a.profile.map_or_else(super::default_profile, |p| p.profile);
     let profile = super::load_profile(&profile_path)?;
-    let bus_uri = a.bus.clone().unwrap_or_else(|| profile.bus.uri.clone());
+    let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let (handle, join) = spawn_session(SessionOptions {
@@ -137,7 +172,7 @@ pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
         handle.send(pkmctl::console::Command::Quit);
         let _ = join.await;
         if let Some(p) = &handle.snapshot().log_path {
-            eprintln!("log: {}", p.display());
+            errln!("log: {}", p.display());
         }
         r.map(|_| 0)
     })

@@ -340,6 +340,7 @@ impl Console {
             target: plan,
             from: self.joints.position,
         });
+        self.move_to_start_s = None;
         self.go(State::Moving, "moving to the start pose", fx);
         Ok(())
     }

@@ -2,6 +2,7 @@
 
 use super::{Console, Effect, Event, State};
 use crate::plan::CheckedPlan;
+use crate::plan::transfer::transfer_duration_s;
 use std::sync::Arc;
 
 type Fx = Vec<Effect>;
@@ -106,7 +107,13 @@ impl Console {
                         .rig_standing()
                         .map(|rig| CheckedPlan::check(Arc::new(*transfer), &self.profile, &rig));
                     match checked {
-                        Some(Ok(c)) => fx.push(Effect::MoveToStart(c)),
+                        Some(Ok(c)) => {
+                            // Said before it starts: the operator knows how long to wait.
+                            let d = transfer_duration_s(c.plan());
+                            self.move_to_start_s = Some(d);
+                            self.reason = move_to_start_text(d);
+                            fx.push(Effect::MoveToStart(c));
+                        }
                         Some(Err(failures)) => {
                             let why = failures.first().map_or_else(String::new, |f| f.to_string());
                             self.fault(format!("move to start refused: {why}"), &mut fx);
@@ -197,4 +204,9 @@ impl Console {
         }
         self.go(State::Faulted, reason, fx);
     }
+}
+
+/// What the console says of a move to the start of `duration_s` before it starts.
+pub fn move_to_start_text(duration_s: f64) -> String {
+    format!("moving to the start pose: {duration_s:.1} s")
 }

@@ -33,6 +33,8 @@ pub struct Snapshot {
 
 pub(super) enum Input {
     Command(Command, Option<oneshot::Sender<Result<(), Refusal>>>),
+    /// A line for the session log from the face (why it is leaving).
+    Note(String),
 }
 
 /// The handle the TUI and the script mode hold. Cheap to clone.
@@ -86,6 +88,12 @@ impl SessionHandle {
     pub fn estop_because(&self, reason: &str) {
         *self.estop.reason.lock().unwrap_or_else(|e| e.into_inner()) = Some(reason.to_string());
         self.send(Command::EStop);
+    }
+
+    /// A warning line in the session log, from the face that holds this handle (why it is
+    /// about to leave: its stdout closed ...).
+    pub fn note(&self, text: &str) {
+        let _ = self.tx.send(Input::Note(text.to_string()));
     }
 
     pub fn snapshot(&self) -> Arc<Snapshot> {

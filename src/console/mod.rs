@@ -21,6 +21,7 @@ mod platform_jog;
 pub mod recording;
 pub mod session;
 
+pub use events::move_to_start_text;
 pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
 pub use effects::{
     DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, ParetoSweep,
@@ -166,6 +167,9 @@ pub struct Console {
     pub rig_unlocked: Option<UnlockSet>,
     pub joints: JointView,
     pub last_execution: Option<Execution>,
+    /// How long the move to the start under way (or the last one) takes (s), known once it
+    /// is planned and checked, before it starts.
+    pub move_to_start_s: Option<f64>,
     pub faults: Vec<String>,
     /// Why the console is in its state (the e-stop or fault reason, a refusal ...).
     pub reason: String,
@@ -198,6 +202,7 @@ impl Console {
             rig_unlocked: None,
             joints: JointView::default(),
             last_execution: None,
+            move_to_start_s: None,
             faults: Vec::new(),
             reason: String::new(),
             messages: Vec::new(),

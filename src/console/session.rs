@@ -186,6 +186,7 @@ impl Driver {
                 }
                 input = rx.recv() => match input {
                     Some(Input::Command(cmd, reply)) => self.apply_command(cmd, reply),
+                    Some(Input::Note(text)) => self.log(LogLevel::Warning, text),
                     None => {
                         // Every handle is gone: the operator is gone. Stop motion before leaving.
                         if self.console.state.is_motion() || self.console.connected {
@@ -597,7 +598,10 @@ fn event_line(ev: &Event) -> Option<(LogLevel, String)> {
         Event::Connected(Err(e)) => info(format!("connect failed: {e}")),
         Event::Homed(r) => info(format!("homing: {}", done(r))),
         Event::JogEnded(_) => info("jog ended".into()),
-        Event::MoveToStartPlanned(Ok(_)) => None,
+        Event::MoveToStartPlanned(Ok(p)) => info(format!(
+            "move to start planned: {:.2} s",
+            crate::plan::transfer::transfer_duration_s(p)
+        )),
         Event::MoveToStartPlanned(Err(e)) => info(format!("move to start: {e}")),
         Event::MovedToStart(r) => info(format!("move to start: {}", done(r))),
         Event::Executed(Ok(e)) => info(format!("executed in {:.3} s", e.duration_s)),

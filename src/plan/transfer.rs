@@ -10,17 +10,17 @@ use crate::model::{
 use crate::profile::{AlphaSpec, PathSpec, Profile, TaskFile, TimeLawSpec};
 use crate::resolve::{ProblemSpec, SchemeKind};
 
-/// The platform's mean speed along the line (m/s).
-const MEAN_SPEED_M_S: f64 = 0.02;
-/// The carriages' mean speed as a fraction of their speed limit.
-const PRISMATIC_SPEED_FRACTION: f64 = 0.1;
-/// Peak over mean speed of a quintic rest-to-rest law.
-const QUINTIC_PEAK_OVER_MEAN: f64 = 1.875;
 /// Shortest and longest move (s).
-const DURATION_S: [f64; 2] = [0.5, 30.0];
+const DURATION_S: [f64; 2] = [0.5, 60.0];
 /// The move is sampled every millisecond, within these sample counts.
 const SAMPLES_PER_S: f64 = 1000.0;
 const SAMPLES: [usize; 2] = [101, 30001];
+/// The move is first sampled over this long to find its peak joint speeds: along a fixed
+/// path a time law's speeds scale as 1 / duration, so one trial gives the duration.
+const TRIAL_S: f64 = 1.0;
+const TRIAL_SAMPLES: usize = 1001;
+/// The sampled peak falls between samples: keep this much below the approach speeds.
+const SPEED_MARGIN: f64 = 1.02;
 
 /// Why there is no move to the start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -50,43 +50,61 @@ pub fn transfer_plan(
     let x_to = assembled_pose(&m, t0, delta_to, &[], &mut ws).map_err(TransferError::Target)?;
     let x_from =
         assembled_pose(&m, theta, delta, &[x_to], &mut ws).map_err(TransferError::Standing)?;
-    let dist = (x_to[0] - x_from[0]).hypot(x_to[1] - x_from[1])
-        + profile.geometry.platform_radius_m * (x_to[2] - x_from[2]).abs();
-    let stroke = (0..3)
-        .map(|i| (delta_to[i] - delta[i]).abs())
-        .fold(0.0, f64::max);
-    // Peak speeds of a quintic are 1.875 x the mean: keep them to a tenth of the limits.
-    let prismatic_m_s = PRISMATIC_SPEED_FRACTION * profile.limits.prismatic_speed_limit_m_s;
-    let duration_s = (QUINTIC_PEAK_OVER_MEAN * (dist / MEAN_SPEED_M_S).max(stroke / prismatic_m_s))
-        .clamp(DURATION_S[0], DURATION_S[1]);
-    let file = TaskFile {
-        name: "move to start".into(),
-        duration_s,
-        time_law: TimeLawSpec::Quintic,
-        accel_fraction: None,
-        path: PathSpec::Line {
-            from: [x_from[0], x_from[1]],
-            to: [x_to[0], x_to[1]],
-            alpha_rad: AlphaSpec::Linear([x_from[2], x_to[2]]),
-        },
-    };
-    let task = Task::from_file(&file);
     let scheme = if plan.unlocked.is_empty() {
         SchemeKind::None
     } else {
         SchemeKind::Ongoing
     };
-    let n = ((duration_s * SAMPLES_PER_S) as usize + 1).clamp(SAMPLES[0], SAMPLES[1]);
-    let problem = ProblemSpec {
-        profile,
-        task: &task,
-        unlocked: plan.unlocked,
-        scheme,
-        objective: plan.objective,
-        weights: plan.weights,
-    }
-    .problem(n);
     let mut x: Vec<f64> = plan.unlocked.chains().map(|c| delta[c - 1]).collect();
     x.extend(plan.unlocked.chains().map(|c| delta_to[c - 1]));
-    Plan::build(&problem, &task, &x).map_err(TransferError::Unreachable)
+    let build = |duration_s: f64, n: usize| {
+        let file = TaskFile {
+            name: "move to start".into(),
+            duration_s,
+            time_law: TimeLawSpec::Quintic,
+            accel_fraction: None,
+            path: PathSpec::Line {
+                from: [x_from[0], x_from[1]],
+                to: [x_to[0], x_to[1]],
+                alpha_rad: AlphaSpec::Linear([x_from[2], x_to[2]]),
+            },
+        };
+        let task = Task::from_file(&file);
+        let problem = ProblemSpec {
+            profile,
+            task: &task,
+            unlocked: plan.unlocked,
+            scheme,
+            objective: plan.objective,
+            weights: plan.weights,
+        }
+        .problem(n);
+        Plan::build(&problem, &task, &x).map_err(TransferError::Unreachable)
+    };
+    let trial = build(TRIAL_S, TRIAL_SAMPLES)?;
+    let duration_s = approach_duration(profile, &trial, TRIAL_S);
+    let n = ((duration_s * SAMPLES_PER_S) as usize + 1).clamp(SAMPLES[0], SAMPLES[1]);
+    build(duration_s, n)
 }
+
+/// The duration that brings `trial` (sampled over `trial_s`) to the profile's approach speeds
+/// (`limits.approach_revolute_rad_s`, `limits.approach_prismatic_m_s`) at its fastest joint.
+fn approach_duration(profile: &Profile, trial: &Plan, trial_s: f64) -> f64 {
+    let l = &profile.limits;
+    let peak = |rates: &[[f64; 3]]| {
+        rates
+            .iter()
+            .flat_map(|r| r.iter())
+            .fold(0.0_f64, |m, v| m.max(v.abs()))
+    };
+    let t = &trial.trace;
+    let revolute = peak(&t.theta_dot) / l.approach_revolute_rad_s;
+    let prismatic = peak(&t.delta_dot) / l.approach_prismatic_m_s;
+    (SPEED_MARGIN * trial_s * revolute.max(prismatic)).clamp(DURATION_S[0], DURATION_S[1])
+}
+
+/// How long a move to the start takes (s): the duration of its plan.
+pub fn transfer_duration_s(transfer: &Plan) -> f64 {
+    transfer.trace.t_s.last().copied().unwrap_or(0.0)
+}
+

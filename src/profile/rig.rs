@@ -140,6 +140,12 @@ pub struct Limits {
     pub jog_platform_m_s: f64,
     #[serde(default = "default_jog_platform_rate")]
     pub jog_platform_rad_s: f64,
+    /// The peak joint speeds of the move to a plan's start (`start`): its duration is the
+    /// shortest that keeps every revolute and every prismatic joint within these.
+    #[serde(default = "default_approach_revolute")]
+    pub approach_revolute_rad_s: f64,
+    #[serde(default = "default_approach_prismatic")]
+    pub approach_prismatic_m_s: f64,
 }
 
 fn default_jog_revolute() -> f64 {
@@ -153,6 +159,13 @@ fn default_jog_platform_speed() -> f64 {
 }
 fn default_jog_platform_rate() -> f64 {
     0.5
+}
+/// A few seconds to the paper line's start from home (the carriages travel up to 0.29 m).
+fn default_approach_revolute() -> f64 {
+    2.0
+}
+fn default_approach_prismatic() -> f64 {
+    0.1
 }
 
 /// Maxon EC60 flat with GP52C 3.5:1 (Section 2 of the paper).
@@ -186,6 +199,17 @@ pub struct Bus {
     /// SYNC period (EPOS4 CSP) and PVT record spacing (EPOS2 IPM).
     pub sync_period_ms: u16,
     pub ipm_record_ms: u32,
+    /// How long opening the bus may take to reach the adapter (the TCP connect of
+    /// `slcan+tcp:`) before connect gives up naming this key.
+    #[serde(default = "default_connect_timeout")]
+    pub connect_timeout_ms: u32,
+}
+
+/// The longest `bus.connect_timeout_ms` (a minute: an adapter that takes longer is not there).
+pub const MAX_CONNECT_TIMEOUT_MS: u32 = 60_000;
+
+fn default_connect_timeout() -> u32 {
+    2000
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -366,6 +390,33 @@ impl Profile {
         positive("limits.jog_prismatic_m_s", l.jog_prismatic_m_s)?;
         positive("limits.jog_platform_m_s", l.jog_platform_m_s)?;
         positive("limits.jog_platform_rad_s", l.jog_platform_rad_s)?;
+        for (field, v, limit_field, limit, unit) in [
+            (
+                "limits.approach_revolute_rad_s",
+                l.approach_revolute_rad_s,
+                "revolute_speed_limit_rad_s",
+                l.revolute_speed_limit_rad_s,
+                "rad/s",
+            ),
+            (
+                "limits.approach_prismatic_m_s",
+                l.approach_prismatic_m_s,
+                "prismatic_speed_limit_m_s",
+                l.prismatic_speed_limit_m_s,
+                "m/s",
+            ),
+        ] {
+            finite(field, v)?;
+            if !(v > 0.0 && v <= limit) {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "expected a speed in (0, {limit}] {unit} (up to limits.{limit_field}), got {}",
+                        super::readable(v)
+                    ),
+                ));
+            }
+        }
         let m = &self.motor;
         positive("motor.nominal_torque_nm", m.nominal_torque_nm)?;
         positive("motor.nominal_speed_rpm", m.nominal_speed_rpm)?;
@@ -412,6 +463,15 @@ impl Profile {
             if v == 0 {
                 return Err(invalid(f, "expected a positive time in ms, got 0"));
             }
+        }
+        if !(1..=MAX_CONNECT_TIMEOUT_MS).contains(&b.connect_timeout_ms) {
+            return Err(invalid(
+                "bus.connect_timeout_ms",
+                format!(
+                    "expected a time in 1..={MAX_CONNECT_TIMEOUT_MS} ms, got {}",
+                    b.connect_timeout_ms
+                ),
+            ));
         }
         if b.heartbeat_timeout_ms <= b.heartbeat_period_ms {
             return Err(invalid(

@@ -4,6 +4,7 @@
 use crate::console::session::{SessionHandle, Snapshot, state_names};
 use crate::console::{Command, State, command::words, parse_command};
 use std::fmt;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -284,38 +285,73 @@ pub trait Reporter {
     fn step(&mut self, line: &ScriptLine, ok: bool, detail: &str, snap: &Snapshot);
     fn text(&mut self, text: &str);
     fn progress(&mut self, _snap: &Snapshot) {}
+    /// Something the operator should know while `line` runs (how long the move to the start
+    /// takes, said before it starts).
+    fn event(&mut self, _line: &ScriptLine, text: &str) {
+        self.text(text);
+    }
+}
+
+/// Where a reporter writes its lines: stdout for `pkmctl run`. A write that fails (the reader
+/// of a pipe went away) is not the script's failure: the front end watches its own stdout and
+/// stops the run (see `pkmctl run`); the reporter only keeps quiet.
+pub type Output = Box<dyn Write + Send>;
+
+fn put(out: &mut Output, line: std::fmt::Arguments<'_>) {
+    let _ = out.write_fmt(line).and_then(|()| out.flush());
 }
 
 /// Readable lines.
 pub struct TextReporter {
+    /// stderr is a terminal: progress lines go there.
     pub tty: bool,
+    pub out: Output,
+}
+
+impl TextReporter {
+    pub fn new(tty: bool, out: Output) -> TextReporter {
+        TextReporter { tty, out }
+    }
 }
 
 impl Reporter for TextReporter {
     fn step(&mut self, line: &ScriptLine, ok: bool, detail: &str, snap: &Snapshot) {
         if self.tty {
-            eprint!("\r\x1b[K");
+            let _ = write!(std::io::stderr(), "\r\x1b[K");
         }
-        println!(
-            "{:>4}  {:<40} {} [{}]{}",
-            line.line,
-            line.text,
-            if ok { "ok" } else { "FAILED" },
-            snap.console.state,
-            if detail.is_empty() {
-                String::new()
-            } else {
-                format!("  {detail}")
-            }
+        put(
+            &mut self.out,
+            format_args!(
+                "{:>4}  {:<40} {} [{}]{}\n",
+                line.line,
+                line.text,
+                if ok { "ok" } else { "FAILED" },
+                snap.console.state,
+                if detail.is_empty() {
+                    String::new()
+                } else {
+                    format!("  {detail}")
+                }
+            ),
         );
     }
     fn text(&mut self, text: &str) {
-        println!("{text}");
+        put(&mut self.out, format_args!("{text}\n"));
+    }
+    fn event(&mut self, line: &ScriptLine, text: &str) {
+        if self.tty {
+            let _ = write!(std::io::stderr(), "\r\x1b[K");
+        }
+        put(
+            &mut self.out,
+            format_args!("{:>4}  {:<40} {text}\n", line.line, line.text),
+        );
     }
     fn progress(&mut self, snap: &Snapshot) {
         if let (true, Some(p)) = (self.tty, &snap.console.progress) {
             let filled = ((p.elapsed_s * 8.0) as usize) % 21;
-            eprint!(
+            let _ = write!(
+                std::io::stderr(),
                 "\r  [{:<20}] {} iter {} evals {} best {:.5}",
                 "#".repeat(filled),
                 p.phase,
@@ -328,27 +364,45 @@ impl Reporter for TextReporter {
 }
 
 /// JSON lines.
-pub struct JsonReporter;
+pub struct JsonReporter {
+    pub out: Output,
+}
+
+impl JsonReporter {
+    pub fn new(out: Output) -> JsonReporter {
+        JsonReporter { out }
+    }
+}
 
 impl Reporter for JsonReporter {
     fn step(&mut self, line: &ScriptLine, ok: bool, detail: &str, snap: &Snapshot) {
         let c = &snap.console;
-        println!(
-            "{}",
-            serde_json::json!({
-                "line": line.line,
-                "command": line.text,
-                "ok": ok,
-                "state": c.state.name(),
-                "detail": detail,
-                "cost": c.plan.as_ref().map(|p| p.cost.cost).filter(|v| v.is_finite()),
-                "max_torque_nm": c.plan.as_ref().map(|p| p.evaluation.max_torque_nm).filter(|v| v.is_finite()),
-                "measured_torque_nm": c.measured_peak_nm(),
-            })
-        );
+        let v = serde_json::json!({
+            "line": line.line,
+            "command": line.text,
+            "ok": ok,
+            "state": c.state.name(),
+            "detail": detail,
+            "cost": c.plan.as_ref().map(|p| p.cost.cost).filter(|v| v.is_finite()),
+            "max_torque_nm": c.plan.as_ref().map(|p| p.evaluation.max_torque_nm).filter(|v| v.is_finite()),
+            "measured_torque_nm": c.measured_peak_nm(),
+        });
+        put(&mut self.out, format_args!("{v}\n"));
     }
     fn text(&mut self, text: &str) {
-        println!("{}", serde_json::json!({ "report": text }));
+        put(
+            &mut self.out,
+            format_args!("{}\n", serde_json::json!({ "report": text })),
+        );
+    }
+    fn event(&mut self, line: &ScriptLine, text: &str) {
+        put(
+            &mut self.out,
+            format_args!(
+                "{}\n",
+                serde_json::json!({ "line": line.line, "event": text })
+            ),
+        );
     }
 }
 
@@ -391,7 +445,9 @@ pub async fn run_script(
                         }
                     }
                 }
-                let snap = settle(handle, rep).await.map_err(|s| {
+                // The move to the start says how long it takes before it starts.
+                let announce = matches!(cmds.last(), Some(Command::GoToStart)).then_some(l);
+                let snap = settle(handle, rep, announce).await.map_err(|s| {
                     fail(format!(
                         "did not settle within {} s (state {})",
                         SETTLE.as_secs(),
@@ -418,6 +474,11 @@ pub async fn run_script(
                     let front = sweep.front().iter().filter(|f| **f).count();
                     detail = format!("{} points, {front} on the front", sweep.points.len());
                 }
+                if let (Some(Command::GoToStart), Some(d)) =
+                    (cmds.last(), snap.console.move_to_start_s)
+                {
+                    detail = format!("moved in {d:.2} s");
+                }
                 if let (Some(Command::Execute), Some(m)) =
                     (cmds.last(), snap.console.measured_peak_nm())
                 {
@@ -437,7 +498,7 @@ pub async fn run_script(
                     .await;
                 }
                 let _ = handle.submit(Command::JogStop).await;
-                settle(handle, rep)
+                settle(handle, rep, None)
                     .await
                     .map_err(|s| fail(format!("jog did not end (state {})", s.console.state)))?;
             }
@@ -513,10 +574,15 @@ pub async fn run_script(
 async fn settle(
     handle: &SessionHandle,
     rep: &mut dyn Reporter,
+    mut announce_move: Option<&ScriptLine>,
 ) -> Result<std::sync::Arc<Snapshot>, std::sync::Arc<Snapshot>> {
     let mut rx = handle.watch();
     loop {
         let snap = rx.borrow_and_update().clone();
+        if let (Some(l), Some(d)) = (announce_move, snap.console.move_to_start_s) {
+            rep.event(l, &crate::console::move_to_start_text(d));
+            announce_move = None;
+        }
         if !snap.console.state.is_transient() {
             return Ok(snap);
         }

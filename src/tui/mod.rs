@@ -16,6 +16,6 @@ pub use capture::{buffer_text, capture};
 pub use geometry::{Configuration, KappaRegion, RegionKey, configuration, forward_kinematics};
 pub use render::draw;
 pub use run::{
-    Exit, Input, SIGHUP, SIGTERM, TuiOptions, drive, guard, leave, run, terminal_signals,
+    Exit, Input, SIGHUP, SIGINT, SIGTERM, TuiOptions, drive, guard, leave, run, terminal_signals,
 };
 pub use widgets::SignedGauge;

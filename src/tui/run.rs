@@ -1,6 +1,6 @@
 //! The terminal: raw mode and the alternate screen, the input thread, the loop that feeds keys
-//! to `App::on_key` and snapshots to `draw`, and the ways out — quit, a lost terminal, SIGHUP or
-//! SIGTERM, a panic — each of which stops motion before the terminal is given back.
+//! to `App::on_key` and snapshots to `draw`, and the ways out — quit, a lost terminal, SIGHUP,
+//! SIGTERM or SIGINT, a panic — each of which stops motion before the terminal is given back.
 
 use super::app::App;
 use super::render::draw;
@@ -241,17 +241,21 @@ fn spawn_input_thread(tx: mpsc::UnboundedSender<Input>, stop: Arc<AtomicBool>) {
 /// What the operator's console reports when it gets these signals.
 pub const SIGHUP: &str = "SIGHUP (the terminal hung up)";
 pub const SIGTERM: &str = "SIGTERM (asked to terminate)";
+pub const SIGINT: &str = "SIGINT (interrupted: Ctrl-C)";
 
-/// Listens for SIGHUP and SIGTERM from now on; the future ends with the first, named as
-/// [`SIGHUP`] or [`SIGTERM`]. The TUI and the script mode both stop on it.
+/// Listens for SIGHUP, SIGTERM and SIGINT from now on (none of them kills the process any
+/// more); the future ends with the first, named as [`SIGHUP`], [`SIGTERM`] or [`SIGINT`]. The
+/// TUI and the script mode both stop on it: e-stop, log closed, exit.
 pub fn terminal_signals() -> std::io::Result<impl Future<Output = &'static str> + Send> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut hup = signal(SignalKind::hangup())?;
     let mut term = signal(SignalKind::terminate())?;
+    let mut int = signal(SignalKind::interrupt())?;
     Ok(async move {
         tokio::select! {
             _ = hup.recv() => SIGHUP,
             _ = term.recv() => SIGTERM,
+            _ = int.recv() => SIGINT,
         }
     })
 }

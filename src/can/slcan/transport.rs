@@ -80,8 +80,24 @@ impl SlcanTransport {
         addr: &str,
         bitrate: Bitrate,
     ) -> Result<SlcanTransport, OpenError> {
-        let stream = tokio::net::TcpStream::connect(addr)
+        Self::open_tcp_within(uri, addr, bitrate, crate::can::DEFAULT_CONNECT_TIMEOUT).await
+    }
+
+    /// [`Self::open_tcp`], giving up after `connect_timeout` without a connection (a host
+    /// that drops the SYN would otherwise keep connect waiting for minutes).
+    pub async fn open_tcp_within(
+        uri: &str,
+        addr: &str,
+        bitrate: Bitrate,
+        connect_timeout: Duration,
+    ) -> Result<SlcanTransport, OpenError> {
+        let stream = tokio::time::timeout(connect_timeout, tokio::net::TcpStream::connect(addr))
             .await
+            .map_err(|_| OpenError::ConnectTimeout {
+                uri: uri.to_owned(),
+                addr: addr.to_owned(),
+                timeout_ms: connect_timeout.as_millis() as u64,
+            })?
             .map_err(|source| OpenError::Connect {
                 uri: uri.to_owned(),
                 addr: addr.to_owned(),
