@@ -52,7 +52,7 @@ const CASES: &[Case] = &[
         P,
         "profile-unknown-key.toml",
         "an unknown key (`limits.jerk_limit`)",
-        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`, `jog_revolute_rad_s`, `jog_prismatic_m_s`, `jog_platform_m_s`, `jog_platform_rad_s`",
+        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`, `jog_revolute_rad_s`, `jog_prismatic_m_s`, `jog_platform_m_s`, `jog_platform_rad_s`, `approach_revolute_rad_s`, `approach_prismatic_m_s`",
     ),
     case(
         P,
@@ -131,6 +131,18 @@ const CASES: &[Case] = &[
         "profile-missing-axis.toml",
         "a missing axis (delta3 deleted)",
         "tests/badinput/profile-missing-axis.toml:74:3: field `axis`: expected a prismatic axis on chain 3 (six axes: theta1..3, delta1..3)",
+    ),
+    case(
+        P,
+        "profile-approach-speed.toml",
+        "an approach speed above the speed limit (`approach_prismatic_m_s = 0.5`)",
+        "tests/badinput/profile-approach-speed.toml:60:1: field `limits.approach_prismatic_m_s`: expected a speed in (0, 0.2] m/s (up to limits.prismatic_speed_limit_m_s), got 0.5",
+    ),
+    case(
+        P,
+        "profile-connect-timeout.toml",
+        "a connect timeout of nothing (`connect_timeout_ms = 0`)",
+        "tests/badinput/profile-connect-timeout.toml:79:1: field `bus.connect_timeout_ms`: expected a time in 1..=60000 ms, got 0",
     ),
     case(
         T,
@@ -309,7 +321,47 @@ const CLI: &[Cli] = &[
         code: 2,
         expected: "pkmctl: tests/badinput/profile-units-key.toml:10:1: field `geometry.link1_mm`: unknown field `link1_mm`, expected one of `base_distance_m`, `platform_radius_m`, `link1_m`, `link2_m`, `lambda_rad`, `gamma_rad`, `eta_rad`, `working_mode`, `stroke_m`, `locked_delta_m`",
     },
+    Cli {
+        args: &["evaluate", "--samples", "1e11"],
+        what: "a sample count beyond the maximum",
+        code: 1,
+        expected: "pkmctl: --samples 1e11: at most 100000",
+    },
+    Cli {
+        args: &["evaluate", "--samples", "-3"],
+        what: "a negative sample count (taken as a value)",
+        code: 1,
+        expected: "pkmctl: --samples -3: at least 2",
+    },
+    Cli {
+        args: &["pareto", "--points", "1000"],
+        what: "a Pareto sweep beyond the maximum",
+        code: 1,
+        expected: "pkmctl: --points 1000: at most 101",
+    },
+    Cli {
+        args: &["evaluate", "--kappa-norm", "-3"],
+        what: "a negative normaliser (taken as a value)",
+        code: 1,
+        expected: "pkmctl: --kappa-norm: expected a positive number, got -3",
+    },
+    Cli {
+        args: &[
+            "run",
+            "--bus",
+            "can0",
+            "--log-dir",
+            BAD_BUS_LOG_DIR,
+            "profiles/scripts/quickstart.pkm",
+        ],
+        what: "a bus URI without its scheme on the command line (before any session or log)",
+        code: 1,
+        expected: "pkmctl: --bus: unknown CAN URI \"can0\"; valid forms: sim[:NAME], socketcan:IFACE, slcan:/dev/ttyXXX[@BITRATE], slcan+tcp:HOST:PORT[@BITRATE] (BITRATE in bit/s, e.g. 500000 or 500k; default 1M)",
+    },
 ];
+
+/// Where the refused `run --bus can0` would have written its log: it must not exist.
+const BAD_BUS_LOG_DIR: &str = "target/badinput-bad-bus-logs";
 
 fn run(c: &Cli) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_pkmctl"))
@@ -366,6 +418,22 @@ fn a_stroke_beyond_the_guide_is_refused_naming_the_stroke() {
     assert_ne!(code, 0);
     assert!(text.contains("outside the stroke [-0.3, 0.3] m"), "{text}");
     assert!(text.contains("geometry.stroke_m"), "{text}");
+}
+
+#[test]
+fn a_bad_bus_uri_is_refused_before_any_session_or_log_exists() {
+    let _ = std::fs::remove_dir_all(BAD_BUS_LOG_DIR);
+    let c = CLI
+        .iter()
+        .find(|c| c.args.contains(&BAD_BUS_LOG_DIR))
+        .unwrap();
+    let (code, text) = run(c);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("--bus") && text.contains("\"can0\""), "{text}");
+    assert!(
+        !Path::new(BAD_BUS_LOG_DIR).exists(),
+        "a log directory was made for a bus that cannot exist"
+    );
 }
 
 // ---- docs/bad-inputs.md -------------------------------------------------------------------

@@ -221,3 +221,51 @@ async fn sending_after_the_hub_is_gone_fails_with_a_typed_error() {
         "{err}"
     );
 }
+
+/// A listener whose accept queue is full: the kernel drops every further SYN, so a connect to
+/// it gets no answer at all (as from a host that is down or filtered).
+async fn silent_listener() -> (tokio::net::TcpListener, std::net::TcpStream) {
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.bind("127.0.0.1:0".parse().unwrap()).unwrap();
+    let listener = sock.listen(0).unwrap();
+    // The one connection a backlog of 0 admits, never accepted: the queue stays full.
+    let filler = std::net::TcpStream::connect(listener.local_addr().unwrap()).unwrap();
+    (listener, filler)
+}
+
+#[tokio::test]
+async fn a_tcp_connect_without_an_answer_gives_up_naming_its_timeout_and_the_profile_key() {
+    let (listener, _filler) = silent_listener().await;
+    let uri = format!("slcan+tcp:{}", listener.local_addr().unwrap());
+    let err = within(can::open_within(&uri, Duration::from_millis(300)))
+        .await
+        .err()
+        .expect("no connection can be made");
+    assert!(matches!(err, OpenError::ConnectTimeout { .. }), "{err}");
+    let msg = err.to_string();
+    for part in [uri.as_str(), "within 300 ms", "bus.connect_timeout_ms"] {
+        assert!(msg.contains(part), "{part} in {msg}");
+    }
+}
+
+#[tokio::test]
+async fn connect_through_the_wiring_takes_its_timeout_from_the_profile() {
+    use pkmctl::console::opener::RigOpener;
+    let (listener, _filler) = silent_listener().await;
+    let uri = format!("slcan+tcp:{}", listener.local_addr().unwrap());
+    let mut profile = pkmctl::profile::Profile::load(std::path::Path::new(
+        "profiles/usp-3prrr.toml",
+    ))
+    .unwrap();
+    profile.bus.connect_timeout_ms = 250;
+    let opener = pkmctl::wiring::BusOpener::new(&uri, &profile);
+    let err = within(opener.open(pkmctl::model::UnlockSet::NONE))
+        .await
+        .err()
+        .expect("no connection can be made");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("within 250 ms (bus.connect_timeout_ms)"),
+        "{msg}"
+    );
+}

@@ -1,6 +1,7 @@
-//! SIGTERM and SIGHUP (the SSH session dropped) to `pkmctl run` in the middle of an
-//! execution on the simulated rig: pkmctl e-stops naming the signal, closes its log (complete,
-//! with the e-stop in it) and exits with a failure.
+//! SIGINT (Ctrl-C), SIGTERM and SIGHUP (the SSH session dropped) to `pkmctl run` in the
+//! middle of an execution on the simulated rig, and its stdout closed under it (`pkmctl run …
+//! | head`): pkmctl e-stops naming why, closes its log (complete, with the e-stop in it) and
+//! exits with a failure, without a panic.
 
 use std::process::Stdio;
 use std::time::Duration;
@@ -9,14 +10,24 @@ use std::time::Duration;
 mod pkmctl_run;
 
 fn signal_during_execution(signal: i32, name: &str) {
+    stopped_during_execution(name, name, |child| unsafe {
+        libc::kill(child.id() as i32, signal);
+    });
+}
+
+/// Runs the script to its execution, stops it with `stop` 400 ms in, and checks the way out:
+/// exit 1, `why` on stderr and in the log's e-stop, no panic, the log complete.
+fn stopped_during_execution(name: &str, why: &str, stop: impl FnOnce(&mut std::process::Child)) {
     let dir = pkmctl_run::temp_dir(name);
-    let child = pkmctl_run::run_until_start(&dir, Stdio::piped());
+    let mut child = pkmctl_run::run_until_start(&dir, Stdio::piped());
     std::thread::sleep(Duration::from_millis(400));
-    unsafe { libc::kill(child.id() as i32, signal) };
+    stop(&mut child);
     let out = child.wait_with_output().unwrap();
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains(name), "{stderr}");
+    assert!(stderr.contains(why), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let name = why;
     let file = pkmctl_run::session_log(&dir);
     let s = pkmctl::record::read_log(&file).unwrap();
     assert!(
@@ -54,4 +65,17 @@ fn sigterm_during_execution_estops_and_closes_the_log() {
 #[test]
 fn sighup_during_execution_estops_and_closes_the_log() {
     signal_during_execution(libc::SIGHUP, "SIGHUP");
+}
+
+#[test]
+fn sigint_during_execution_estops_and_closes_the_log() {
+    signal_during_execution(libc::SIGINT, "SIGINT");
+}
+
+#[test]
+fn a_closed_stdout_during_execution_estops_and_closes_the_log_naming_it() {
+    stopped_during_execution("stdout-closed", "stdout closed", |child| {
+        // The reader goes away (`| head` has its lines) while the rig moves.
+        drop(child.stdout.take());
+    });
 }

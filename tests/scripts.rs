@@ -102,6 +102,74 @@ async fn quickstart_script_passes_on_the_simulated_rig() {
     }
 }
 
+/// Each report with the rig's (paused tokio) time it came at.
+struct Timed(Vec<(tokio::time::Instant, String)>);
+
+impl Reporter for Timed {
+    fn step(
+        &mut self,
+        line: &ScriptLine,
+        ok: bool,
+        _detail: &str,
+        _snap: &pkmctl::console::session::Snapshot,
+    ) {
+        self.0
+            .push((tokio::time::Instant::now(), format!("{} {ok}", line.text)));
+    }
+    fn text(&mut self, text: &str) {
+        self.0.push((tokio::time::Instant::now(), text.to_string()));
+    }
+    fn event(&mut self, line: &ScriptLine, text: &str) {
+        self.0.push((
+            tokio::time::Instant::now(),
+            format!("{}: {text}", line.text),
+        ));
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn quickstart_takes_well_under_15_s_of_rig_time_and_says_how_long_the_move_to_start_takes() {
+    let dir = tmp("quickstart-time");
+    let path = Path::new("profiles/scripts/quickstart.pkm");
+    let lines = parse_script(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
+    let profile = Profile::load(&profile_path).unwrap();
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
+        profile,
+        profile_path,
+        bus_uri: "sim".into(),
+        log_dir: Some(dir.clone()),
+    });
+    let mut rep = Timed(Vec::new());
+    let r = run_script(&lines, path, &handle, &mut rep).await;
+    let _ = handle.submit(Command::Quit).await;
+    join.await.unwrap();
+    let said: Vec<&str> = rep.0.iter().map(|(_, s)| s.as_str()).collect();
+    assert!(r.is_ok(), "{r:?}\n{said:?}");
+    // The rig's part: from the optimiser's plan to the report (the optimiser runs on real time).
+    let at = |prefix: &str| {
+        rep.0
+            .iter()
+            .position(|(_, s)| s.starts_with(prefix))
+            .unwrap_or_else(|| panic!("{prefix} in {said:?}"))
+    };
+    let rig_time = rep.0.last().unwrap().0 - rep.0[at("optimise true")].0;
+    assert!(rig_time.as_secs_f64() < 12.0, "{rig_time:?} of rig time");
+    // The move's duration is said before the move starts ...
+    let announced = at("start: moving to the start pose: ");
+    let done = at("start true");
+    assert!(announced < done, "{said:?}");
+    let d: f64 = said[announced]
+        .trim_start_matches("start: moving to the start pose: ")
+        .trim_end_matches(" s")
+        .parse()
+        .unwrap();
+    // ... and it is what the move took (the rig's clock, within a report's latency).
+    let took = (rep.0[done].0 - rep.0[announced].0).as_secs_f64();
+    assert!(d < 5.0 && (took - d).abs() < 0.5, "said {d} s, took {took} s");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[tokio::test(start_paused = true)]
 async fn refusals_script_passes() {
     let dir = tmp("refusals");

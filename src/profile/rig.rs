@@ -165,7 +165,7 @@ fn default_approach_revolute() -> f64 {
     2.0
 }
 fn default_approach_prismatic() -> f64 {
-    0.1
+    0.15
 }
 
 /// Maxon EC60 flat with GP52C 3.5:1 (Section 2 of the paper).

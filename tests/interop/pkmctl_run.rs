@@ -23,7 +23,8 @@ pub fn temp_dir(name: &str) -> PathBuf {
 }
 
 /// Starts `pkmctl run --json` on [`SCRIPT`] with its logs in `dir/logs` and returns once the
-/// script has reached the start pose (the execute command follows at once).
+/// script has reached the start pose (the execute command follows at once). The child's stdout
+/// stays open (a closed stdout stops the run): drop `child.stdout` to close it.
 pub fn run_until_start(dir: &Path, stderr: Stdio) -> Child {
     let script = dir.join("run.pkm");
     std::fs::write(&script, SCRIPT).unwrap();
@@ -35,13 +36,13 @@ pub fn run_until_start(dir: &Path, stderr: Stdio) -> Child {
         .stderr(stderr)
         .spawn()
         .unwrap();
-    let out = BufReader::new(child.stdout.take().unwrap());
-    for line in out.lines() {
-        let line = line.unwrap();
-        if line.contains("\"command\":\"start\"") {
-            assert!(line.contains("\"ok\":true"), "{line}");
-            return child;
-        }
+    let started = BufReader::new(child.stdout.as_mut().unwrap())
+        .lines()
+        .map(|line| line.unwrap())
+        .find(|line| line.contains("\"command\":\"start\""));
+    if let Some(line) = started {
+        assert!(line.contains("\"ok\":true"), "{line}");
+        return child;
     }
     let _ = child.kill();
     let _ = child.wait();

@@ -302,6 +302,14 @@ pub const FAULTS: &[Fault] = &[
         },
     },
     Fault {
+        name: "SIGINT (Ctrl-C)",
+        injection: Injection::TerminalSignal {
+            signal: crate::tui::SIGINT,
+        },
+        phases: EXECUTION,
+        expect: Expect::Stop { names: &["SIGINT"] },
+    },
+    Fault {
         name: "panic in the TUI",
         injection: Injection::TuiPanic,
         phases: EXECUTION,
