@@ -429,7 +429,10 @@ fn a_bad_bus_uri_is_refused_before_any_session_or_log_exists() {
         .unwrap();
     let (code, text) = run(c);
     assert_eq!(code, 1, "{text}");
-    assert!(text.contains("--bus") && text.contains("\"can0\""), "{text}");
+    assert!(
+        text.contains("--bus") && text.contains("\"can0\""),
+        "{text}"
+    );
     assert!(
         !Path::new(BAD_BUS_LOG_DIR).exists(),
         "a log directory was made for a bus that cannot exist"

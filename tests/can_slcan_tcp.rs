@@ -253,10 +253,8 @@ async fn connect_through_the_wiring_takes_its_timeout_from_the_profile() {
     use pkmctl::console::opener::RigOpener;
     let (listener, _filler) = silent_listener().await;
     let uri = format!("slcan+tcp:{}", listener.local_addr().unwrap());
-    let mut profile = pkmctl::profile::Profile::load(std::path::Path::new(
-        "profiles/usp-3prrr.toml",
-    ))
-    .unwrap();
+    let mut profile =
+        pkmctl::profile::Profile::load(std::path::Path::new("profiles/usp-3prrr.toml")).unwrap();
     profile.bus.connect_timeout_ms = 250;
     let opener = pkmctl::wiring::BusOpener::new(&uri, &profile);
     let err = within(opener.open(pkmctl::model::UnlockSet::NONE))

@@ -21,10 +21,7 @@ fn stops_quietly(args: &[&str]) {
     let out = with_closed_stdout(args);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "pkmctl {args:?}: {stderr}");
-    assert!(
-        stderr.is_empty(),
-        "pkmctl {args:?} says nothing: {stderr}"
-    );
+    assert!(stderr.is_empty(), "pkmctl {args:?} says nothing: {stderr}");
 }
 
 #[test]

@@ -166,7 +166,10 @@ async fn quickstart_takes_well_under_15_s_of_rig_time_and_says_how_long_the_move
         .unwrap();
     // ... and it is what the move took (the rig's clock, within a report's latency).
     let took = (rep.0[done].0 - rep.0[announced].0).as_secs_f64();
-    assert!(d < 5.0 && (took - d).abs() < 0.5, "said {d} s, took {took} s");
+    assert!(
+        d < 5.0 && (took - d).abs() < 0.5,
+        "said {d} s, took {took} s"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -47,7 +47,10 @@ fn the_move_to_the_paper_lines_start_takes_a_few_seconds_at_the_approach_speeds(
     let revolute = peak(&transfer.trace.theta_dot) / l.approach_revolute_rad_s;
     let prismatic = peak(&transfer.trace.delta_dot) / l.approach_prismatic_m_s;
     // Within the approach speeds, and no slower than it must be: one joint is at its speed.
-    assert!(revolute <= 1.0 && prismatic <= 1.0, "{revolute} {prismatic}");
+    assert!(
+        revolute <= 1.0 && prismatic <= 1.0,
+        "{revolute} {prismatic}"
+    );
     assert!(revolute.max(prismatic) > 0.95, "{revolute} {prismatic}");
     // The checks of any plan hold at this pace.
     let failures = preflight(&transfer, &p);
@@ -60,8 +63,8 @@ fn faster_approach_speeds_make_a_shorter_move() {
     let plan = paper_plan(&p);
     let slow = transfer_duration_s(&transfer_plan(&p, &plan, &home(&p)).unwrap());
     p.limits.approach_revolute_rad_s *= 1.25;
-    p.limits.approach_prismatic_m_s = (p.limits.approach_prismatic_m_s * 1.25)
-        .min(p.limits.prismatic_speed_limit_m_s);
+    p.limits.approach_prismatic_m_s =
+        (p.limits.approach_prismatic_m_s * 1.25).min(p.limits.prismatic_speed_limit_m_s);
     let transfer = transfer_plan(&p, &plan, &home(&p)).unwrap();
     let fast = transfer_duration_s(&transfer);
     assert!(

@@ -183,6 +183,28 @@ async fn an_operator_goes_from_the_machine_to_a_finished_execution_and_a_log_by_
         assert!(row(&exec, axis).contains("op-enabled"), "{axis}:\n{exec}");
     }
     op.press(ch('g')).await;
+    // How long the move to the start takes is on the status line before it starts.
+    let moving = handle
+        .wait_until(Duration::from_secs(10), |s| {
+            s.console.move_to_start_s.is_some() || s.console.state != State::Moving
+        })
+        .await
+        .unwrap();
+    assert_eq!(
+        moving.console.state,
+        State::Moving,
+        "{}",
+        moving.console.reason
+    );
+    let d = moving.console.move_to_start_s.unwrap();
+    let status = capture(&op.app, &moving, 80, 24);
+    let said = format!("move to start planned: {d:.2} s");
+    assert!(
+        status
+            .lines()
+            .any(|l| l.contains("moving") && l.contains(&said)),
+        "{said}:\n{status}"
+    );
     op.until(State::Ready).await;
     op.press(ch('e')).await;
     // While the plan runs, the drives of the moving axes are enabled, and the rows say so.

@@ -580,7 +580,10 @@ pub fn pareto(a: ParetoArgs) -> anyhow::Result<i32> {
         outln!("{} {} {}", s.unlocked.machine_name(), s.unlocked, s.kind)?;
         outln!(
             "{:>6} {:>6} {:>12} {:>10}  front",
-            "w1", "w2", "max |tau|", "max kappa"
+            "w1",
+            "w2",
+            "max |tau|",
+            "max kappa"
         )?;
         for (p, f) in pts.iter().zip(&front) {
             outln!(

@@ -69,7 +69,8 @@ pub fn load_task(name: &str, profile: &Path) -> anyhow::Result<pkmctl::model::Ta
     Ok(pkmctl::model::Task::from_file(&file))
 }
 
-/// Exit codes: 0 ok, 1 failure, 2 bad input or an unreachable pose.
+/// Exit codes: 0 ok, 1 failure, 2 bad input or an unreachable pose. A closed stdout (`| head`)
+/// ends a command quietly with 0; `run` then stops its script (e-stopping what moves) with 1.
 pub fn main() -> i32 {
     let cli = Cli::parse();
     let result = match cli.command {

@@ -107,7 +107,8 @@ pub fn watch_stdout() {
                     mark_closed();
                     return;
                 }
-                if n < 0 && std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted
+                if n < 0
+                    && std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted
                 {
                     return;
                 }
@@ -143,5 +144,3 @@ macro_rules! errln {
         $crate::cli::out::write_err(format_args!("{}\n", format_args!($($arg)*)))
     };
 }
-
-

@@ -112,6 +112,7 @@ impl Console {
                             let d = transfer_duration_s(c.plan());
                             self.move_to_start_s = Some(d);
                             self.reason = move_to_start_text(d);
+                            self.messages.push(self.reason.clone());
                             fx.push(Effect::MoveToStart(c));
                         }
                         Some(Err(failures)) => {

@@ -21,12 +21,12 @@ mod platform_jog;
 pub mod recording;
 pub mod session;
 
-pub use events::move_to_start_text;
 pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
 pub use effects::{
     DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, ParetoSweep,
     PlatformJogError,
 };
+pub use events::move_to_start_text;
 
 use crate::model::UnlockSet;
 use crate::plan::{CheckFailure, Plan, PlanningError, RigStanding};

@@ -107,4 +107,3 @@ fn approach_duration(profile: &Profile, trial: &Plan, trial_s: f64) -> f64 {
 pub fn transfer_duration_s(transfer: &Plan) -> f64 {
     transfer.trace.t_s.last().copied().unwrap_or(0.0)
 }
-
