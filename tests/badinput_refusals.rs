@@ -135,6 +135,15 @@ fn speeds_above_the_limits_are_refused_naming_the_joint_and_unit() {
             "prismatic_speed_limit_m_s = 0.2",
             "prismatic_speed_limit_m_s = 0.0001",
         ),
+        // The approach speeds may not exceed the limits (the profile is refused otherwise).
+        (
+            "approach_revolute_rad_s = 2.0",
+            "approach_revolute_rad_s = 0.01",
+        ),
+        (
+            "approach_prismatic_m_s = 0.15",
+            "approach_prismatic_m_s = 0.0001",
+        ),
     ]);
     let plan = plan_3prrr(&p);
     let f = preflight(&plan, &p);

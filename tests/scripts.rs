@@ -154,6 +154,7 @@ async fn quickstart_takes_well_under_15_s_of_rig_time_and_says_how_long_the_move
             .unwrap_or_else(|| panic!("{prefix} in {said:?}"))
     };
     let rig_time = rep.0.last().unwrap().0 - rep.0[at("optimise true")].0;
+    eprintln!("quickstart: {rig_time:?} of rig time after planning");
     assert!(rig_time.as_secs_f64() < 12.0, "{rig_time:?} of rig time");
     // The move's duration is said before the move starts ...
     let announced = at("start: moving to the start pose: ");

@@ -36,36 +36,41 @@ pub async fn closed() {
     CLOSED_NOTIFY.notify_one();
 }
 
-/// stdout as a writer: each write is flushed, a broken pipe marks stdout closed and every
-/// later write fails at once with the same error.
+/// stdout as a writer: a broken pipe marks stdout closed, and every later write fails at once
+/// with the same error. Writes are line-buffered (std's stdout); `flush` sends the rest.
 pub struct Stdout;
+
+fn noted(r: std::io::Result<()>) -> std::io::Result<()> {
+    r.inspect_err(|e| {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            mark_closed();
+        }
+    })
+}
 
 impl Write for Stdout {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         if is_closed() {
             return Err(std::io::ErrorKind::BrokenPipe.into());
         }
-        let mut out = std::io::stdout().lock();
-        out.write_all(buf)
-            .and_then(|()| out.flush())
-            .map(|()| buf.len())
-            .inspect_err(|e| {
-                if e.kind() == std::io::ErrorKind::BrokenPipe {
-                    mark_closed();
-                }
-            })
+        noted(std::io::stdout().lock().write_all(buf)).map(|()| buf.len())
     }
     fn flush(&mut self) -> std::io::Result<()> {
         if is_closed() {
             return Err(std::io::ErrorKind::BrokenPipe.into());
         }
-        std::io::stdout().flush()
+        noted(std::io::stdout().lock().flush())
     }
 }
 
-/// Write to stdout; a closed stdout is [`StdoutClosed`], any other failure says so.
+/// Write to stdout and flush; a closed stdout is [`StdoutClosed`], any other failure says so.
+/// The text is formatted first: one write, not one per fragment of a long JSON trace.
 pub fn write(args: std::fmt::Arguments<'_>) -> anyhow::Result<()> {
-    match Stdout.write_fmt(args) {
+    let text = std::fmt::format(args);
+    match Stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| Stdout.flush())
+    {
         Ok(()) => Ok(()),
         Err(_) if is_closed() => Err(StdoutClosed.into()),
         Err(e) => Err(anyhow::anyhow!("cannot write to stdout: {e}")),

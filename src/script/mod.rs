@@ -298,7 +298,8 @@ pub trait Reporter {
 pub type Output = Box<dyn Write + Send>;
 
 fn put(out: &mut Output, line: std::fmt::Arguments<'_>) {
-    let _ = out.write_fmt(line).and_then(|()| out.flush());
+    let text = std::fmt::format(line);
+    let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
 }
 
 /// Readable lines.
