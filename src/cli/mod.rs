@@ -1,5 +1,7 @@
 //! Command-line front end: parses arguments (clap) and calls the library.
 
+#[macro_use]
+mod out;
 mod bench;
 mod compute;
 mod run;
@@ -67,7 +69,8 @@ pub fn load_task(name: &str, profile: &Path) -> anyhow::Result<pkmctl::model::Ta
     Ok(pkmctl::model::Task::from_file(&file))
 }
 
-/// Exit codes: 0 ok, 1 failure, 2 bad input or an unreachable pose.
+/// Exit codes: 0 ok, 1 failure, 2 bad input or an unreachable pose. A closed stdout (`| head`)
+/// ends a command quietly with 0; `run` then stops its script (e-stopping what moves) with 1.
 pub fn main() -> i32 {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -86,8 +89,10 @@ pub fn main() -> i32 {
     };
     match result {
         Ok(code) => code,
+        // The reader of our output has what it wanted (`| head`): stop quietly, as `ls` does.
+        Err(e) if e.downcast_ref::<out::StdoutClosed>().is_some() => 0,
         Err(e) => {
-            eprintln!("pkmctl: {}", error_text(&e));
+            errln!("pkmctl: {}", error_text(&e));
             if e.downcast_ref::<pkmctl::profile::ConfigError>().is_some() {
                 2
             } else {
