@@ -3,6 +3,7 @@
 mod bench;
 mod compute;
 mod run;
+mod sim;
 
 use clap::{Args, Parser, Subcommand};
 use pkmctl::profile::{Profile, TaskFile};
@@ -37,6 +38,8 @@ enum Command {
     Log(run::LogArgs),
     /// The terminal console (the default with no command).
     Tui(run::TuiArgs),
+    /// Serve the simulated rig on an slcan TCP hub for any CANopen master: --serve URI.
+    Sim(sim::SimArgs),
 }
 
 /// Options every command that loads a profile shares.
@@ -79,6 +82,7 @@ pub fn main() -> i32 {
         Some(Command::Run(a)) => run::run(a),
         Some(Command::Log(a)) => run::log(a),
         Some(Command::Tui(a)) => run::tui(a),
+        Some(Command::Sim(a)) => sim::sim(a),
         None => run::tui(run::TuiArgs {
             log_dir: PathBuf::from("logs"),
             ..Default::default()

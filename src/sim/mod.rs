@@ -9,11 +9,14 @@
 //!   each motor its current. Joints driven where the chains cannot assemble jam the
 //!   mechanism ([`SimRig::jammed`]). Detached ([`Mechanism::Detached`]), the drives run
 //!   alone, as on a test bench.
+//! - [`SimServer`]: that rig served on an slcan TCP hub (`pkmctl sim --serve`), its bus
+//!   relayed by an [`SlcanBridge`], so a master pkmctl did not write can drive it.
 
 mod drive;
 mod od;
 mod plant;
 mod rig;
+mod serve;
 
 pub use drive::{CURRENT_AVG_STAGE_S, DriveConfig, InjectedFault, SimDrive};
 pub use od::{
@@ -21,3 +24,4 @@ pub use od::{
 };
 pub use plant::{AxisScale, Plant};
 pub use rig::{DriveHandle, JointSample, Mechanism, SimOptions, SimRig};
+pub use serve::{ServeError, SimServer, SlcanBridge};

@@ -15,8 +15,8 @@ use tokio::time::Instant;
 /// client of an slcan TCP hub (as behind a USB-CAN adapter on the rig), the console
 /// connects with `slcan+tcp:`; the fault closes the hub, cutting both TCP connections.
 pub async fn run_slcan_case(c: &Campaign, case: Case) -> Outcome {
-    use crate::can::CanTransport;
-    use crate::can::slcan::{SlcanHub, SlcanTransport};
+    use crate::can::slcan::SlcanHub;
+    use crate::sim::SlcanBridge;
     let fail_early = |why: String| Outcome::not_run(case, why);
     let hub = match SlcanHub::start().await {
         Ok(h) => h,
@@ -31,34 +31,12 @@ pub async fn run_slcan_case(c: &Campaign, case: Case) -> Outcome {
     let mut opts = crate::sim::SimOptions::from_profile(&profile);
     opts.unlocked = crate::model::UnlockSet::ALL;
     let sim = SimRig::spawn_with(&profile, &bus, opts);
-    let adapter = match SlcanTransport::open_tcp(
-        &hub.uri(),
-        &hub.addr().to_string(),
-        crate::can::Bitrate::B1M,
-    )
-    .await
-    {
-        Ok(a) => Arc::new(a),
-        Err(e) => return fail_early(format!("rig-side adapter: {e}")),
-    };
-    let port = Arc::new(bus.connect("adapter"));
-    // The adapter on the rig side relays between its TCP line and the drives' bus.
-    let (a, p) = (adapter.clone(), port.clone());
-    let up = tokio::spawn(async move {
-        while let Ok(f) = p.recv().await {
-            if a.send(f).await.is_err() {
-                break;
-            }
-        }
-    });
-    let (a, p) = (adapter.clone(), port.clone());
-    let down = tokio::spawn(async move {
-        while let Ok(f) = a.recv().await {
-            if p.send(f).await.is_err() {
-                break;
-            }
-        }
-    });
+    // The drives sit behind their own adapter on the hub, relayed both ways.
+    let bridge =
+        match SlcanBridge::connect(&bus, &hub.addr().to_string(), crate::can::Bitrate::B1M).await {
+            Ok(b) => b,
+            Err(e) => return fail_early(format!("rig-side adapter: {e}")),
+        };
     let drives = Drives::of(&sim);
     let log_dir = c.log_dir(&case);
     let _ = std::fs::remove_dir_all(&log_dir);
@@ -106,8 +84,7 @@ pub async fn run_slcan_case(c: &Campaign, case: Case) -> Outcome {
     let _ = run.handle.submit(Command::Quit).await;
     let _ = tokio::time::timeout(Duration::from_secs(10), join).await;
     let out = run.outcome(parts);
-    up.abort();
-    down.abort();
+    drop(bridge);
     drop(sim);
     out
 }
