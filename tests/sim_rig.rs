@@ -220,6 +220,35 @@ async fn remapped_tpdo_carries_the_position_on_every_sync() {
     );
 }
 
+/// An EPOS2 changes its PDO mapping in pre-operational only: operational, a download to
+/// a mapping object is aborted "wrong NMT state" (maxon 0x0F00FFC0) and the mapping stays.
+#[tokio::test(start_paused = true)]
+async fn pdo_mapping_while_operational_is_refused_with_wrong_nmt_state() {
+    let bus = SimBus::new();
+    let mut m = Master::new(&bus);
+    let _rig = SimRig::spawn(&profile(), &bus);
+    m.pump(Duration::from_millis(5)).await;
+    let node = 4u8;
+    m.send(Frame::data(0x000, &[0x01, node]));
+    m.pump(Duration::from_millis(3)).await;
+    let before = m.read(node, 0x1A00, 1).await;
+    for (index, sub, data) in [
+        (0x1A00u16, 0u8, vec![0u8]),
+        (0x1A00, 1, 0x6064_0020u32.to_le_bytes().to_vec()),
+        (0x1603, 0, vec![0]),
+    ] {
+        let err = refused(&mut m, node, index, sub, &data).await;
+        assert!(err.contains("0F00FFC0"), "0x{index:04X}:{sub}: {err}");
+    }
+    assert_eq!(m.read(node, 0x1A00, 0).await, [1]);
+    assert_eq!(m.read(node, 0x1A00, 1).await, before);
+    // Pre-operational again: the same write is taken.
+    m.send(Frame::data(0x000, &[0x80, node]));
+    m.pump(Duration::from_millis(3)).await;
+    m.write(node, 0x1A00, 0, &[0]).await;
+    assert_eq!(m.read(node, 0x1A00, 0).await, [0]);
+}
+
 /// A quintic move of `dq` rad from `q0_qc` over `t_s`, as PVT records every 10 ms with a
 /// final zero-time record.
 fn quintic_records(q0_qc: f64, dq_rad: f64, t_s: f64) -> Vec<PvtRecord> {

@@ -10,7 +10,7 @@ use crate::canopen::epos::objects as obj;
 use crate::canopen::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatProducer};
 use crate::canopen::nmt::{NmtReaction, NmtState};
 use crate::canopen::pdo::{MappingEntry, PdoMapping, sign_extend};
-use crate::canopen::sdo::ObjectDictionary;
+use crate::canopen::sdo::{AbortCode, ObjectDictionary};
 use crate::canopen::sync::SYNC_COB_ID;
 use crate::sim::od::{self};
 use std::sync::Arc;
@@ -53,6 +53,10 @@ impl SimDrive {
                     .push(Frame::data(0x580 + u16::from(self.cfg.node.get()), &d));
                 return;
             }
+            if let Some(reply) = self.refuse_mapping_while_operational(frame) {
+                self.outbox.push(reply);
+                return;
+            }
             self.refresh_od();
             if let Some(out) = self.sdo.on_frame(frame, &mut self.od) {
                 if let Some(f) = out.reply {
@@ -79,6 +83,24 @@ impl SimDrive {
                 }
             }
         }
+    }
+
+    /// An EPOS2 or EPOS4 changes its PDO mapping (0x1600-0x1603, 0x1A00-0x1A03) in
+    /// pre-operational only: a download to it while operational is aborted with the maxon
+    /// code "wrong NMT state" (0x0F00FFC0) and the mapping stays.
+    fn refuse_mapping_while_operational(&self, frame: &Frame) -> Option<Frame> {
+        let p = frame.payload();
+        // Initiate download (ccs 1), expedited or segmented.
+        if self.nmt.state() != NmtState::Operational || p.len() != 8 || p[0] >> 5 != 1 {
+            return None;
+        }
+        let index = u16::from_le_bytes([p[1], p[2]]);
+        if !matches!(index, 0x1600..=0x1603 | 0x1A00..=0x1A03) {
+            return None;
+        }
+        let mut d = [0x80, p[1], p[2], p[3], 0, 0, 0, 0];
+        d[4..].copy_from_slice(&AbortCode::EPOS_WRONG_NMT_STATE.0.to_le_bytes());
+        Some(Frame::data(0x580 + u16::from(self.cfg.node.get()), &d))
     }
 
     pub(super) fn on_nmt(&mut self, frame: &Frame, now: Duration) {
