@@ -146,6 +146,27 @@ async fn python_canopen_drives_the_served_simulated_rig_as_an_epos2_master() {
     assert!(out.contains("SIGTERM: stopped serving"), "{out}");
 }
 
+/// Ctrl-C (SIGINT) ends the server cleanly too; `--detached` serves the drives alone.
+#[test]
+fn sim_serve_stops_on_sigint_and_serves_detached_drives() {
+    let mut server = Server::start(&["--detached"]);
+    let banner = server
+        .lines
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the banner");
+    assert!(banner.contains("detached mechanism"), "{banner}");
+    unsafe { libc::kill(server.child.id() as i32, libc::SIGINT) };
+    assert_eq!(
+        wait_exit(&mut server.child, Duration::from_secs(30)),
+        Some(0)
+    );
+    let said = server
+        .lines
+        .recv_timeout(Duration::from_secs(10))
+        .unwrap_or_default();
+    assert!(said.contains("SIGINT: stopped serving"), "{said}");
+}
+
 /// A bad `--serve` URI is bad input: exit 2, the URI named, nothing served.
 #[test]
 fn sim_serve_refuses_a_uri_it_cannot_serve() {
