@@ -53,7 +53,7 @@ impl SimDrive {
                     .push(Frame::data(0x580 + u16::from(self.cfg.node.get()), &d));
                 return;
             }
-            if let Some(reply) = self.refuse_mapping_while_operational(frame) {
+            if let Some(reply) = self.refuse_pdo_write(frame) {
                 self.outbox.push(reply);
                 return;
             }
@@ -85,22 +85,52 @@ impl SimDrive {
         }
     }
 
-    /// An EPOS2 or EPOS4 changes its PDO mapping (0x1600-0x1603, 0x1A00-0x1A03) in
-    /// pre-operational only: a download to it while operational is aborted with the maxon
-    /// code "wrong NMT state" (0x0F00FFC0) and the mapping stays.
-    fn refuse_mapping_while_operational(&self, frame: &Frame) -> Option<Frame> {
+    /// The PDO rules of CiA 301 an EPOS2/EPOS4 holds a master to, checked before the SDO
+    /// server takes a download (the drive's answer is an abort, the object stays):
+    /// - the mapping (0x1600-0x1603, 0x1A00-0x1A03) changes in pre-operational only:
+    ///   maxon 0x0F00FFC0 "wrong NMT state" while operational;
+    /// - a mapping count whose entries exceed the 64 bits of a frame: 0x06040042;
+    /// - the CAN-ID of a valid PDO (bit 31 clear) changes only by way of invalid:
+    ///   0x06090030.
+    fn refuse_pdo_write(&self, frame: &Frame) -> Option<Frame> {
         let p = frame.payload();
         // Initiate download (ccs 1), expedited or segmented.
-        if self.nmt.state() != NmtState::Operational || p.len() != 8 || p[0] >> 5 != 1 {
+        if p.len() != 8 || p[0] >> 5 != 1 {
             return None;
         }
-        let index = u16::from_le_bytes([p[1], p[2]]);
-        if !matches!(index, 0x1600..=0x1603 | 0x1A00..=0x1A03) {
+        let (index, sub) = (u16::from_le_bytes([p[1], p[2]]), p[3]);
+        let value = u32::from_le_bytes([p[4], p[5], p[6], p[7]]);
+        // Counts and COB-IDs are short: a master sends them expedited (data in bytes 4-7).
+        let expedited = p[0] & 0x02 != 0;
+        let mapping = matches!(index, 0x1600..=0x1603 | 0x1A00..=0x1A03);
+        let code = if mapping && self.nmt.state() == NmtState::Operational {
+            AbortCode::EPOS_WRONG_NMT_STATE
+        } else if mapping && expedited && sub == 0 && self.mapped_bits(index, p[4]) > 64 {
+            AbortCode::PDO_LENGTH
+        } else if matches!(index, 0x1400..=0x1403 | 0x1800..=0x1803)
+            && expedited
+            && sub == 1
+            && value & (1 << 31) == 0
+            && self
+                .od
+                .get_u32(index, 1)
+                .is_ok_and(|cur| cur & (1 << 31) == 0 && cur & 0x7FF != value & 0x7FF)
+        {
+            AbortCode::INVALID_VALUE
+        } else {
             return None;
-        }
+        };
         let mut d = [0x80, p[1], p[2], p[3], 0, 0, 0, 0];
-        d[4..].copy_from_slice(&AbortCode::EPOS_WRONG_NMT_STATE.0.to_le_bytes());
+        d[4..].copy_from_slice(&code.0.to_le_bytes());
         Some(Frame::data(0x580 + u16::from(self.cfg.node.get()), &d))
+    }
+
+    /// The bits the first `count` entries of mapping object `index` take.
+    fn mapped_bits(&self, index: u16, count: u8) -> u32 {
+        (1..=count.min(8))
+            .filter_map(|s| self.od.get_u32(index, s).ok())
+            .map(|e| e & 0xFF)
+            .sum()
     }
 
     pub(super) fn on_nmt(&mut self, frame: &Frame, now: Duration) {
