@@ -3,7 +3,7 @@
 //! `RemoteNode` over python-can's `slcan` interface on `socket://`
 //! (`tests/interop/epos2_master.py`) as an EPOS2 master would: boot-up and NMT,
 //! expedited and segmented SDO and the drive's aborts, PDO mapping by the CiA 301
-//! sequence (and its refusal while operational), CiA 402, homing with the home position,
+//! sequence (and its refusals: while operational, beyond 64 bits, a valid PDO's CAN-ID), CiA 402, homing with the home position,
 //! IPM records to a clean end and to an underflow, quick stop, the heartbeat consumer
 //! fault. Real time on a possibly busy machine: every wait is seconds long and nothing
 //! is timed.
@@ -29,6 +29,7 @@ const STEPS: &[&str] = &[
     "ok: sdo aborts 0x06020000 0x06010001 0x06010002 0x06090011",
     "ok: heartbeat",
     "ok: pdo mapping",
+    "ok: pdo rules: 80 bits abort 0x06040042, CAN-ID of a valid PDO aborts 0x06090030",
     "ok: nmt start",
     "ok: pdo mapping while operational aborts 0x0F00FFC0",
     "ok: sync",

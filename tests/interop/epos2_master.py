@@ -230,6 +230,23 @@ def run(network, motion_node):
     tp1.add_callback(lambda pdo: m.statuswords.append((time.monotonic(), pdo[0x6041].raw)))
     print("ok: pdo mapping TPDO1 sw, TPDO2 sw+0x6064 on SYNC, TPDO3 sw+0x20C4:1, RPDO1 0x20C1", flush=True)
 
+    # CiA 301 holds the master to the PDO length and to "invalid first".
+    other = m.nodes[2 if motion_node != 2 else 3]
+    other.sdo[0x1401][1].raw = 0x80000300 + other.id
+    other.sdo[0x1601][0].raw = 0
+    other.sdo[0x1601][1].raw = 0x20C10040
+    other.sdo[0x1601][2].raw = 0x60400010
+    expect_abort(lambda: other.sdo.download(0x1601, 0, b"\x02"), 0x06040042,
+                 "a mapping of 80 bits")
+    other.sdo[0x1601][1].raw = 0x60400010
+    other.sdo[0x1601][2].raw = 0x60600008
+    other.sdo[0x1601][0].raw = 2
+    other.sdo[0x1401][1].raw = 0x300 + other.id
+    expect_abort(lambda: other.sdo.download(0x1401, 1, struct.pack("<I", 0x310 + other.id)),
+                 0x06090030, "a new CAN-ID for a valid RPDO")
+    check(other.sdo[0x1401][1].raw == 0x300 + other.id, "the RPDO keeps its CAN-ID")
+    print("ok: pdo rules: 80 bits abort 0x06040042, CAN-ID of a valid PDO aborts 0x06090030", flush=True)
+
     # Operational, every node.
     t0 = time.monotonic()
     network.send_message(0, [0x01, 0])
