@@ -220,69 +220,6 @@ async fn remapped_tpdo_carries_the_position_on_every_sync() {
     );
 }
 
-/// An EPOS2 changes its PDO mapping in pre-operational only: operational, a download to
-/// a mapping object is aborted "wrong NMT state" (maxon 0x0F00FFC0) and the mapping stays.
-#[tokio::test(start_paused = true)]
-async fn pdo_mapping_while_operational_is_refused_with_wrong_nmt_state() {
-    let bus = SimBus::new();
-    let mut m = Master::new(&bus);
-    let _rig = SimRig::spawn(&profile(), &bus);
-    m.pump(Duration::from_millis(5)).await;
-    let node = 4u8;
-    m.send(Frame::data(0x000, &[0x01, node]));
-    m.pump(Duration::from_millis(3)).await;
-    let before = m.read(node, 0x1A00, 1).await;
-    for (index, sub, data) in [
-        (0x1A00u16, 0u8, vec![0u8]),
-        (0x1A00, 1, 0x6064_0020u32.to_le_bytes().to_vec()),
-        (0x1603, 0, vec![0]),
-    ] {
-        let err = refused(&mut m, node, index, sub, &data).await;
-        assert!(err.contains("0F00FFC0"), "0x{index:04X}:{sub}: {err}");
-    }
-    assert_eq!(m.read(node, 0x1A00, 0).await, [1]);
-    assert_eq!(m.read(node, 0x1A00, 1).await, before);
-    // Pre-operational again: the same write is taken.
-    m.send(Frame::data(0x000, &[0x80, node]));
-    m.pump(Duration::from_millis(3)).await;
-    m.write(node, 0x1A00, 0, &[0]).await;
-    assert_eq!(m.read(node, 0x1A00, 0).await, [0]);
-}
-
-/// CiA 301, as an EPOS2 holds a master to it: a mapping count whose entries exceed 64 bits
-/// is aborted 0x06040042, and the CAN-ID of a valid PDO changes only by way of invalid
-/// (0x06090030); the objects keep their values.
-#[tokio::test(start_paused = true)]
-async fn pdo_length_and_the_cob_id_of_a_valid_pdo_are_refused_as_cia_301_says() {
-    let bus = SimBus::new();
-    let mut m = Master::new(&bus);
-    let _rig = SimRig::spawn(&profile(), &bus);
-    m.pump(Duration::from_millis(5)).await;
-    let node = 2u8;
-    // RPDO2: invalid, count 0, a PVT record (64 bits) and the controlword (16 bits).
-    m.write(node, 0x1401, 1, &(0x8000_0302u32).to_le_bytes())
-        .await;
-    m.write(node, 0x1601, 0, &[0]).await;
-    m.write(node, 0x1601, 1, &0x20C1_0040u32.to_le_bytes())
-        .await;
-    m.write(node, 0x1601, 2, &0x6040_0010u32.to_le_bytes())
-        .await;
-    let err = refused(&mut m, node, 0x1601, 0, &[2]).await;
-    assert!(err.contains("06040042"), "{err}");
-    assert_eq!(m.read(node, 0x1601, 0).await, [0]);
-    m.write(node, 0x1601, 0, &[1]).await;
-    // TPDO1 is valid at 0x182: another CAN-ID with bit 31 clear is refused, by way of
-    // invalid it is taken.
-    let err = refused(&mut m, node, 0x1800, 1, &0x0000_0192u32.to_le_bytes()).await;
-    assert!(err.contains("06090030"), "{err}");
-    assert_eq!(m.read(node, 0x1800, 1).await, 0x182u32.to_le_bytes());
-    m.write(node, 0x1800, 1, &0x8000_0192u32.to_le_bytes())
-        .await;
-    m.write(node, 0x1800, 1, &0x0000_0192u32.to_le_bytes())
-        .await;
-    assert_eq!(m.read(node, 0x1800, 1).await, 0x192u32.to_le_bytes());
-}
-
 /// A quintic move of `dq` rad from `q0_qc` over `t_s`, as PVT records every 10 ms with a
 /// final zero-time record.
 fn quintic_records(q0_qc: f64, dq_rad: f64, t_s: f64) -> Vec<PvtRecord> {

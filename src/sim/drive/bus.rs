@@ -415,3 +415,105 @@ fn set_integer(od: &mut ObjectDictionary, m: MappingEntry, v: f64) {
     let n = usize::from(m.bits / 8);
     let _ = od.set_raw(m.index, m.sub, &x.to_le_bytes()[..n]);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::{DriveConfig, SimDrive};
+    use crate::can::Frame;
+    use crate::canopen::NodeId;
+    use crate::canopen::epos::DriveFamily;
+    use std::time::Duration;
+
+    const NODE: u8 = 2;
+
+    /// A booted EPOS2, pre-operational.
+    fn drive() -> SimDrive {
+        let mut d = SimDrive::new(DriveConfig::new(
+            NodeId::new(NODE).unwrap(),
+            DriveFamily::Epos2,
+        ));
+        d.publish(Duration::ZERO);
+        d.drain_outbox();
+        d
+    }
+
+    fn nmt(d: &mut SimDrive, command: u8) {
+        d.on_frame(&Frame::data(0x000, &[command, NODE]), Duration::ZERO);
+        d.drain_outbox();
+    }
+
+    /// An expedited download of `data` (1-4 bytes): the abort code, if the drive aborts.
+    fn download(d: &mut SimDrive, index: u16, sub: u8, data: &[u8]) -> Option<u32> {
+        let n = data.len();
+        let [lo, hi] = index.to_le_bytes();
+        let mut p = [0x23 | (((4 - n) as u8) << 2), lo, hi, sub, 0, 0, 0, 0];
+        p[4..4 + n].copy_from_slice(data);
+        d.on_frame(&Frame::data(0x600 + u16::from(NODE), &p), Duration::ZERO);
+        let reply = d
+            .drain_outbox()
+            .into_iter()
+            .find(|f| f.id() == 0x580 + u16::from(NODE))
+            .expect("an SDO reply");
+        let r = reply.payload();
+        match r[0] {
+            0x60 => None,
+            0x80 => Some(u32::from_le_bytes([r[4], r[5], r[6], r[7]])),
+            c => panic!("reply 0x{c:02X} to a download"),
+        }
+    }
+
+    fn value(d: &SimDrive, index: u16, sub: u8) -> Vec<u8> {
+        d.od().get_raw(index, sub).unwrap().to_vec()
+    }
+
+    /// Operational, the mapping objects abort "wrong NMT state" (maxon 0x0F00FFC0) and
+    /// stay; pre-operational again, the same write is taken.
+    #[test]
+    fn pdo_mapping_changes_only_in_pre_operational() {
+        let mut d = drive();
+        nmt(&mut d, 0x01);
+        let before = value(&d, 0x1A00, 1);
+        for (index, sub, data) in [
+            (0x1A00u16, 0u8, vec![0u8]),
+            (0x1A00, 1, 0x6064_0020u32.to_le_bytes().to_vec()),
+            (0x1603, 0, vec![0]),
+        ] {
+            let code = download(&mut d, index, sub, &data);
+            assert_eq!(code, Some(0x0F00_FFC0), "0x{index:04X}:{sub}");
+        }
+        assert_eq!(value(&d, 0x1A00, 0), [1]);
+        assert_eq!(value(&d, 0x1A00, 1), before);
+        nmt(&mut d, 0x80);
+        assert_eq!(download(&mut d, 0x1A00, 0, &[0]), None);
+        assert_eq!(value(&d, 0x1A00, 0), [0]);
+    }
+
+    /// A mapping count whose entries exceed the 64 bits of a frame aborts 0x06040042 and
+    /// the count stays.
+    #[test]
+    fn a_mapping_beyond_64_bits_is_refused() {
+        let mut d = drive();
+        let w = |v: u32| v.to_le_bytes();
+        assert_eq!(download(&mut d, 0x1401, 1, &w(0x8000_0302)), None);
+        assert_eq!(download(&mut d, 0x1601, 0, &[0]), None);
+        assert_eq!(download(&mut d, 0x1601, 1, &w(0x20C1_0040)), None);
+        assert_eq!(download(&mut d, 0x1601, 2, &w(0x6040_0010)), None);
+        assert_eq!(download(&mut d, 0x1601, 0, &[2]), Some(0x0604_0042));
+        assert_eq!(value(&d, 0x1601, 0), [0]);
+        assert_eq!(download(&mut d, 0x1601, 0, &[1]), None);
+    }
+
+    /// The CAN-ID of a valid PDO changes only by way of invalid (CiA 301: 0x06090030);
+    /// writing the same valid COB-ID again is taken.
+    #[test]
+    fn the_can_id_of_a_valid_pdo_changes_only_by_way_of_invalid() {
+        let mut d = drive();
+        let w = |v: u32| v.to_le_bytes();
+        assert_eq!(download(&mut d, 0x1800, 1, &w(0x182)), None);
+        assert_eq!(download(&mut d, 0x1800, 1, &w(0x192)), Some(0x0609_0030));
+        assert_eq!(value(&d, 0x1800, 1), w(0x182));
+        assert_eq!(download(&mut d, 0x1800, 1, &w(0x8000_0192)), None);
+        assert_eq!(download(&mut d, 0x1800, 1, &w(0x192)), None);
+        assert_eq!(value(&d, 0x1800, 1), w(0x192));
+    }
+}
