@@ -8,8 +8,9 @@
 //! fault. Real time on a possibly busy machine: every wait is seconds long and nothing
 //! is timed.
 //!
-//! Needs python-can, canopen and pyserial (`.ci/interop-deps.sh`; `PKMCTL_PYTHON` picks
-//! the interpreter, default `python3`). Without them the test fails and says so.
+//! Needs python-can, canopen and pyserial: `PKMCTL_PYTHON`, else `python3` if it has them,
+//! else a venv the tests set up under target/ (tests/interop/python.rs). Without Python and
+//! pip the test fails and says so; it is never skipped.
 
 #[path = "interop/python.rs"]
 mod python;

@@ -14,7 +14,7 @@ master silent: EMCY 0x8130, fault). Prints `ok: STEP ...` per step and DONE at t
 any failure raises (exit 1). Gives up after --time-limit seconds (exit 2).
 
 Every wait is generous (seconds): the machine may be busy; nothing here measures speed.
-Needs canopen 2.4.1, python-can 4.6.1, pyserial 3.5 (.ci/interop-deps.sh).
+Needs canopen 2.4.1, python-can 4.6.1, pyserial 3.5 (tests/interop/requirements.txt).
 """
 import argparse
 import os
