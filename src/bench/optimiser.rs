@@ -1,0 +1,162 @@
+//! `pkmctl bench optimiser`: how reliably the optimiser finds the optimum. Per machine and
+//! scheme (the Table 5 rows, then the 3PRRR's ongoing-spline:K for K in 1..8): the cost over
+//! seeds 1..N (min, median, max and their spread), a reference from long runs (many
+//! restarts, a budget of `reference_factor` times the seeded runs' evaluations), the gap of
+//! the median to it, the evaluations and the wall time of a run.
+
+use crate::model::{Task, UnlockSet};
+use crate::profile::Profile;
+use crate::resolve::study::study_cases;
+use crate::resolve::{Objective, OptimiseOptions, ProblemSpec, SchemeKind, Weights, optimise};
+use std::sync::atomic::AtomicBool;
+
+/// One row of the figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimiserRow {
+    pub unlocked: UnlockSet,
+    pub scheme: SchemeKind,
+    /// The cost of each seed, seeds 1..N in order.
+    pub costs: Vec<f64>,
+    pub reference: f64,
+    pub median_evaluations: usize,
+    pub median_wall_s: f64,
+}
+
+impl OptimiserRow {
+    fn sorted(&self) -> Vec<f64> {
+        let mut c = self.costs.clone();
+        c.sort_by(f64::total_cmp);
+        c
+    }
+    pub fn min(&self) -> f64 {
+        self.sorted().first().copied().unwrap_or(f64::NAN)
+    }
+    pub fn median(&self) -> f64 {
+        let c = self.sorted();
+        c.get(c.len() / 2).copied().unwrap_or(f64::NAN)
+    }
+    pub fn max(&self) -> f64 {
+        self.sorted().last().copied().unwrap_or(f64::NAN)
+    }
+    /// (max - min) / min, the spread over the seeds.
+    pub fn spread(&self) -> f64 {
+        (self.max() - self.min()) / self.min()
+    }
+    /// (median - reference) / reference.
+    pub fn gap(&self) -> f64 {
+        (self.median() - self.reference) / self.reference
+    }
+}
+
+/// The cases of the figures: Table 5's rows, then the 3PRRR splines K = 1..=max_via.
+pub fn cases(max_via: usize) -> Vec<(UnlockSet, SchemeKind)> {
+    let mut c = study_cases(false);
+    c.extend((1..=max_via).map(|via| (UnlockSet::ALL, SchemeKind::OngoingSpline { via })));
+    c
+}
+
+/// Runs one case: `seeds` seeded runs with the default options, then long reference runs.
+pub fn run_case(
+    profile: &Profile,
+    task: &Task,
+    (unlocked, scheme): (UnlockSet, SchemeKind),
+    seeds: u64,
+    reference_factor: usize,
+) -> OptimiserRow {
+    let spec = ProblemSpec {
+        profile,
+        task,
+        unlocked,
+        scheme,
+        objective: Objective::Weighted,
+        weights: Weights::from(&profile.cost),
+    };
+    let cancel = AtomicBool::new(false);
+    let run = |opts: OptimiseOptions| {
+        let s = spec.samplings(opts);
+        optimise(&s.coarse, &s.mid, &s.fine, &s.opts, &cancel, &mut |_| {})
+    };
+    let mut costs = Vec::new();
+    let mut evaluations = Vec::new();
+    let mut walls = Vec::new();
+    for seed in 1..=seeds.max(1) {
+        let r = run(OptimiseOptions {
+            seed,
+            ..OptimiseOptions::default()
+        });
+        costs.push(r.eval.cost);
+        evaluations.push(r.evaluations);
+        walls.push(r.wall_s);
+    }
+    evaluations.sort_unstable();
+    walls.sort_by(f64::total_cmp);
+    let median_evaluations = evaluations[evaluations.len() / 2];
+    // The reference: restarts with a larger population and a longer global phase, on seeds the
+    // figures do not use, until the budget is spent; the lowest cost seen anywhere.
+    let budget = median_evaluations.saturating_mul(reference_factor);
+    let mut spent = 0;
+    let mut reference = costs.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut seed = 1000;
+    while spent < budget {
+        let r = run(OptimiseOptions {
+            seed,
+            population: Some(90),
+            max_generations: 1000,
+            stall_generations: 100,
+            ..OptimiseOptions::default()
+        });
+        spent += r.evaluations.max(1);
+        reference = reference.min(r.eval.cost);
+        seed += 1;
+    }
+    OptimiserRow {
+        unlocked,
+        scheme,
+        costs,
+        reference,
+        median_evaluations,
+        median_wall_s: walls[walls.len() / 2],
+    }
+}
+
+pub const TABLE_HEADER: &str = "| machine | unlocked | scheme | cost min | median | max | spread | reference | gap | evaluations | wall |\n|---|---|---|---|---|---|---|---|---|---|---|";
+
+/// One line of the table.
+pub fn row(r: &OptimiserRow) -> String {
+    format!(
+        "| {} | {} | {} | {:.5} | {:.5} | {:.5} | {:.3} % | {:.5} | {:.3} % | {} | {:.0} ms |",
+        r.unlocked.machine_name(),
+        r.unlocked,
+        r.scheme,
+        r.min(),
+        r.median(),
+        r.max(),
+        100.0 * r.spread(),
+        r.reference,
+        100.0 * r.gap(),
+        r.median_evaluations,
+        r.median_wall_s * 1e3
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_figures_of_a_row_are_its_order_statistics() {
+        let r = OptimiserRow {
+            unlocked: UnlockSet::ALL,
+            scheme: SchemeKind::Ongoing,
+            costs: vec![0.9, 0.8884, 0.8885],
+            reference: 0.8880,
+            median_evaluations: 10,
+            median_wall_s: 0.1,
+        };
+        assert_eq!((r.min(), r.median(), r.max()), (0.8884, 0.8885, 0.9));
+        assert!((r.spread() - (0.9 - 0.8884) / 0.8884).abs() < 1e-15);
+        assert!((r.gap() - (0.8885 - 0.888) / 0.888).abs() < 1e-15);
+        assert!(row(&r).starts_with("| 3PRRR | {1,2,3} | ongoing | 0.88840 | 0.88850 | 0.90000 |"));
+        assert_eq!(cases(8).len(), 7 + 8);
+    }
+}
