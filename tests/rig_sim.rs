@@ -13,7 +13,7 @@ use pkmctl::plan::transfer::transfer_plan;
 use pkmctl::plan::{CheckedPlan, Plan};
 use pkmctl::profile::{AxisKind, DriveFamily, Profile};
 use pkmctl::rig::{self, Rig, RigEvent, RigState};
-use pkmctl::sim::{InjectedFault, SimOptions, SimRig};
+use pkmctl::sim::{InjectedFault, Mechanism, SimOptions, SimRig};
 use tokio::sync::broadcast;
 use tokio::time::Instant;
 
@@ -122,6 +122,44 @@ async fn connect_and_home_six_simulated_drives() {
         );
     }
     assert_eq!(s.sim.jam_count(), 0);
+}
+
+/// Homing is done when every drive has said where it is: the statusword with "homing
+/// attained" (TPDO1, on change) comes before the homed position (TPDO2, at the next SYNC),
+/// so the rig waits for a position sampled after it. Here the carriages home to the guide
+/// end and take home position -0.25 m there: the positions before the reference read
+/// -0.3 m, and the rig reports -0.25 m from the moment homing returns.
+#[tokio::test(start_paused = true)]
+async fn homing_is_done_only_once_every_drive_reports_its_homed_position() {
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let sim = SimRig::spawn(&base, &bus);
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    let js = sim.joint_state();
+    let mut profile = profile_for([js[0].pos, js[1].pos, js[2].pos]);
+    for a in &mut profile.axis {
+        if a.kind == AxisKind::Prismatic {
+            a.home_position = -0.25;
+        }
+    }
+    let rig = rig::connect(&profile, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .unwrap();
+    // Before homing a drive counts from where it was switched on (an incremental encoder).
+    for a in &rig.status().axes[..3] {
+        assert!(a.position.abs() < 1e-9, "{a:?}");
+    }
+    rig.home().await.unwrap();
+    let st = rig.status();
+    for (i, a) in st.axes.iter().enumerate() {
+        let home = profile.axis[i].home_position;
+        assert!(
+            (a.position - home).abs() < 1e-3,
+            "{}: reported {} right after homing, home position {home}",
+            a.name,
+            a.position
+        );
+    }
 }
 
 #[tokio::test(start_paused = true)]
@@ -612,5 +650,176 @@ async fn connect_refuses_a_profile_that_names_the_other_drive_family() {
             && msg.contains("names an EPOS4")
             && msg.contains("an EPOS2"),
         "{msg}"
+    );
+}
+
+/// The rig of `profile_for` on a detached mechanism (each motor turns its own axis alone:
+/// nothing can jam), connected with `adjust` applied to the profile, and homed.
+async fn homed_detached(adjust: impl FnOnce(&mut Profile)) -> Setup {
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let opts = SimOptions {
+        mechanism: Mechanism::Detached,
+        ..SimOptions::from_profile(&base)
+    };
+    let sim = SimRig::spawn_with(&base, &bus, opts);
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    let js = sim.joint_state();
+    let mut profile = profile_for([js[0].pos, js[1].pos, js[2].pos]);
+    adjust(&mut profile);
+    let rig = rig::connect(&profile, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .unwrap();
+    rig.home().await.unwrap();
+    Setup {
+        bus,
+        sim,
+        rig,
+        profile,
+    }
+}
+
+/// Every drive falls silent half-way through a move (its CAN link gone) with a 600 ms
+/// heartbeat timeout: the records were all sent and the master's clock runs out before
+/// the heartbeat watch would notice, but no drive confirms the end, so the move is never
+/// done: it ends in a fault naming why.
+#[tokio::test(start_paused = true)]
+async fn a_move_whose_drives_fall_silent_mid_way_is_never_done() {
+    let s = homed_detached(|p| {
+        p.bus.heartbeat_timeout_ms = 600;
+        // 20 records of 50 ms: the whole move fits the drives' buffers at the start.
+        p.bus.ipm_record_ms = 50;
+    })
+    .await;
+    let st = s.rig.status();
+    let mut target: [f64; 6] = std::array::from_fn(|i| st.axes[i].position);
+    for t in &mut target[..3] {
+        *t -= 0.05;
+    }
+    let rig = s.rig.clone();
+    let moving = tokio::spawn(async move { rig.move_to(target, 1.0).await });
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for n in 1..=6 {
+        let port = s.bus.find_port(&format!("drive{n}")).unwrap();
+        assert!(s.bus.unplug(port));
+    }
+    let r = moving.await.unwrap();
+    let e = r
+        .expect_err("a move no drive confirmed is not done")
+        .to_string();
+    assert!(
+        e.contains("heartbeat lost") || e.contains("not confirmed"),
+        "{e}"
+    );
+    assert_eq!(s.rig.status().state, RigState::Faulted);
+}
+
+/// The same move with the drives alive is done once they confirm it: target reached,
+/// standing within the end tolerance of the last point.
+#[tokio::test(start_paused = true)]
+async fn a_move_is_done_once_every_drive_confirms_its_end() {
+    let s = homed_detached(|p| p.bus.ipm_record_ms = 50).await;
+    let st = s.rig.status();
+    let mut target: [f64; 6] = std::array::from_fn(|i| st.axes[i].position);
+    for t in &mut target[..3] {
+        *t -= 0.05;
+    }
+    s.rig.move_to(target, 1.0).await.unwrap();
+    let st = s.rig.status();
+    for (a, t) in st.axes.iter().zip(target) {
+        assert!((a.position - t).abs() <= 0.01, "{a:?} vs {t}");
+        assert!(a.statusword & (1 << 10) != 0, "{a:?}");
+    }
+}
+
+/// An orderly disconnect disables every drive and disarms its heartbeat consumer before
+/// the console's heartbeat stops: however long the pause, no drive faults (a real EPOS2
+/// left watching a silent master does, EMCY 0x8130), and the next connect meets none.
+#[tokio::test(start_paused = true)]
+async fn an_orderly_disconnect_leaves_no_drive_watching_and_a_reconnect_meets_no_fault() {
+    let s = setup(UnlockSet::ALL).await;
+    s.rig.home().await.unwrap();
+    let mut tap = s.bus.tap();
+    s.rig.clone().disconnect().await;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    for &node in s.sim.nodes() {
+        let d = s.sim.drive(node.get()).unwrap();
+        assert_ne!(d.state(), State::Fault, "node {node}");
+        assert!(!d.with_drive(|d| d.is_power_enabled()), "node {node}");
+        let armed = d.with_drive(|d| d.od().get_u32(0x1016, 1).unwrap());
+        assert_eq!(armed, 0, "node {node}: consumer 0x1016:1");
+    }
+    while let Ok(t) = tap.try_recv() {
+        let id = t.frame.id();
+        assert!(
+            !(0x081..=0x0FF).contains(&id),
+            "EMCY after disconnect: {}",
+            t.frame
+        );
+    }
+    let rig2 = rig::connect(&s.profile, UnlockSet::ALL, Box::new(s.bus.connect("again")))
+        .await
+        .unwrap();
+    assert!(rig2.status().faults.is_empty());
+    rig2.home().await.unwrap();
+}
+
+/// Defence in depth: at connect every drive gets its own limits (0x607D from the stroke,
+/// 0x60C5, the current limits), read back; streamed past its stroke (the rig's own move,
+/// which checks no stroke), the drive faults by itself: software position limit, EMCY
+/// 0xFF09, and every axis stops.
+#[tokio::test(start_paused = true)]
+async fn a_drive_streamed_past_its_stroke_faults_by_itself() {
+    let s = homed_detached(|p| p.bus.ipm_record_ms = 50).await;
+    let d4 = s.sim.drive(4).unwrap();
+    let stroke_qc = 0.3 / 0.01 * 3.5 * 4096.0;
+    let (min, max, acc, cont, peak) = d4.with_drive(|d| {
+        let od = d.od();
+        (
+            od.get_i32(0x607D, 1).unwrap(),
+            od.get_i32(0x607D, 2).unwrap(),
+            od.get_u32(0x60C5, 0).unwrap(),
+            od.get_u16(0x6410, 1).unwrap(),
+            od.get_u16(0x6410, 2).unwrap(),
+        )
+    });
+    assert_eq!((min, max), (-stroke_qc as i32, stroke_qc as i32));
+    assert_eq!(acc, 50_000);
+    // 0.82 N.m / 3.5 / 0.0533 N.m/A, and twice that.
+    assert_eq!((cont, peak), (4396, 8791));
+    let d1 = s.sim.drive(1).unwrap();
+    let r = d1.with_drive(|d| {
+        (
+            d.od().get_i32(0x607D, 1).unwrap(),
+            d.od().get_i32(0x607D, 2).unwrap(),
+        )
+    });
+    assert_eq!(r, (i32::MIN, i32::MAX), "no revolute range in the profile");
+    let st = s.rig.status();
+    let mut target: [f64; 6] = std::array::from_fn(|i| st.axes[i].position);
+    target[3] = -0.32;
+    let e = s.rig.move_to(target, 1.0).await.unwrap_err().to_string();
+    assert!(e.contains("delta1 (node 4)") && e.contains("0xFF09"), "{e}");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert_eq!(d4.state(), State::Fault);
+}
+
+/// A drive that will not take a limit refuses the connect, naming the drive and object.
+#[tokio::test(start_paused = true)]
+async fn connect_refuses_a_drive_that_does_not_take_its_limits() {
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let sim = SimRig::spawn(&base, &bus);
+    sim.drive(5)
+        .unwrap()
+        .refuse_sdo(Some((0x607D, 0x0609_0030)));
+    let e = rig::connect(&base, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("delta2 (node 5)") && e.contains("0x607D:1"),
+        "{e}"
     );
 }

@@ -504,16 +504,20 @@ async fn currents_along_the_paper_line_match_the_model_torques() {
         q
     };
     let n = (task.duration_s / 0.01).round() as usize;
+    // The drives count from 0 at power-on (unhomed): their frame's origin, in qc.
+    let mut origin_qc = [0.0f64; 3];
+    for (i, o) in origin_qc.iter_mut().enumerate() {
+        let reported = f64::from(m.read_i32(i as u8 + 1, 0x6064, 0).await);
+        *o = reported - rig.joint_state()[i].pos * QC_PER_RAD;
+    }
     let mut recs: Vec<Vec<PvtRecord>> = vec![Vec::new(); 3];
     for k in 0..=n {
         let q = sample(k as f64 * 0.01, &mut ws);
         for i in 0..3 {
             let rpm = q[i].1 * 3.5 * 60.0 / std::f64::consts::TAU;
             let t = if k == n { 0 } else { 10 };
-            recs[i].push(
-                PvtRecord::new((q[i].0 * QC_PER_RAD).round() as i32, rpm.round() as i32, t)
-                    .unwrap(),
-            );
+            let qc = q[i].0 * QC_PER_RAD + origin_qc[i];
+            recs[i].push(PvtRecord::new(qc.round() as i32, rpm.round() as i32, t).unwrap());
         }
     }
     for node in 1..=3u8 {
@@ -720,4 +724,117 @@ async fn a_simulated_epos4_follows_targets_in_csp_interpolating_over_its_cycle_l
     );
     let sw = m.statusword(node).await;
     assert!(sw & (1 << 12) != 0, "follows the command value: 0x{sw:04X}");
+}
+
+/// A real EPOS2 watches its master's heartbeat in every state once 0x1016 is armed: a
+/// master that goes away leaves a disabled, pre-operational drive in fault (EMCY 0x8130).
+#[tokio::test(start_paused = true)]
+async fn a_drive_left_watching_a_silent_master_faults_even_disabled_and_pre_operational() {
+    let bus = SimBus::new();
+    let mut m = Master::new(&bus);
+    let rig = SimRig::spawn(&profile(), &bus);
+    m.pump(Duration::from_millis(5)).await;
+    let node = 2u8;
+    m.write(node, 0x1016, 1, &((127u32 << 16) | 100).to_le_bytes())
+        .await;
+    for _ in 0..5 {
+        m.send(Frame::data(0x77F, &[0x7F]));
+        m.pump(Duration::from_millis(20)).await;
+    }
+    assert!(m.emcy_codes(node).is_empty());
+    m.pump(Duration::from_millis(300)).await;
+    assert_eq!(m.emcy_codes(node), vec![0x8130]);
+    assert_eq!(state_of(m.statusword(node).await), State::Fault);
+    assert_eq!(
+        rig.drive(node).unwrap().nmt_state(),
+        pkmctl::canopen::nmt::NmtState::PreOperational
+    );
+    // Disarmed (0x1016 sub1 = 0) after a fault reset, the drive stays out of fault.
+    m.write(node, 0x1016, 1, &0u32.to_le_bytes()).await;
+    m.write(node, 0x6040, 0, &0x80u16.to_le_bytes()).await;
+    m.pump(Duration::from_millis(500)).await;
+    assert_eq!(state_of(m.statusword(node).await), State::SwitchOnDisabled);
+}
+
+/// The software position limits 0x607D are the drive's own: a PVT stream whose demand
+/// leaves them faults it (EMCY 0xFF09, software position limit) and it stops there,
+/// whatever records keep coming.
+#[tokio::test(start_paused = true)]
+async fn an_ipm_stream_past_the_software_position_limit_faults_the_drive() {
+    let bus = SimBus::new();
+    let mut m = Master::new(&bus);
+    let rig = SimRig::spawn(&profile(), &bus);
+    m.pump(Duration::from_millis(5)).await;
+    let node = 1u8;
+    let q0 = f64::from(m.read_i32(node, 0x6064, 0).await);
+    let limit = q0 - 0.1 * QC_PER_RAD;
+    m.write(node, 0x607D, 1, &(limit as i32).to_le_bytes())
+        .await;
+    setup_ipm(&mut m, node).await;
+    let recs = quintic_records(q0, -0.3, 1.0);
+    let rpdo4 = 0x500 + u16::from(node);
+    for r in &recs[..60] {
+        m.send(Frame::data(rpdo4, &r.to_bytes()));
+    }
+    m.write(node, 0x6040, 0, &0x1Fu16.to_le_bytes()).await;
+    for r in &recs[60..] {
+        m.send(Frame::data(rpdo4, &r.to_bytes()));
+        m.pump(Duration::from_millis(10)).await;
+    }
+    m.pump(Duration::from_millis(300)).await;
+    assert_eq!(m.emcy_codes(node), vec![0xFF09]);
+    assert_eq!(state_of(m.statusword(node).await), State::Fault);
+    let p = m.read_i32(node, 0x6064, 0).await;
+    // Past the limit by no more than the quick stop ramp from the speed it had there.
+    assert!(
+        f64::from(p) > limit - 0.05 * QC_PER_RAD,
+        "{p} vs limit {limit}"
+    );
+    let _ = rig;
+}
+
+/// A real EPOS2 counts from 0 at power-on (an incremental encoder) and reports its homed
+/// position in the order it produces it: the statusword with "homing attained" on change
+/// (TPDO1), the new position only at the next SYNC (TPDO2).
+#[tokio::test(start_paused = true)]
+async fn homing_attained_is_reported_before_the_homed_position() {
+    let bus = SimBus::new();
+    let mut m = Master::new(&bus);
+    let rig = SimRig::spawn(&profile(), &bus);
+    m.pump(Duration::from_millis(5)).await;
+    let node = 1u8;
+    assert!(
+        rig.joint_state()[0].pos.abs() > 0.01,
+        "the arm stands off zero"
+    );
+    assert_eq!(m.read_i32(node, 0x6064, 0).await, 0, "power-on count");
+    // TPDO2 (statusword + position) on every SYNC.
+    m.write(node, 0x1801, 1, &(0x281u32).to_le_bytes()).await;
+    m.write(node, 0x6060, 0, &[6]).await;
+    m.write(node, 0x6098, 0, &[35]).await;
+    m.write(node, 0x2081, 0, &12_345i32.to_le_bytes()).await;
+    m.enable(node).await;
+    m.send(Frame::data(0x000, &[0x01, node]));
+    m.pump(Duration::from_millis(3)).await;
+    m.log.clear();
+    m.write(node, 0x6040, 0, &0x1Fu16.to_le_bytes()).await;
+    for _ in 0..3 {
+        m.pump(Duration::from_millis(5)).await;
+        m.send(Frame::data(0x080, &[]));
+    }
+    m.pump(Duration::from_millis(5)).await;
+    let attained = m
+        .log
+        .iter()
+        .position(|f| f.id() == 0x181 && f.payload().len() >= 2 && f.payload()[1] & 0x10 != 0)
+        .expect("TPDO1 with homing attained");
+    let homed = m
+        .log
+        .iter()
+        .position(|f| f.id() == 0x281 && f.payload()[2..6] == 12_345i32.to_le_bytes())
+        .expect("TPDO2 with the home position");
+    assert!(
+        attained < homed,
+        "attained at {attained}, position at {homed}"
+    );
 }

@@ -140,6 +140,30 @@ pub struct Limits {
     pub jog_platform_m_s: f64,
     #[serde(default = "default_jog_platform_rate")]
     pub jog_platform_rad_s: f64,
+    /// An execution is done only when every drive stands within these of the plan's last
+    /// point (and its statusword says the trajectory ended).
+    #[serde(default = "default_end_tolerance_rad")]
+    pub end_tolerance_rad: f64,
+    #[serde(default = "default_end_tolerance_m")]
+    pub end_tolerance_m: f64,
+    /// [min, max] of every arm angle, written to its drive as software position limits
+    /// 0x607D; none: the arms may turn without limit (the drive's limits are disabled).
+    #[serde(default)]
+    pub revolute_range_rad: Option<[f64; 2]>,
+    /// Maximum acceleration 0x60C5 of every motor, rpm/s at the motor. It also bounds the
+    /// drive's quick stop, so it may not be below the rig's quick stop deceleration.
+    #[serde(default = "default_motor_acceleration_limit")]
+    pub motor_acceleration_limit_rpm_s: f64,
+}
+
+fn default_end_tolerance_rad() -> f64 {
+    0.01
+}
+fn default_end_tolerance_m() -> f64 {
+    0.001
+}
+fn default_motor_acceleration_limit() -> f64 {
+    50_000.0
 }
 
 fn default_jog_revolute() -> f64 {
@@ -169,6 +193,28 @@ pub struct Motor {
     pub torque_constant_nm_per_a: f64,
     /// Quadrature counts per motor revolution (4 x encoder pulses).
     pub encoder_qc_per_rev: u32,
+    /// Continuous current limit of the drive (EPOS2 0x6410 sub1), A; none: the nominal
+    /// current, nominal torque / gear ratio / torque constant.
+    #[serde(default)]
+    pub continuous_current_a: Option<f64>,
+    /// Output (peak) current limit (EPOS2 0x6410 sub2), A, between the continuous limit and
+    /// twice it (the EPOS2's range); none: twice the continuous limit.
+    #[serde(default)]
+    pub peak_current_a: Option<f64>,
+}
+
+impl Motor {
+    /// The continuous current limit, A (see [`Motor::continuous_current_a`]).
+    pub fn continuous_current_limit_a(&self) -> f64 {
+        self.continuous_current_a
+            .unwrap_or(self.nominal_torque_nm / self.gear_ratio / self.torque_constant_nm_per_a)
+    }
+
+    /// The output (peak) current limit, A.
+    pub fn peak_current_limit_a(&self) -> f64 {
+        self.peak_current_a
+            .unwrap_or(2.0 * self.continuous_current_limit_a())
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -366,6 +412,27 @@ impl Profile {
         positive("limits.jog_prismatic_m_s", l.jog_prismatic_m_s)?;
         positive("limits.jog_platform_m_s", l.jog_platform_m_s)?;
         positive("limits.jog_platform_rad_s", l.jog_platform_rad_s)?;
+        positive("limits.end_tolerance_rad", l.end_tolerance_rad)?;
+        positive("limits.end_tolerance_m", l.end_tolerance_m)?;
+        if let Some(r) = l.revolute_range_rad {
+            finite("limits.revolute_range_rad[0]", r[0])?;
+            finite("limits.revolute_range_rad[1]", r[1])?;
+            if r[0] >= r[1] {
+                return Err(invalid(
+                    "limits.revolute_range_rad",
+                    format!(
+                        "expected [min, max] with min < max, got [{}, {}]",
+                        r[0], r[1]
+                    ),
+                ));
+            }
+        }
+        in_range(
+            "limits.motor_acceleration_limit_rpm_s",
+            l.motor_acceleration_limit_rpm_s,
+            1.0,
+            f64::from(u32::MAX),
+        )?;
         let m = &self.motor;
         positive("motor.nominal_torque_nm", m.nominal_torque_nm)?;
         positive("motor.nominal_speed_rpm", m.nominal_speed_rpm)?;
@@ -376,6 +443,14 @@ impl Profile {
                 "motor.encoder_qc_per_rev",
                 "expected a positive count per revolution, got 0",
             ));
+        }
+        if let Some(a) = m.continuous_current_a {
+            // The EPOS2 holds it in mA in a 16-bit object.
+            in_range("motor.continuous_current_a", a, 1e-3, 32.767)?;
+        }
+        let cont = m.continuous_current_limit_a();
+        if let Some(a) = m.peak_current_a {
+            in_range("motor.peak_current_a", a, cont, 2.0 * cont)?;
         }
         let b = &self.bus;
         if b.uri.trim().is_empty() {

@@ -79,6 +79,11 @@ pub struct AxisConfig {
     pub following_error: f64,
     /// 0x607F max profile velocity, motor rpm.
     pub max_rpm: u32,
+    /// Software position limits 0x607D [min, max], qc in the homed frame: the stroke of a
+    /// prismatic axis, `limits.revolute_range_rad` of an arm (else the whole i32 range).
+    pub position_limits_qc: [i32; 2],
+    /// An execution ends within this of the last point, joint units.
+    pub end_tolerance: f64,
 }
 
 impl AxisConfig {
@@ -93,6 +98,26 @@ impl AxisConfig {
     pub fn holds_enabled(&self) -> bool {
         self.locked() && self.hold == HoldMode::Enabled
     }
+}
+
+/// 0x607D of an axis: its joint range in drive units, rounded inwards, ordered by the
+/// motor's direction; the whole i32 range where the profile sets none (an arm that turns).
+fn position_limits_qc(profile: &Profile, kind: AxisKind, units: AxisUnits) -> [i32; 2] {
+    let range = match kind {
+        AxisKind::Prismatic => Some(profile.geometry.stroke_m),
+        AxisKind::Revolute => profile.limits.revolute_range_rad,
+    };
+    let Some([a, b]) = range else {
+        return [i32::MIN, i32::MAX];
+    };
+    let (a, b) = (units.to_qc(a), units.to_qc(b));
+    let clamp = |v: f64| v.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
+    // Inwards, but not by a whole count for a bound that is an integer up to rounding
+    // (the stroke end a carriage is homed to must lie within its limits).
+    [
+        clamp((a.min(b) - 1e-6).ceil()),
+        clamp((a.max(b) + 1e-6).floor()),
+    ]
 }
 
 /// The six axes of the profile in rig order, checked: one per (kind, chain).
@@ -138,6 +163,11 @@ pub(super) fn axes_from_profile(
             following_error_qc: units.to_qc(fe).abs().round().min(f64::from(u32::MAX)) as u32,
             following_error: fe,
             max_rpm: (profile.motor.nominal_speed_rpm * profile.motor.gear_ratio).round() as u32,
+            position_limits_qc: position_limits_qc(profile, kind, units),
+            end_tolerance: match kind {
+                AxisKind::Revolute => profile.limits.end_tolerance_rad,
+                AxisKind::Prismatic => profile.limits.end_tolerance_m,
+            },
         });
     }
     let mut nodes: Vec<u8> = out.iter().map(|a| a.node.get()).collect();

@@ -225,6 +225,17 @@ pub enum RigError {
     },
     #[error("{axis}: trajectory: {reason}")]
     Trajectory { axis: String, reason: String },
+    #[error(
+        "{axis} (node {node}): limit 0x{index:04X}:{sub} reads back {read}, {wrote} was written: the drive does not hold the profile's limit"
+    )]
+    Limit {
+        axis: String,
+        node: u8,
+        index: u16,
+        sub: u8,
+        wrote: i64,
+        read: i64,
+    },
     #[error("stopped: {reason}")]
     Stopped { reason: String },
     #[error("transport {uri}: {reason}")]
@@ -292,6 +303,11 @@ pub struct RigConfig {
     pub ipm_record_ms: u8,
     pub reaction_time_s: f64,
     pub start_tolerance: [f64; 6],
+    /// 0x60C5 of every drive, rpm/s at the motor.
+    pub max_acceleration_rpm_s: u32,
+    /// The motors' continuous and output current limits, mA.
+    pub continuous_current_ma: u32,
+    pub output_current_ma: u32,
 }
 
 impl RigConfig {
@@ -305,6 +321,15 @@ impl RigConfig {
             *t = l.start_tolerance_m;
         }
         let sync_period_ms = b.sync_period_ms.max(1);
+        // 0x60C5 bounds the drive's quick stop too: below the rig's quick stop deceleration
+        // a stop would take longer than the reaction time is computed for.
+        let max_acceleration_rpm_s = l.motor_acceleration_limit_rpm_s.round() as u32;
+        if max_acceleration_rpm_s < QUICK_STOP_DECELERATION_RPM_S {
+            return Err(RigError::Refused(format!(
+                "profile {}: limits.motor_acceleration_limit_rpm_s = {max_acceleration_rpm_s} is below the quick stop deceleration {QUICK_STOP_DECELERATION_RPM_S} rpm/s the drives are given",
+                profile.name
+            )));
+        }
         for a in &axes {
             a.drive
                 .configuration_writes(sync_period_ms)
@@ -322,6 +347,10 @@ impl RigConfig {
             ipm_record_ms: u8::try_from(b.ipm_record_ms.clamp(1, 255)).unwrap_or(u8::MAX),
             reaction_time_s: l.reaction_time_s,
             start_tolerance,
+            max_acceleration_rpm_s,
+            continuous_current_ma: (profile.motor.continuous_current_limit_a() * 1000.0).round()
+                as u32,
+            output_current_ma: (profile.motor.peak_current_limit_a() * 1000.0).round() as u32,
         })
     }
 }

@@ -278,6 +278,23 @@ pub fn build(p: &OdParams, ipm_enabled: Arc<AtomicBool>) -> ObjectDictionary {
     od.insert(obj::ENCODER, 1, e(U32, ReadWrite, &u32v(p.encoder_pulses)));
     od.insert(obj::ENCODER, 2, e(U16, ReadWrite, &0u16.to_le_bytes()));
     od.insert(obj::MAX_ACCELERATION, 0, e(U32, ReadWrite, &u32v(u32::MAX)));
+    // Motor data: the current limits (the subs pkmctl uses; a real drive has more).
+    let c = fw.current_limits;
+    od.insert(
+        c.index,
+        0,
+        e(U8, ReadOnly, &[c.continuous_sub.max(c.output_sub)]),
+    );
+    od.insert(
+        c.index,
+        c.continuous_sub,
+        integer(c.bits, false, ReadWrite, 5000),
+    );
+    od.insert(
+        c.index,
+        c.output_sub,
+        integer(c.bits, false, ReadWrite, 10_000),
+    );
     if has_mode(1) || has_mode(8) {
         od.insert(
             obj::TARGET_POSITION,

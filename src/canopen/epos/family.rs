@@ -65,6 +65,17 @@ pub struct ActualValues {
     pub torque: Option<MappingEntry>,
 }
 
+/// Where a family keeps the motor's current limits (each an unsigned integer of `bits`,
+/// mA): EPOS2 0x6410 motor data, sub1 continuous current limit, sub2 output current limit;
+/// EPOS4 0x3001 motor data, sub1 nominal current, sub2 output current limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CurrentLimitObjects {
+    pub index: u16,
+    pub continuous_sub: u8,
+    pub output_sub: u8,
+    pub bits: u8,
+}
+
 /// What the firmware of a family offers, as far as pkmctl and its simulator use it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Firmware {
@@ -76,6 +87,7 @@ pub struct Firmware {
     pub homing_methods: &'static [i8],
     pub homing: HomingObjects,
     pub actual: ActualValues,
+    pub current_limits: CurrentLimitObjects,
     /// Abort connection option 0x6007: its default and the values accepted.
     pub abort_connection_default: i16,
     pub abort_connection_values: &'static [i16],
@@ -102,6 +114,12 @@ const EPOS2: Firmware = Firmware {
         following_error: MappingEntry::new(obj::FOLLOWING_ERROR_ACTUAL, 0, 16),
         torque: None,
     },
+    current_limits: CurrentLimitObjects {
+        index: obj::MOTOR_DATA_EPOS2,
+        continuous_sub: 1,
+        output_sub: 2,
+        bits: 16,
+    },
     abort_connection_default: 1,
     abort_connection_values: &[0, 1, 2, 3],
     quick_stop_option: None,
@@ -124,6 +142,12 @@ const EPOS4: Firmware = Firmware {
         velocity_averaged: MappingEntry::new(obj::VELOCITY_ACTUAL_AVERAGED_EPOS4, 1, 32),
         following_error: MappingEntry::new(obj::FOLLOWING_ERROR_ACTUAL_EPOS4, 0, 32),
         torque: Some(MappingEntry::new(obj::TORQUE_ACTUAL_EPOS4, 0, 16)),
+    },
+    current_limits: CurrentLimitObjects {
+        index: obj::MOTOR_DATA_EPOS4,
+        continuous_sub: 1,
+        output_sub: 2,
+        bits: 32,
     },
     abort_connection_default: 3,
     abort_connection_values: &[2, 3],
@@ -262,6 +286,47 @@ impl DriveFamily {
         ]
     }
 
+    /// The drive's own limits, written at connect and read back (defence in depth: the
+    /// drive faults by itself whatever the master sends): software position limits 0x607D
+    /// (sub1 min, sub2 max, qc), maximum acceleration 0x60C5 (rpm/s), and the motor's
+    /// continuous and output current limits (mA) in the family's motor data object.
+    pub fn limit_writes(
+        self,
+        position_limits_qc: [i32; 2],
+        max_acceleration_rpm_s: u32,
+        continuous_current_ma: u32,
+        output_current_ma: u32,
+    ) -> Vec<SdoWrite> {
+        let c = self.firmware().current_limits;
+        let current = |ma: u32| {
+            let max = if c.bits >= 32 {
+                u64::from(u32::MAX)
+            } else {
+                (1u64 << c.bits) - 1
+            };
+            bytes(u64::from(ma).min(max) as i64, c.bits)
+        };
+        vec![
+            write(
+                obj::SOFTWARE_POSITION_LIMIT,
+                1,
+                &position_limits_qc[0].to_le_bytes(),
+            ),
+            write(
+                obj::SOFTWARE_POSITION_LIMIT,
+                2,
+                &position_limits_qc[1].to_le_bytes(),
+            ),
+            write(
+                obj::MAX_ACCELERATION,
+                0,
+                &max_acceleration_rpm_s.to_le_bytes(),
+            ),
+            write(c.index, c.continuous_sub, &current(continuous_current_ma)),
+            write(c.index, c.output_sub, &current(output_current_ma)),
+        ]
+    }
+
     /// Writes before an axis is enabled in the streaming mode. EPOS4: the target = the
     /// start, so entering CSP holds where the axis stands.
     pub fn writes_before_enable(self, start_qc: i32) -> Vec<SdoWrite> {
@@ -349,6 +414,22 @@ impl DriveFamily {
             DriveFamily::Epos2 => 1,
             DriveFamily::Epos4 => 3,
         }
+    }
+
+    /// Whether a statusword confirms that the drive ended its trajectory and stands in
+    /// operation enabled without error: IPM (EPOS2) bit 10 target reached with bit 12 (IP
+    /// mode active) cleared, as the final record leaves it; CSP (EPOS4) bit 12 "follows
+    /// the target" (the position then says where it stands). Bit 13 (following error)
+    /// never confirms.
+    pub fn confirms_trajectory_end(self, statusword: u16) -> bool {
+        let enabled = statusword & 0x006F == 0x0027;
+        let bit = |n: u16| statusword & (1 << n) != 0;
+        enabled
+            && !bit(13)
+            && match self {
+                DriveFamily::Epos2 => bit(10) && !bit(12),
+                DriveFamily::Epos4 => bit(12),
+            }
     }
 
     /// Whether a buffer status reported on the status TPDO is a fault, and how to name it.
@@ -472,6 +553,34 @@ mod tests {
             (0x30B2, &[0xDC, 0x05, 0, 0][..])
         );
         assert_eq!((h[1].index, &h[1].data[..]), (0x30B0, &[7, 0, 0, 0][..]));
+        let l = DriveFamily::Epos2.limit_writes([-10, 20], 50_000, 4820, 70_000);
+        assert_eq!(
+            (l[0].index, l[0].sub, &l[0].data[..]),
+            (0x607D, 1, &[0xF6, 0xFF, 0xFF, 0xFF][..])
+        );
+        assert_eq!(
+            (l[1].index, l[1].sub, &l[1].data[..]),
+            (0x607D, 2, &[20, 0, 0, 0][..])
+        );
+        assert_eq!(
+            (l[2].index, &l[2].data[..]),
+            (0x60C5, &[0x50, 0xC3, 0, 0][..])
+        );
+        assert_eq!(
+            (l[3].index, l[3].sub, &l[3].data[..]),
+            (0x6410, 1, &[0xD4, 0x12][..])
+        );
+        // A u16 object saturates rather than wrapping.
+        assert_eq!(
+            (l[4].index, l[4].sub, &l[4].data[..]),
+            (0x6410, 2, &[0xFF, 0xFF][..])
+        );
+        let l = DriveFamily::Epos4.limit_writes([0, 0], 1, 4820, 9640);
+        assert_eq!(
+            (l[3].index, l[3].sub, &l[3].data[..]),
+            (0x3001, 1, &[0xD4, 0x12, 0, 0][..])
+        );
+        assert_eq!((l[4].index, l[4].sub, l[4].data.len()), (0x3001, 2, 4));
         assert_eq!(DriveFamily::Epos2.writes_before_streaming().len(), 2);
         assert!(DriveFamily::Epos4.writes_before_streaming().is_empty());
         let t = DriveFamily::Epos4.writes_before_enable(-3);
@@ -483,6 +592,13 @@ mod tests {
 
     #[test]
     fn buffer_faults_are_an_ipm_matter() {
+        // IPM: target reached, IP mode no longer active; CSP: follows the target.
+        assert!(DriveFamily::Epos2.confirms_trajectory_end(0x0437));
+        assert!(!DriveFamily::Epos2.confirms_trajectory_end(0x1437));
+        assert!(!DriveFamily::Epos2.confirms_trajectory_end(0x0037));
+        assert!(!DriveFamily::Epos2.confirms_trajectory_end(0x0408));
+        assert!(DriveFamily::Epos4.confirms_trajectory_end(0x1037));
+        assert!(!DriveFamily::Epos4.confirms_trajectory_end(0x3037));
         assert!(DriveFamily::Epos2.buffer_fault(0xC100).is_some());
         assert!(DriveFamily::Epos2.buffer_fault(0xC001).is_none());
         assert!(DriveFamily::Epos4.buffer_fault(0xC100).is_none());

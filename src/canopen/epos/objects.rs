@@ -58,7 +58,11 @@ pub const MAX_ACCELERATION: u16 = 0x60C5;
 pub const TARGET_VELOCITY: u16 = 0x60FF;
 /// EPOS4: current actual values (sub1 averaged, sub2 actual; i32 mA).
 pub const CURRENT_ACTUAL_EPOS4: u16 = 0x30D1;
-/// EPOS4 motor data (sub5 torque constant).
+/// EPOS2 motor data: sub1 continuous current limit, sub2 output current limit (u16 mA),
+/// sub3 pole pairs, sub4 max speed in current mode, sub5 thermal time constant.
+pub const MOTOR_DATA_EPOS2: u16 = 0x6410;
+/// EPOS4 motor data: sub1 nominal current, sub2 output current limit (u32 mA), sub5
+/// torque constant.
 pub const MOTOR_DATA_EPOS4: u16 = 0x3001;
 /// EPOS4 rated torque (mN.m at the motor), the unit of 0x6077.
 pub const RATED_TORQUE_EPOS4: u16 = 0x6076;

@@ -14,6 +14,47 @@ use crate::rig::layout::configuration_writes;
 use crate::rig::{BOOT_TIMEOUT_MS, RigError, RigState};
 
 impl Core {
+    /// Defence in depth: the drive's own limits (software position limits, maximum
+    /// acceleration, current limits), written and read back. A drive that does not hold
+    /// what was written refuses the connect, naming the object and both values.
+    async fn write_limits(&mut self, i: usize) -> Result<(), RigError> {
+        let a = self.axis(i).clone();
+        let writes = a.drive.limit_writes(
+            a.position_limits_qc,
+            self.cfg.max_acceleration_rpm_s,
+            self.cfg.continuous_current_ma,
+            self.cfg.output_current_ma,
+        );
+        for w in &writes {
+            self.sdo_write(i, w.index, w.sub, &w.data).await?;
+            let back = self.sdo(i, w.index, w.sub, None).await?;
+            // 0x607D is signed, the others unsigned.
+            let signed = w.index == obj::SOFTWARE_POSITION_LIMIT;
+            let value = |b: &[u8]| {
+                let mut x = [0u8; 8];
+                let n = b.len().min(8);
+                x[..n].copy_from_slice(&b[..n]);
+                let v = u64::from_le_bytes(x);
+                if signed && n > 0 && n < 8 && b[n - 1] & 0x80 != 0 {
+                    (v | (u64::MAX << (8 * n))) as i64
+                } else {
+                    v as i64
+                }
+            };
+            if back != w.data {
+                return Err(RigError::Limit {
+                    axis: a.name.clone(),
+                    node: a.node.get(),
+                    index: w.index,
+                    sub: w.sub,
+                    wrote: value(&w.data),
+                    read: value(&back),
+                });
+            }
+        }
+        Ok(())
+    }
+
     pub(super) async fn connect(&mut self) -> Result<(), RigError> {
         self.set_state(RigState::Connecting);
         // Drives that are already up reboot their communication; drives still powering
@@ -108,6 +149,7 @@ impl Core {
             let writes = configuration_writes(&self.cfg, &self.cfg.axes[i].clone())
                 .map_err(|e| RigError::Refused(format!("{}: {e}", self.axis(i).label())))?;
             self.sdo_writes(i, &writes).await?;
+            self.write_limits(i).await?;
         }
         self.send(nmt_frame(NmtCommand::Start, NmtTarget::All), Class::Normal)
             .await?;

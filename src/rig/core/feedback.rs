@@ -74,6 +74,7 @@ impl Core {
         };
         let units = self.axis(i).units;
         let t = self.last_sync;
+        let now = self.now();
         let a = &mut self.axes[i];
         let p = units.from_qc(f64::from(qc));
         if let Some((p0, t0)) = a.prev
@@ -82,6 +83,8 @@ impl Core {
             a.velocity = (p - p0) / secs(t - t0);
         }
         a.prev = Some((p, t));
+        a.feedback_sync = Some(t);
+        a.feedback_at = now;
         a.position = p;
         a.current_a = f64::from(ma) / 1000.0;
         a.torque_nm = units.torque_nm(f64::from(ma));

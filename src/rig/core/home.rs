@@ -1,4 +1,5 @@
-//! Homing every active axis with the profile's method, done on fresh statuswords.
+//! Homing every active axis with the profile's method, done on fresh statuswords and
+//! the positions that follow them.
 
 use std::time::Duration;
 
@@ -6,6 +7,9 @@ use super::{Core, STATUS_SETTLE};
 use crate::canopen::cia402::{Mode, Statusword, controlword as cw};
 use crate::canopen::epos::objects as obj;
 use crate::rig::{HOMING_TIMEOUT_MS, PROFILE_ACCELERATION_RPM_S, RigError, RigState};
+
+/// SYNC periods the homed positions may take after the last homing-attained statusword.
+const HOMED_POSITION_SYNCS: u32 = 5;
 
 impl Core {
     pub(super) async fn home(&mut self) -> Result<(), RigError> {
@@ -102,6 +106,35 @@ impl Core {
             });
         }
         if stop {
+            return Err(RigError::Stopped {
+                reason: "homing stopped by operator".into(),
+            });
+        }
+        // Homed only once every drive has said where it is: the attained statusword comes
+        // on change (TPDO1), the homed position at the next SYNC (TPDO2). A position whose
+        // SYNC went out before the attained statusword arrived may be the old one.
+        let attained_at: [Duration; 6] = std::array::from_fn(|i| self.axes[i].status_at);
+        let act = active.clone();
+        let newer =
+            move |c: &Core, i: usize| c.axes[i].feedback_sync.is_some_and(|t| t > attained_at[i]);
+        let period = Duration::from_millis(u64::from(self.cfg.sync_period_ms));
+        self.wait_for(
+            period * HOMED_POSITION_SYNCS,
+            |c| {
+                let names: Vec<String> = act
+                    .iter()
+                    .filter(|&&i| !newer(c, i))
+                    .map(|&i| c.axis(i).label())
+                    .collect();
+                format!(
+                    "homed position of {} (no position after the homing-attained statusword)",
+                    names.join(", ")
+                )
+            },
+            |c| c.stop_requested() || act.iter().all(|&i| newer(c, i)),
+        )
+        .await?;
+        if self.stop_requested() {
             return Err(RigError::Stopped {
                 reason: "homing stopped by operator".into(),
             });

@@ -84,6 +84,11 @@ struct AxisRt {
     current_a: f64,
     torque_nm: f64,
     prev: Option<(f64, Duration)>,
+    /// The SYNC the last position (TPDO2) answered, and when that position arrived: a
+    /// position is newer than a statusword only if its SYNC went out after the statusword
+    /// came in (the drive samples its position at the SYNC).
+    feedback_sync: Option<Duration>,
+    feedback_at: Duration,
     /// Where the axis should stand outside motion (`None`: wherever it is).
     hold: Option<f64>,
     setpoint: f64,
@@ -205,6 +210,8 @@ impl Core {
             current_a: 0.0,
             torque_nm: 0.0,
             prev: None,
+            feedback_sync: None,
+            feedback_at: Duration::ZERO,
             hold: None,
             setpoint: 0.0,
         });

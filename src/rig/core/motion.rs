@@ -4,7 +4,7 @@
 use std::f64::consts::TAU;
 use std::time::Duration;
 
-use super::{Class, Core, HALT_TIMEOUT, Jog, Motion, STANDSTILL_RPM, secs};
+use super::{Class, Core, HALT_TIMEOUT, Jog, Motion, STANDSTILL_RPM, STATUS_SETTLE, secs};
 use crate::canopen::cia402::{Mode, controlword as cw};
 use crate::canopen::epos::{DrivePoint, DriveTrajectory, TrajectoryStreamer};
 use crate::profile::AxisKind;
@@ -13,6 +13,10 @@ use crate::rig::{
     ExecutionReport, JOG_TIMEOUT_MS, MotionSpec, PROFILE_ACCELERATION_RPM_S, RigError, RigEvent,
     RigState,
 };
+
+/// A position older than this many SYNC periods does not confirm where a drive stands.
+const FEEDBACK_FRESH_SYNCS: u32 = 3;
+
 impl Core {
     pub(super) async fn jog(&mut self, axis: usize, velocity: f64) -> Result<(), RigError> {
         self.refuse_if_tripped()?;
@@ -274,6 +278,7 @@ impl Core {
             self.op_deadline = None;
             r?;
         }
+        self.confirm_end(&moving, start, give_up).await?;
         let m = self.motion.take().expect("motion running");
         for &i in &moving {
             let mode = self.axis(i).drive.streaming_mode();
@@ -297,6 +302,84 @@ impl Core {
             spec.what, report.duration_s, report.samples
         ));
         Ok(report)
+    }
+
+    /// Why axis `i` has not confirmed the end of the motion that started at `start`, or
+    /// `None` once it has: a statusword newer than the start saying the trajectory ended
+    /// (its family's bits), a position within the end tolerance of the last point, and
+    /// that position fresher than a few SYNC periods. The master's clock and the records
+    /// sent prove nothing about where a drive is.
+    fn end_unconfirmed(&self, i: usize, start: Duration) -> Option<String> {
+        let a = &self.axes[i];
+        let cfg = self.axis(i);
+        let now = self.now();
+        let period = Duration::from_millis(u64::from(self.cfg.sync_period_ms));
+        let last = self
+            .motion
+            .as_ref()
+            .and_then(|m| m.trajectories[i].as_ref())
+            .and_then(|t| t.points().last().copied())
+            .map(|p| cfg.units.from_qc(f64::from(p.position_qc)))?;
+        let sw = a.statusword.unwrap_or(0);
+        if a.status_at < start + STATUS_SETTLE {
+            return Some("no statusword since the start".into());
+        }
+        if !cfg.drive.confirms_trajectory_end(sw) {
+            return Some(format!(
+                "statusword 0x{sw:04X} does not report the trajectory ended"
+            ));
+        }
+        if a.feedback_sync.is_none_or(|t| t < start)
+            || now > a.feedback_at + period * FEEDBACK_FRESH_SYNCS
+        {
+            return Some(format!(
+                "no position for {} ms (more than {FEEDBACK_FRESH_SYNCS} SYNC periods)",
+                now.saturating_sub(a.feedback_at).as_millis()
+            ));
+        }
+        let off = (a.position - last).abs();
+        if off > cfg.end_tolerance {
+            return Some(format!(
+                "stands at {:.5}, the last point is {last:.5} (end tolerance {})",
+                a.position, cfg.end_tolerance
+            ));
+        }
+        None
+    }
+
+    /// Waits until every moving drive confirms the end (see [`Core::end_unconfirmed`]);
+    /// a drive that has not by `give_up` faults the rig, naming it and why.
+    async fn confirm_end(
+        &mut self,
+        moving: &[usize],
+        start: Duration,
+        give_up: Duration,
+    ) -> Result<(), RigError> {
+        loop {
+            if self.stop_requested() {
+                return self.halt_motion(moving, start).await.map(|_| ());
+            }
+            let pending = moving
+                .iter()
+                .find_map(|&i| self.end_unconfirmed(i, start).map(|why| (i, why)));
+            let Some((i, why)) = pending else {
+                return Ok(());
+            };
+            let now = self.now();
+            if now >= give_up {
+                let f = self.axis_fault(
+                    i,
+                    format!("the end of the motion is not confirmed: {why}"),
+                    None,
+                );
+                return Err(self.trip(f, false).await);
+            }
+            let period = Duration::from_millis(u64::from(self.cfg.sync_period_ms));
+            self.op_deadline = Some((now + period).min(give_up));
+            let r = self.step().await;
+            self.op_deadline = None;
+            r?;
+        }
     }
 
     /// Controlled halt of a running motion (halt bit), then leave IP mode.

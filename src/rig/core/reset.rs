@@ -1,15 +1,65 @@
 //! Fault reset, and the shutdown at disconnect.
 
+use std::time::Duration;
+
 use super::{Class, Core, ENABLE_TIMEOUT, drive_state};
 use crate::canopen::cia402::{State, controlword as cw};
+use crate::canopen::epos::objects as obj;
 use crate::canopen::nmt::{NmtCommand, NmtTarget, nmt_frame};
 use crate::rig::{RigError, RigState};
 
+/// How long the goodbye waits for the drives to report their power stages off.
+const GOODBYE_TIMEOUT: Duration = Duration::from_millis(500);
+
 impl Core {
+    /// The goodbye: every drive disabled, then its heartbeat consumer disarmed (0x1016 sub1
+    /// = 0), and only then the console's own heartbeat stops. A drive left watching a
+    /// master that went away faults (EMCY 0x8130) and meets the next connect in fault.
     pub(super) async fn shutdown(&mut self) {
+        self.busy = true;
         self.jog = None;
         self.motion = None;
         self.disable_all().await;
+        let off = |c: &Core| {
+            c.axes.iter().all(|a| {
+                !matches!(
+                    drive_state(a.statusword),
+                    Some(State::OperationEnabled | State::QuickStopActive) | None
+                )
+            })
+        };
+        if self.watching
+            && let Err(e) = self
+                .wait_for(GOODBYE_TIMEOUT, |_| "disable at disconnect".into(), off)
+                .await
+        {
+            self.log(format!("disconnect: {e}"));
+        }
+        if self.watching {
+            for i in 0..6 {
+                let node = self.axis(i).node;
+                if self.hb_consumer.is_lost(node) || self.axes[i].rebooted {
+                    // Nothing answers, or nothing is armed any more.
+                    continue;
+                }
+                let r = self
+                    .sdo_as(
+                        i,
+                        obj::CONSUMER_HEARTBEAT_TIME,
+                        1,
+                        Some(&0u32.to_le_bytes()),
+                        Class::Safety,
+                    )
+                    .await;
+                if let Err(e) = r {
+                    self.log(format!(
+                        "{}: heartbeat consumer not disarmed at disconnect ({e}): it faults once the console's heartbeat stops",
+                        self.axis(i).label()
+                    ));
+                }
+            }
+        }
+        self.watching = false;
         let _ = self
             .send(
                 nmt_frame(NmtCommand::EnterPreOperational, NmtTarget::All),

@@ -48,6 +48,19 @@ impl Core {
         sub: u8,
         data: Option<&[u8]>,
     ) -> Result<Vec<u8>, RigError> {
+        self.sdo_as(i, index, sub, data, Class::Normal).await
+    }
+
+    /// An expedited SDO transfer whose request goes out as `class` (the goodbye disarms
+    /// the drives' heartbeat consumers even after a trip).
+    pub(super) async fn sdo_as(
+        &mut self,
+        i: usize,
+        index: u16,
+        sub: u8,
+        data: Option<&[u8]>,
+        class: Class,
+    ) -> Result<Vec<u8>, RigError> {
         let now = self.now();
         let op = if data.is_some() { "download" } else { "upload" };
         let a = &mut self.axes[i];
@@ -62,7 +75,7 @@ impl Core {
                 self.cfg.axes[i].label()
             ))
         })?;
-        if let Err(e) = self.send(frame, Class::Normal).await {
+        if let Err(e) = self.send(frame, class).await {
             let _ = self.axes[i].sdo.abort(AbortCode::GENERAL);
             return Err(e);
         }

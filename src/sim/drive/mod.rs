@@ -217,6 +217,10 @@ impl SimDrive {
         let od = od::build(&Self::od_params(&cfg), enabled.clone());
         let node = cfg.node;
         let pos = cfg.initial_qc;
+        // An incremental encoder counts from 0 at power-on: the drive reports 0 wherever
+        // the axis stands until homing sets the reference (a master that reads positions
+        // before the homed ones arrive reads these).
+        let offset = -pos;
         SimDrive {
             od,
             sdo: SdoServer::new(node),
@@ -231,13 +235,13 @@ impl SimDrive {
             },
             motion: Motion::Hold,
             demand: Demand {
-                p: pos,
+                p: pos + offset,
                 ..Demand::default()
             },
             pos,
             vel: 0.0,
             acc: 0.0,
-            offset: 0.0,
+            offset,
             current_ma: 0.0,
             current_avg_ma: 0.0,
             current_avg1_ma: 0.0,
@@ -615,6 +619,7 @@ impl SimDrive {
                 start
             };
             self.loop_step(dt_s, start);
+            self.check_software_limits();
             self.check_following_error();
         } else {
             // Non-backdrivable drivetrain: a disabled axis stays where it is.

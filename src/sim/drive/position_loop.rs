@@ -1,6 +1,6 @@
 //! The motor's position loop and the following-error watch.
 
-use super::{Demand, SimDrive};
+use super::{Demand, Motion, SimDrive};
 use crate::canopen::cia402::State;
 use crate::canopen::emcy::{codes, error_register as register};
 use crate::canopen::epos::objects as obj;
@@ -61,6 +61,32 @@ impl SimDrive {
         let err = (self.demand.p - self.position_qc()).abs();
         if window != 0 && err > f64::from(window) {
             self.raise_fault(codes::FOLLOWING_ERROR, register::DEVICE_PROFILE);
+        }
+    }
+
+    /// The software position limits 0x607D (sub1 min, sub2 max, reported frame): a demand
+    /// outside them in a position mode that follows a stream (IPM, CSP) is the EPOS2's
+    /// "software position limit error" (EMCY 0xFF09), and its fault reaction stops the
+    /// axis, whatever the master keeps sending. Homing and the velocity modes are not
+    /// checked (the firmware's homing runs to the ends on purpose).
+    pub(super) fn check_software_limits(&mut self) {
+        if self.dsm.state() != State::OperationEnabled
+            || !matches!(self.motion, Motion::Ipm | Motion::Csp { .. })
+        {
+            return;
+        }
+        let min = self
+            .od
+            .get_i32(obj::SOFTWARE_POSITION_LIMIT, 1)
+            .unwrap_or(i32::MIN);
+        let max = self
+            .od
+            .get_i32(obj::SOFTWARE_POSITION_LIMIT, 2)
+            .unwrap_or(i32::MAX);
+        // The firmware compares its demand in whole counts.
+        let p = self.demand.p.round();
+        if p < f64::from(min) || p > f64::from(max) {
+            self.raise_fault(codes::SOFTWARE_POSITION_LIMIT, register::DEVICE_PROFILE);
         }
     }
 }
