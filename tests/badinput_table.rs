@@ -52,7 +52,7 @@ const CASES: &[Case] = &[
         P,
         "profile-unknown-key.toml",
         "an unknown key (`limits.jerk_limit`)",
-        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`, `jog_revolute_rad_s`, `jog_prismatic_m_s`, `jog_platform_m_s`, `jog_platform_rad_s`",
+        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`, `jog_revolute_rad_s`, `jog_prismatic_m_s`, `jog_platform_m_s`, `jog_platform_rad_s`, `end_tolerance_rad`, `end_tolerance_m`, `revolute_range_rad`, `motor_acceleration_limit_rpm_s`",
     ),
     case(
         P,

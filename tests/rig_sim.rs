@@ -785,8 +785,8 @@ async fn a_drive_streamed_past_its_stroke_faults_by_itself() {
     });
     assert_eq!((min, max), (-stroke_qc as i32, stroke_qc as i32));
     assert_eq!(acc, 50_000);
-    // 0.82 N.m / 3.5 / 0.0533 N.m/A, and twice that.
-    assert_eq!((cont, peak), (4396, 8791));
+    // The profile's motor.continuous_current_a and peak_current_a, in mA.
+    assert_eq!((cont, peak), (4396, 8790));
     let d1 = s.sim.drive(1).unwrap();
     let r = d1.with_drive(|d| {
         (
