@@ -823,3 +823,24 @@ async fn connect_refuses_a_drive_that_does_not_take_its_limits() {
         "{e}"
     );
 }
+
+/// A drive that acknowledges a limit but keeps its own value refuses the connect, naming
+/// the drive, the object and both values: the limit the console relies on is not there.
+#[tokio::test(start_paused = true)]
+async fn connect_refuses_a_drive_whose_limit_reads_back_otherwise() {
+    let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    let bus = SimBus::new();
+    let sim = SimRig::spawn(&base, &bus);
+    let pinned = Some((0x60C5, 0, 10_000u32.to_le_bytes().to_vec()));
+    sim.drive(3).unwrap().with_drive(|d| d.pin_object(pinned));
+    let e = rig::connect(&base, UnlockSet::ALL, Box::new(bus.connect("console")))
+        .await
+        .err()
+        .unwrap();
+    assert!(matches!(e, rig::RigError::Limit { .. }), "{e}");
+    let e = e.to_string();
+    assert!(
+        e.starts_with("theta3 (node 3): limit 0x60C5:0 reads back 10000, 50000 was written"),
+        "{e}"
+    );
+}

@@ -59,6 +59,11 @@ impl SimDrive {
                     self.outbox.push(f);
                 }
                 if let Some((index, sub)) = out.written {
+                    if let Some((pi, ps, value)) = &self.pinned
+                        && (*pi, *ps) == (index, sub)
+                    {
+                        let _ = self.od.set_raw(index, sub, value);
+                    }
                     self.on_written(index, sub, now);
                 }
             }

@@ -161,6 +161,8 @@ pub struct SimDrive {
     sdo: SdoServer,
     /// An object this drive refuses over SDO, with the abort code it answers.
     sdo_refused: Option<(u16, u32)>,
+    /// An object whose value this drive keeps whatever is written (see [`SimDrive::pin_object`]).
+    pinned: Option<(u16, u8, Vec<u8>)>,
     nmt: NmtSlave,
     hb: HeartbeatProducer,
     consumer: HeartbeatConsumer,
@@ -225,6 +227,7 @@ impl SimDrive {
             od,
             sdo: SdoServer::new(node),
             sdo_refused: None,
+            pinned: None,
             nmt: NmtSlave::new(node),
             hb: HeartbeatProducer::new(node, NmtState::PreOperational, Duration::ZERO),
             consumer: HeartbeatConsumer::new(),
@@ -368,6 +371,16 @@ impl SimDrive {
     /// drive whose firmware lacks the object or refuses the value.
     pub fn refuse_sdo(&mut self, refused: Option<(u16, u32)>) {
         self.sdo_refused = refused;
+    }
+
+    /// Keeps `value` in `index:sub` whatever a master writes there, acknowledging the
+    /// write, as a drive whose parameter is locked by its commissioning tool would (`None`:
+    /// writes are stored again).
+    pub fn pin_object(&mut self, pinned: Option<(u16, u8, Vec<u8>)>) {
+        if let Some((index, sub, value)) = &pinned {
+            let _ = self.od.set_raw(*index, *sub, value);
+        }
+        self.pinned = pinned;
     }
 
     /// Stops (or resumes) producing heartbeats, as a drive whose CAN link died would.
