@@ -161,6 +161,8 @@ pub struct SimDrive {
     sdo: SdoServer,
     /// An object this drive refuses over SDO, with the abort code it answers.
     sdo_refused: Option<(u16, u32)>,
+    /// An object whose value this drive keeps whatever is written (see [`SimDrive::pin_object`]).
+    pinned: Option<(u16, u8, Vec<u8>)>,
     nmt: NmtSlave,
     hb: HeartbeatProducer,
     consumer: HeartbeatConsumer,
@@ -217,10 +219,15 @@ impl SimDrive {
         let od = od::build(&Self::od_params(&cfg), enabled.clone());
         let node = cfg.node;
         let pos = cfg.initial_qc;
+        // An incremental encoder counts from 0 at power-on: the drive reports 0 wherever
+        // the axis stands until homing sets the reference (a master that reads positions
+        // before the homed ones arrive reads these).
+        let offset = -pos;
         SimDrive {
             od,
             sdo: SdoServer::new(node),
             sdo_refused: None,
+            pinned: None,
             nmt: NmtSlave::new(node),
             hb: HeartbeatProducer::new(node, NmtState::PreOperational, Duration::ZERO),
             consumer: HeartbeatConsumer::new(),
@@ -231,13 +238,13 @@ impl SimDrive {
             },
             motion: Motion::Hold,
             demand: Demand {
-                p: pos,
+                p: pos + offset,
                 ..Demand::default()
             },
             pos,
             vel: 0.0,
             acc: 0.0,
-            offset: 0.0,
+            offset,
             current_ma: 0.0,
             current_avg_ma: 0.0,
             current_avg1_ma: 0.0,
@@ -364,6 +371,16 @@ impl SimDrive {
     /// drive whose firmware lacks the object or refuses the value.
     pub fn refuse_sdo(&mut self, refused: Option<(u16, u32)>) {
         self.sdo_refused = refused;
+    }
+
+    /// Keeps `value` in `index:sub` whatever a master writes there, acknowledging the
+    /// write, as a drive whose parameter is locked by its commissioning tool would (`None`:
+    /// writes are stored again).
+    pub fn pin_object(&mut self, pinned: Option<(u16, u8, Vec<u8>)>) {
+        if let Some((index, sub, value)) = &pinned {
+            let _ = self.od.set_raw(*index, *sub, value);
+        }
+        self.pinned = pinned;
     }
 
     /// Stops (or resumes) producing heartbeats, as a drive whose CAN link died would.
@@ -615,6 +632,7 @@ impl SimDrive {
                 start
             };
             self.loop_step(dt_s, start);
+            self.check_software_limits();
             self.check_following_error();
         } else {
             // Non-backdrivable drivetrain: a disabled axis stays where it is.
