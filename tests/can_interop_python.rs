@@ -31,7 +31,7 @@ async fn pkmctl_and_python_can_exchange_frames_through_the_hub() {
         let peer = &peer;
         async move {
             match tokio::time::timeout(within(secs), console.recv()).await {
-                Ok(Ok(frame)) => frame,
+                Ok(Ok(r)) => r.frame,
                 Ok(Err(e)) => panic!("{what}: transport failed: {e}\n{}", peer.log()),
                 Err(_) => panic!("{what}: nothing within {secs} s\n{}", peer.log()),
             }

@@ -63,7 +63,7 @@ async fn serial_adapter_opens_with_c_s_o_and_exchanges_frames() {
         .await
         .unwrap()
         .unwrap();
-    assert_eq!(heartbeat, Frame::data(0x701, &[0x00]));
+    assert_eq!(heartbeat.frame, Frame::data(0x701, &[0x00]));
     t.send(Frame::data(0x000, &[0x01, 0x00])).await.unwrap();
     let (opening, transmitted, master) =
         tokio::task::spawn_blocking(move || adapter.join().unwrap())

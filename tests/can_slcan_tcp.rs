@@ -68,18 +68,18 @@ async fn two_slcan_tcp_transports_exchange_frames_through_the_hub() {
 
     let sdo = Frame::data(0x601, &[0x40, 0x41, 0x60, 0x00, 0, 0, 0, 0]);
     console.send(sdo).await.unwrap();
-    assert_eq!(within(drive.recv()).await.unwrap(), sdo);
-    assert_eq!(within(third.recv()).await.unwrap(), sdo);
+    assert_eq!(within(drive.recv()).await.unwrap().frame, sdo);
+    assert_eq!(within(third.recv()).await.unwrap().frame, sdo);
 
     let reply = Frame::data(0x581, &[0x4B, 0x41, 0x60, 0x00, 0x37, 0x02]);
     drive.send(reply).await.unwrap();
     drive.send(Frame::remote(0x701, 1).unwrap()).await.unwrap();
-    assert_eq!(within(console.recv()).await.unwrap(), reply);
+    assert_eq!(within(console.recv()).await.unwrap().frame, reply);
     assert_eq!(
-        within(console.recv()).await.unwrap(),
+        within(console.recv()).await.unwrap().frame,
         Frame::remote(0x701, 1).unwrap()
     );
-    assert_eq!(within(third.recv()).await.unwrap(), reply);
+    assert_eq!(within(third.recv()).await.unwrap().frame, reply);
 }
 
 /// Read exactly as many bytes as `expected` and compare.
@@ -128,7 +128,10 @@ async fn open_sends_close_bitrate_open_then_recv_reports_disconnect_when_the_pee
         .await
         .unwrap();
     assert_eq!(within(adapter).await.unwrap(), b"C\rS4\rO\r".to_vec());
-    assert_eq!(within(t.recv()).await.unwrap(), Frame::data(0x080, &[]));
+    assert_eq!(
+        within(t.recv()).await.unwrap().frame,
+        Frame::data(0x080, &[])
+    );
     for _ in 0..2 {
         let err = within(t.recv()).await.unwrap_err();
         assert!(matches!(err, TransportError::Disconnected { .. }), "{err}");
@@ -143,7 +146,10 @@ async fn garbage_and_extended_frames_from_the_adapter_are_skipped() {
     let t = within(can::open(&format!("slcan+tcp:{addr}")))
         .await
         .unwrap();
-    assert_eq!(within(t.recv()).await.unwrap(), Frame::data(0x181, &[0xAA]));
+    assert_eq!(
+        within(t.recv()).await.unwrap().frame,
+        Frame::data(0x181, &[0xAA])
+    );
 }
 
 #[tokio::test]

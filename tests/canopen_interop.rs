@@ -117,7 +117,7 @@ impl Console {
         let wait = deadline.saturating_sub(self.now());
         let frame = match tokio::time::timeout(wait, self.bus.recv()).await {
             Err(_) => return None,
-            Ok(Ok(frame)) => frame,
+            Ok(Ok(r)) => r.frame,
             Ok(Err(e)) => panic!("pkmctl transport failed: {e}\n{}", self.peer.log()),
         };
         let now = self.now();

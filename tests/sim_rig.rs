@@ -53,8 +53,8 @@ impl Master {
     /// Receives for `d`, logging everything.
     async fn pump(&mut self, d: Duration) {
         let end = Instant::now() + d;
-        while let Ok(Ok(f)) = tokio::time::timeout_at(end, self.port.recv()).await {
-            self.log.push(f);
+        while let Ok(Ok(r)) = tokio::time::timeout_at(end, self.port.recv()).await {
+            self.log.push(r.frame);
         }
     }
 
@@ -70,7 +70,8 @@ impl Master {
             let f = timeout(Duration::from_millis(200), self.port.recv())
                 .await
                 .map_err(|_| "timeout".to_string())?
-                .unwrap();
+                .unwrap()
+                .frame;
             self.log.push(f);
             match c.on_frame(&f, self.now()) {
                 Some(SdoEvent::Send(f)) => self.send(f),

@@ -11,9 +11,9 @@ mod transport;
 
 pub use frame::{CanError, Frame, FrameError, FrameKind};
 pub use lock::{BusLock, LockError};
-pub use sim::{BusCounters, Faults, PortId, SimBus, SimPort, TappedFrame};
+pub use sim::{BusClock, BusCounters, Faults, PortId, SimBus, SimPort, TappedFrame};
 pub use slcan::Bitrate;
-pub use transport::{BoxFuture, CanTransport, TransportError};
+pub use transport::{BoxFuture, CanTransport, DirectSend, Received, TransportError};
 
 /// The URI forms `open` accepts, for error messages and help text.
 pub const URI_FORMS: &str = "sim[:NAME], socketcan:IFACE, slcan:/dev/ttyXXX[@BITRATE], \
@@ -266,7 +266,7 @@ mod tests {
             .await
             .unwrap();
         assert_eq!(
-            drive.recv().await.unwrap(),
+            drive.recv().await.unwrap().frame,
             Frame::data(0x000, &[0x01, 0x00])
         );
     }

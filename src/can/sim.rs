@@ -3,6 +3,11 @@
 //! a real CAN bus. Faults (drop, delay, corruption, bus-off, error passive,
 //! unplugged nodes) are injected through the [`SimBus`] handle. All timing uses
 //! `tokio::time`, so tests run under paused time.
+//!
+//! Every frame carries the time it went on the wire: the sender's clock (now, or for a
+//! simulated node that keeps its own time, the time the frame was due). Such a node holds
+//! a [`BusClock`]: the bus time ([`CanTransport::bus_time`]) never runs ahead of it, so a
+//! watchdog does not judge a stretch of time the simulated nodes have not yet lived.
 
 use std::ops::RangeInclusive;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -13,7 +18,7 @@ use tokio::sync::{broadcast, mpsc};
 use tokio::time::Instant;
 
 use super::prng::SplitMix64;
-use super::transport::{BoxFuture, CanTransport, TransportError};
+use super::transport::{BoxFuture, CanTransport, DirectSend, Received, TransportError};
 use super::{CanError, Frame, FrameKind};
 
 /// Frames a port can hold unread before the bus drops new ones for it (an RX overrun).
@@ -58,7 +63,8 @@ pub struct BusCounters {
     pub unplugged_sends: u64,
 }
 
-/// What the tap sees: every frame put on the wire (after faults), with its time.
+/// What the tap sees: every frame put on the wire (after faults), with its time (the
+/// sender's stamp, as every receiver sees it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TappedFrame {
     pub at: Instant,
@@ -100,16 +106,20 @@ struct BusState {
     prng: SplitMix64,
     /// Feeds the delay line task, spawned on the first delayed frame.
     delay_line: Option<mpsc::UnboundedSender<DelayedFrame>>,
+    /// The time each held [`BusClock`] has reached.
+    clocks: Vec<(u64, Instant)>,
+    next_clock: u64,
 }
 
 struct PortSlot {
     id: PortId,
     name: String,
-    tx: mpsc::Sender<Frame>,
+    tx: mpsc::Sender<Received>,
     plugged: bool,
 }
 
 struct DelayedFrame {
+    /// Delivery time, and the frame's stamp: a receiver sees it then.
     due: Instant,
     from: Option<PortId>,
     frame: Frame,
@@ -154,6 +164,8 @@ impl SimBus {
                     bus_off: false,
                     prng: SplitMix64::new(seed),
                     delay_line: None,
+                    clocks: Vec::new(),
+                    next_clock: 0,
                 }),
                 counters: Counters::default(),
                 tap,
@@ -242,7 +254,8 @@ impl SimBus {
     /// port, as if each controller reported it.
     pub fn inject_error(&self, err: CanError) {
         let st = self.inner.lock();
-        self.inner.deliver(&st, None, Frame::error(err));
+        self.inner
+            .deliver(&st, None, Frame::error(err), Instant::now());
     }
 
     /// Error passive: every controller reports it; frames still flow.
@@ -288,6 +301,54 @@ impl SimBus {
     pub fn tap(&self) -> broadcast::Receiver<TappedFrame> {
         self.inner.tap.subscribe()
     }
+
+    /// A clock for a simulated node that stamps its frames with the time they were due:
+    /// until it is dropped, the bus time is never later than the time it has reached
+    /// (starting at `at`).
+    pub fn hold_clock(&self, at: Instant) -> BusClock {
+        let mut st = self.inner.lock();
+        let id = st.next_clock;
+        st.next_clock += 1;
+        st.clocks.push((id, at));
+        BusClock {
+            bus: Arc::downgrade(&self.inner),
+            id,
+        }
+    }
+
+    /// The bus time: now, or the earliest time a held [`BusClock`] has reached.
+    pub fn bus_time(&self) -> Instant {
+        self.inner.bus_time()
+    }
+}
+
+/// A simulated node's hold on the bus time (see [`SimBus::hold_clock`]). Dropping it
+/// lets the bus time run with the clock again.
+#[derive(Debug)]
+pub struct BusClock {
+    bus: Weak<BusInner>,
+    id: u64,
+}
+
+impl BusClock {
+    /// Everything this node had to send up to `to` is on the bus.
+    pub fn advance(&self, to: Instant) {
+        let Some(bus) = self.bus.upgrade() else {
+            return;
+        };
+        let mut st = bus.lock();
+        if let Some(c) = st.clocks.iter_mut().find(|c| c.0 == self.id) {
+            c.1 = c.1.max(to);
+        }
+    }
+}
+
+impl Drop for BusClock {
+    fn drop(&mut self) {
+        if let Some(bus) = self.bus.upgrade() {
+            bus.lock().clocks.retain(|c| c.0 != self.id);
+        }
+    }
 }
 
 impl BusInner {
@@ -297,11 +358,18 @@ impl BusInner {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    fn bus_time(&self) -> Instant {
+        let now = Instant::now();
+        let st = self.lock();
+        st.clocks.iter().map(|c| c.1).fold(now, Instant::min)
+    }
+
     fn send_from(
         self: &Arc<Self>,
         from: PortId,
         uri: &str,
         frame: Frame,
+        at: Instant,
     ) -> Result<(), TransportError> {
         if let FrameKind::Error(_) = frame.kind() {
             return Err(TransportError::Unsendable {
@@ -354,7 +422,7 @@ impl BusInner {
             Duration::ZERO
         };
         if delay.is_zero() && st.delay_line.is_none() {
-            self.deliver(&st, Some(from), frame);
+            self.deliver(&st, Some(from), frame, at);
             return Ok(());
         }
         // Once a delay line exists, every frame goes through it so order is kept
@@ -368,14 +436,14 @@ impl BusInner {
                 }
                 None => {
                     // No tokio runtime to time the delay: deliver now rather than panic.
-                    self.deliver(&st, Some(from), frame);
+                    self.deliver(&st, Some(from), frame, at);
                     return Ok(());
                 }
             },
         };
         drop(st);
         let _ = line.send(DelayedFrame {
-            due: Instant::now() + delay,
+            due: at.max(Instant::now()) + delay,
             from: Some(from),
             frame,
         });
@@ -383,13 +451,13 @@ impl BusInner {
     }
 
     /// Put a frame in the queue of every plugged port but the sender.
-    fn deliver(&self, st: &BusState, from: Option<PortId>, frame: Frame) {
+    fn deliver(&self, st: &BusState, from: Option<PortId>, frame: Frame, at: Instant) {
         if from.is_some_and(|id| !st.ports.iter().any(|p| p.id == id && p.plugged)) {
             // Unplugged while the frame was in the delay line.
             return;
         }
         for slot in st.ports.iter().filter(|p| p.plugged && Some(p.id) != from) {
-            match slot.tx.try_send(frame) {
+            match slot.tx.try_send(Received { frame, at }) {
                 Ok(()) => {
                     self.counters.delivered.fetch_add(1, Ordering::Relaxed);
                 }
@@ -401,11 +469,7 @@ impl BusInner {
             }
         }
         if self.tap.receiver_count() > 0 {
-            let _ = self.tap.send(TappedFrame {
-                at: Instant::now(),
-                from,
-                frame,
-            });
+            let _ = self.tap.send(TappedFrame { at, from, frame });
         }
     }
 }
@@ -420,7 +484,7 @@ fn spawn_delay_line(bus: Weak<BusInner>) -> Option<mpsc::UnboundedSender<Delayed
             tokio::time::sleep_until(d.due).await;
             let Some(bus) = bus.upgrade() else { return };
             let st = bus.lock();
-            bus.deliver(&st, d.from, d.frame);
+            bus.deliver(&st, d.from, d.frame, d.due);
         }
     });
     Some(tx)
@@ -431,7 +495,7 @@ pub struct SimPort {
     bus: Arc<BusInner>,
     id: PortId,
     uri: String,
-    rx: tokio::sync::Mutex<mpsc::Receiver<Frame>>,
+    rx: tokio::sync::Mutex<mpsc::Receiver<Received>>,
 }
 
 impl std::fmt::Debug for SimPort {
@@ -455,15 +519,44 @@ impl SimPort {
         }
     }
 
-    /// Send without awaiting: the simulated bus never blocks a sender.
+    /// Send without awaiting, stamped now: the simulated bus never blocks a sender.
     pub fn send_now(&self, frame: Frame) -> Result<(), TransportError> {
-        self.bus.send_from(self.id, &self.uri, frame)
+        self.bus
+            .send_from(self.id, &self.uri, frame, Instant::now())
+    }
+
+    /// Send stamped `at`: a simulated node that keeps its own time stamps what it
+    /// produces with the time it was due, however late its task got round to it.
+    pub fn send_at(&self, frame: Frame, at: Instant) -> Result<(), TransportError> {
+        self.bus.send_from(self.id, &self.uri, frame, at)
     }
 
     /// A frame already queued for this port, if any (for polling simulated drives).
     /// Returns `None` while another task is inside `recv`.
     pub fn try_recv(&self) -> Option<Frame> {
+        self.try_recv_stamped().map(|r| r.frame)
+    }
+
+    /// [`try_recv`](Self::try_recv) with the frame's stamp.
+    pub fn try_recv_stamped(&self) -> Option<Received> {
         self.rx.try_lock().ok()?.try_recv().ok()
+    }
+}
+
+/// The stop thread's path onto the simulated bus: a direct send, no runtime involved.
+struct SimDirect {
+    bus: Arc<BusInner>,
+    id: PortId,
+    uri: String,
+    /// The runtime the bus lives on: its clock stamps the frame (paused in tests).
+    runtime: Option<tokio::runtime::Handle>,
+}
+
+impl DirectSend for SimDirect {
+    fn send_direct(&self, frame: Frame) -> Result<(), TransportError> {
+        let _clock = self.runtime.as_ref().map(|r| r.enter());
+        self.bus
+            .send_from(self.id, &self.uri, frame, Instant::now())
     }
 }
 
@@ -480,7 +573,7 @@ impl CanTransport for SimPort {
         Box::pin(async move { result })
     }
 
-    fn recv(&self) -> BoxFuture<'_, Result<Frame, TransportError>> {
+    fn recv(&self) -> BoxFuture<'_, Result<Received, TransportError>> {
         Box::pin(async move {
             // The sender lives in the bus slot, which exists as long as this port.
             self.rx
@@ -498,6 +591,19 @@ impl CanTransport for SimPort {
     fn uri(&self) -> &str {
         &self.uri
     }
+
+    fn bus_time(&self) -> Instant {
+        self.bus.bus_time()
+    }
+
+    fn direct_sender(&self) -> Option<Arc<dyn DirectSend>> {
+        Some(Arc::new(SimDirect {
+            bus: self.bus.clone(),
+            id: self.id,
+            uri: self.uri.clone(),
+            runtime: tokio::runtime::Handle::try_current().ok(),
+        }))
+    }
 }
 
 #[cfg(test)]
@@ -513,8 +619,14 @@ mod tests {
         let bus = SimBus::new();
         let (a, b, c) = (bus.connect("a"), bus.connect("b"), bus.connect("c"));
         a.send(f(0x601, &[0x40, 0x41, 0x60, 0])).await.unwrap();
-        assert_eq!(b.recv().await.unwrap(), f(0x601, &[0x40, 0x41, 0x60, 0]));
-        assert_eq!(c.recv().await.unwrap(), f(0x601, &[0x40, 0x41, 0x60, 0]));
+        assert_eq!(
+            b.recv().await.unwrap().frame,
+            f(0x601, &[0x40, 0x41, 0x60, 0])
+        );
+        assert_eq!(
+            c.recv().await.unwrap().frame,
+            f(0x601, &[0x40, 0x41, 0x60, 0])
+        );
         assert_eq!(a.try_recv(), None);
         let n = bus.counters();
         assert_eq!((n.sent, n.delivered), (1, 2));
@@ -580,13 +692,13 @@ mod tests {
         a.send_now(f(0x181, &[2])).unwrap();
         tokio::time::sleep(Duration::from_millis(4)).await;
         assert_eq!(b.try_recv(), None);
-        assert_eq!(b.recv().await.unwrap(), f(0x181, &[1]));
+        assert_eq!(b.recv().await.unwrap().frame, f(0x181, &[1]));
         assert_eq!(t0.elapsed(), Duration::from_millis(5));
         // Back to no delay: a new frame still queues behind the delayed one.
         bus.set_delay(Duration::ZERO);
         a.send_now(f(0x181, &[3])).unwrap();
-        assert_eq!(b.recv().await.unwrap(), f(0x181, &[2]));
-        assert_eq!(b.recv().await.unwrap(), f(0x181, &[3]));
+        assert_eq!(b.recv().await.unwrap().frame, f(0x181, &[2]));
+        assert_eq!(b.recv().await.unwrap().frame, f(0x181, &[3]));
     }
 
     #[test]
@@ -615,8 +727,14 @@ mod tests {
         let bus = SimBus::new();
         let (a, b) = (bus.connect("a"), bus.connect("b"));
         bus.set_bus_off(true);
-        assert_eq!(b.recv().await.unwrap(), Frame::error(CanError::BusOff));
-        assert_eq!(a.recv().await.unwrap(), Frame::error(CanError::BusOff));
+        assert_eq!(
+            b.recv().await.unwrap().frame,
+            Frame::error(CanError::BusOff)
+        );
+        assert_eq!(
+            a.recv().await.unwrap().frame,
+            Frame::error(CanError::BusOff)
+        );
         let err = a.send(f(0x80, &[])).await.unwrap_err();
         assert!(matches!(err, TransportError::BusOff { .. }), "{err}");
         assert_eq!(err.to_string(), "sim:a: bus-off, frame not sent");
@@ -625,7 +743,7 @@ mod tests {
         assert_eq!(b.try_recv(), None);
         bus.set_bus_off(false);
         a.send(f(0x80, &[])).await.unwrap();
-        assert_eq!(b.recv().await.unwrap(), f(0x80, &[]));
+        assert_eq!(b.recv().await.unwrap().frame, f(0x80, &[]));
         assert_eq!(bus.counters().refused, 1);
     }
 

@@ -4,7 +4,26 @@ use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
 
+use tokio::time::Instant;
+
 use super::Frame;
+
+/// A frame as it came off the bus, with when it was received: the kernel's timestamp
+/// (SocketCAN), the reader's clock at the end of the line (slcan), or the time the
+/// simulated bus carried it. Watchdogs judge by `at`, never by when a task got round
+/// to the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Received {
+    pub frame: Frame,
+    pub at: Instant,
+}
+
+/// A synchronous write path straight to the bus, for the stop thread: it must not wait
+/// for an async runtime that a busy machine may not schedule.
+pub trait DirectSend: Send + Sync {
+    /// Puts `frame` on the bus now, from any thread.
+    fn send_direct(&self, frame: Frame) -> Result<(), TransportError>;
+}
 
 /// A boxed, sendable future: keeps [`CanTransport`] object safe so backends are
 /// chosen at run time from a URI.
@@ -18,21 +37,38 @@ pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
 pub trait CanTransport: Send + Sync {
     /// Queue a data or remote frame for transmission.
     fn send(&self, frame: Frame) -> BoxFuture<'_, Result<(), TransportError>>;
-    /// The next frame from the bus: data, remote, or an error frame the controller reported.
-    fn recv(&self) -> BoxFuture<'_, Result<Frame, TransportError>>;
+    /// The next frame from the bus (data, remote, or an error frame the controller
+    /// reported) with its receive time.
+    fn recv(&self) -> BoxFuture<'_, Result<Received, TransportError>>;
     /// The URI this transport was opened with (for messages and logs).
     fn uri(&self) -> &str;
+    /// The bus time: every frame received before it is already queued for `recv`. A
+    /// watchdog that finds the queue empty may judge silence up to this time, no later.
+    /// Real buses: now. The simulated bus: the time its simulated nodes have reached.
+    fn bus_time(&self) -> Instant {
+        Instant::now()
+    }
+    /// A write path that bypasses the async runtime, where the backend has one.
+    fn direct_sender(&self) -> Option<Arc<dyn DirectSend>> {
+        None
+    }
 }
 
 impl<T: CanTransport + ?Sized> CanTransport for Arc<T> {
     fn send(&self, frame: Frame) -> BoxFuture<'_, Result<(), TransportError>> {
         (**self).send(frame)
     }
-    fn recv(&self) -> BoxFuture<'_, Result<Frame, TransportError>> {
+    fn recv(&self) -> BoxFuture<'_, Result<Received, TransportError>> {
         (**self).recv()
     }
     fn uri(&self) -> &str {
         (**self).uri()
+    }
+    fn bus_time(&self) -> Instant {
+        (**self).bus_time()
+    }
+    fn direct_sender(&self) -> Option<Arc<dyn DirectSend>> {
+        (**self).direct_sender()
     }
 }
 
@@ -40,11 +76,17 @@ impl<T: CanTransport + ?Sized> CanTransport for Box<T> {
     fn send(&self, frame: Frame) -> BoxFuture<'_, Result<(), TransportError>> {
         (**self).send(frame)
     }
-    fn recv(&self) -> BoxFuture<'_, Result<Frame, TransportError>> {
+    fn recv(&self) -> BoxFuture<'_, Result<Received, TransportError>> {
         (**self).recv()
     }
     fn uri(&self) -> &str {
         (**self).uri()
+    }
+    fn bus_time(&self) -> Instant {
+        (**self).bus_time()
+    }
+    fn direct_sender(&self) -> Option<Arc<dyn DirectSend>> {
+        (**self).direct_sender()
     }
 }
 

@@ -186,6 +186,19 @@ pub struct Bus {
     /// SYNC period (EPOS4 CSP) and PVT record spacing (EPOS2 IPM).
     pub sync_period_ms: u16,
     pub ipm_record_ms: u32,
+    /// During motion, a drive whose feedback TPDO has not answered this many SYNCs in a
+    /// row stops the rig (stale feedback), long before its heartbeat is missed.
+    #[serde(default = "default_feedback_timeout_syncs")]
+    pub feedback_timeout_syncs: u16,
+}
+
+/// Five SYNC periods: 50 ms at the 10 ms SYNC, a third of the heartbeat timeout.
+pub const DEFAULT_FEEDBACK_TIMEOUT_SYNCS: u16 = 5;
+/// More would wait longer than a heartbeat timeout at any sensible SYNC period.
+pub const MAX_FEEDBACK_TIMEOUT_SYNCS: u16 = 100;
+
+fn default_feedback_timeout_syncs() -> u16 {
+    DEFAULT_FEEDBACK_TIMEOUT_SYNCS
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -428,6 +441,15 @@ impl Profile {
                 format!(
                     "expected a PVT record time in 1..=255 ms (EPOS2 0x20C1's time byte), got {}",
                     b.ipm_record_ms
+                ),
+            ));
+        }
+        if !(1..=MAX_FEEDBACK_TIMEOUT_SYNCS).contains(&b.feedback_timeout_syncs) {
+            return Err(invalid(
+                "bus.feedback_timeout_syncs",
+                format!(
+                    "expected a count of SYNC periods in 1..={MAX_FEEDBACK_TIMEOUT_SYNCS}, got {}",
+                    b.feedback_timeout_syncs
                 ),
             ));
         }

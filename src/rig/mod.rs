@@ -21,6 +21,7 @@
 mod axis;
 mod core;
 mod layout;
+mod stop;
 mod trajectory;
 
 use std::sync::Arc;
@@ -265,6 +266,8 @@ enum Cmd {
     Stop(Reply<()>),
     FaultReset(Reply<()>),
     Disconnect(oneshot::Sender<()>),
+    /// Test seam: the rig task handles nothing for this long, as if not scheduled.
+    Stall(std::time::Duration),
 }
 
 /// The handle on a connected rig. Cheap to clone; the rig task ends when
@@ -277,6 +280,9 @@ pub struct Rig {
     events: broadcast::Sender<RigEvent>,
     status: watch::Receiver<RigStatus>,
     config: Arc<RigConfig>,
+    /// The stop thread, where the transport has a direct write path.
+    stop: Option<stop::StopPath>,
+    stop_frames: Arc<stop::StopFrames>,
 }
 
 /// What the rig knows from the profile: axes, units, bus settings.
@@ -290,6 +296,8 @@ pub struct RigConfig {
     pub sdo_timeout_ms: u16,
     pub sync_period_ms: u16,
     pub ipm_record_ms: u8,
+    /// SYNCs in a row a drive's feedback may miss during motion before the rig stops.
+    pub feedback_timeout_syncs: u16,
     pub reaction_time_s: f64,
     pub start_tolerance: [f64; 6],
 }
@@ -320,6 +328,7 @@ impl RigConfig {
             sync_period_ms,
             // 1..=255 checked when the profile loaded.
             ipm_record_ms: u8::try_from(b.ipm_record_ms.clamp(1, 255)).unwrap_or(u8::MAX),
+            feedback_timeout_syncs: b.feedback_timeout_syncs.max(1),
             reaction_time_s: l.reaction_time_s,
             start_tolerance,
         })
@@ -340,13 +349,30 @@ pub async fn connect(
     let (events, _) = broadcast::channel(EVENT_CAPACITY);
     let (status_tx, status_rx) = watch::channel(core::initial_status(&config));
     let (ready_tx, ready_rx) = oneshot::channel();
+    let stop_frames = Arc::new(stop::StopFrames::default());
+    let stop = match transport.direct_sender() {
+        Some(direct) => match stop::StopPath::spawn(transport.uri(), direct, stop_frames.clone()) {
+            Ok(path) => Some(path),
+            Err(e) => {
+                tracing::warn!(target: "pkmctl::rig", "no e-stop thread ({e}): the stop goes through the rig task");
+                None
+            }
+        },
+        None => {
+            tracing::warn!(target: "pkmctl::rig", uri = %transport.uri(), "this transport has no direct write path: the stop goes through the rig task");
+            None
+        }
+    };
     let core = core::Core::new(
         config.clone(),
         transport,
-        cmd_rx,
-        estop_rx,
-        events.clone(),
-        status_tx,
+        core::Channels {
+            cmd_rx,
+            estop_rx,
+            events: events.clone(),
+            status_tx,
+        },
+        stop_frames.clone(),
     );
     tokio::spawn(core.run(ready_tx));
     ready_rx.await.map_err(|_| RigError::Gone)??;
@@ -356,6 +382,8 @@ pub async fn connect(
         events,
         status: status_rx,
         config,
+        stop,
+        stop_frames,
     })
 }
 
@@ -456,7 +484,20 @@ impl Rig {
     /// Quick stop on every axis, then disable: handled before anything queued, never
     /// blocks. Nothing but heartbeat and SYNC is sent afterwards until `fault_reset`.
     pub fn estop(&self, reason: &str) {
+        // The stop thread writes the quick stops at once; the rig task then records the
+        // fault, disables after the ramp and repeats the stop until every drive is off.
+        match &self.stop {
+            Some(stop) => stop.trigger(),
+            None => self.stop_frames.request(),
+        }
         let _ = self.estop.send(reason.to_owned());
+    }
+
+    /// Test seam: the rig task handles nothing (no frame, timer or command) for `d`, as
+    /// if it were not scheduled, while the drives go on.
+    #[doc(hidden)]
+    pub async fn stall_task_for_test(&self, d: std::time::Duration) {
+        let _ = self.cmd.send(Cmd::Stall(d)).await;
     }
 
     pub async fn fault_reset(&self) -> Result<(), RigError> {

@@ -1,9 +1,15 @@
 //! The simulated rig: the profile's six drives on a simulated bus, ticked with the
 //! manipulator by one tokio task.
+//!
+//! The rig keeps its own time honestly under load: tick k lives at `start + k * tick`,
+//! whenever the task gets round to it. A late tick handles only the frames stamped up to
+//! its time and stamps what the drives produce with that time (a burst after a stall
+//! catches up tick by tick), and the rig holds the bus clock at the time it has reached,
+//! so no master judges a stretch of time the drives have not yet lived.
 
 use super::drive::{DriveConfig, InjectedFault, SimDrive};
 use super::plant::{AxisScale, Plant};
-use crate::can::{SimBus, SimPort};
+use crate::can::{BusClock, Received, SimBus, SimPort};
 use crate::canopen::NodeId;
 use crate::canopen::cia402::State;
 use crate::canopen::nmt::NmtState;
@@ -79,6 +85,8 @@ pub struct JointSample {
 struct Slot {
     drive: SimDrive,
     port: SimPort,
+    /// A frame received stamped later than the tick that found it: for a later tick.
+    early: Option<Received>,
     /// Joint index: theta1..3 = 0..2, delta1..3 = 3..5.
     joint: usize,
     scale: AxisScale,
@@ -89,6 +97,10 @@ struct Inner {
     plant: Plant,
     mechanism: Mechanism,
     start: Instant,
+    /// Ticks lived: the rig's time is `start + ticks * tick`.
+    ticks: u64,
+    /// The rig's hold on the bus time (none once shut down).
+    clock: Option<BusClock>,
     /// Motor torque per A of motor current, times the gear ratio: N.m of joint per A.
     torque_per_a: f64,
     noise: f64,
@@ -189,15 +201,19 @@ impl SimRig {
             slots.push(Slot {
                 drive: SimDrive::new(cfg),
                 port,
+                early: None,
                 joint,
                 scale,
             });
         }
+        let start = Instant::now();
         let inner = Arc::new(Mutex::new(Inner {
             slots,
             plant: Plant::new(profile, opts.unlocked, opts.start_pose),
             mechanism: opts.mechanism,
-            start: Instant::now(),
+            start,
+            ticks: 0,
+            clock: Some(bus.hold_clock(start)),
             torque_per_a: profile.motor.torque_constant_nm_per_a * profile.motor.gear_ratio,
             noise: profile.sim.current_noise,
             rng: profile.sim.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
@@ -267,11 +283,12 @@ impl SimRig {
         lock(&self.inner).jam_count
     }
 
-    /// Stops the tick task; the drives fall silent.
+    /// Stops the tick task; the drives fall silent (and the bus time runs on without them).
     pub fn shutdown(&mut self) {
         if let Some(t) = self.task.take() {
             t.abort();
         }
+        lock(&self.inner).clock = None;
     }
 }
 
@@ -283,12 +300,20 @@ impl Drop for SimRig {
 
 impl Inner {
     fn tick(&mut self, dt: Duration) {
-        let now = self.start.elapsed();
+        // Tick k lives at k * dt (the first at the start), however late it runs.
+        let now = Duration::from_nanos((dt.as_nanos() as u64).saturating_mul(self.ticks));
+        self.ticks += 1;
+        let due = self.start + now;
         for s in &mut self.slots {
-            while let Some(f) = s.port.try_recv() {
-                s.drive.on_frame(&f, now);
+            // Frames stamped after this tick's time wait for their tick.
+            while let Some(r) = s.early.take().or_else(|| s.port.try_recv_stamped()) {
+                if r.at > due {
+                    s.early = Some(r);
+                    break;
+                }
+                s.drive.on_frame(&r.frame, now);
             }
-            flush(s);
+            flush(s, due);
             s.drive.step(now, dt);
         }
         let mut q = self.joint_motion();
@@ -317,7 +342,7 @@ impl Inner {
             let amps = tau / self.torque_per_a * sense * (1.0 + self.noise * u);
             s.drive.set_current_ma(amps * 1000.0);
             s.drive.publish(now);
-            flush(s);
+            flush(s, due);
             let reported = s.drive.current_reported_ma();
             self.joints[s.joint] = JointSample {
                 pos: q[s.joint][0],
@@ -327,6 +352,10 @@ impl Inner {
                 current_a: reported / 1000.0,
                 current_avg_a: s.drive.current_averaged_reported_ma() / 1000.0,
             };
+        }
+        // Everything due up to this tick is on the bus.
+        if let Some(c) = &self.clock {
+            c.advance(due);
         }
     }
 
@@ -403,19 +432,21 @@ fn jam_cause(e: &ForwardError) -> String {
     }
 }
 
-fn flush(s: &mut Slot) {
+/// Puts the drive's frames on the bus stamped `at`, the time they were due.
+fn flush(s: &mut Slot, at: Instant) {
     for f in s.drive.drain_outbox() {
         // A bus-off or unplugged port loses the frame, as on a real bus.
-        let _ = s.port.send_now(f);
+        let _ = s.port.send_at(f, at);
     }
 }
 
 impl DriveHandle {
     fn with<R>(&self, f: impl FnOnce(&mut SimDrive) -> R) -> R {
         let mut g = lock(&self.inner);
+        let now = Instant::now();
         let s = &mut g.slots[self.slot];
         let r = f(&mut s.drive);
-        flush(s);
+        flush(s, now);
         r
     }
 

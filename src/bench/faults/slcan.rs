@@ -46,7 +46,7 @@ pub async fn run_slcan_case(c: &Campaign, case: Case) -> Outcome {
     let (a, p) = (adapter.clone(), port.clone());
     let up = tokio::spawn(async move {
         while let Ok(f) = p.recv().await {
-            if a.send(f).await.is_err() {
+            if a.send(f.frame).await.is_err() {
                 break;
             }
         }
@@ -54,7 +54,7 @@ pub async fn run_slcan_case(c: &Campaign, case: Case) -> Outcome {
     let (a, p) = (adapter.clone(), port.clone());
     let down = tokio::spawn(async move {
         while let Ok(f) = a.recv().await {
-            if p.send(f).await.is_err() {
+            if p.send(f.frame).await.is_err() {
                 break;
             }
         }

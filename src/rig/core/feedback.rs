@@ -9,17 +9,16 @@ use crate::canopen::epos::{BufferStatus, StreamInput};
 use crate::rig::{JointSample, RigEvent};
 
 impl Core {
-    pub(super) async fn on_tpdo1(&mut self, i: usize, f: &Frame) {
+    pub(super) async fn on_tpdo1(&mut self, i: usize, f: &Frame, at: std::time::Duration) {
         let Some((sw, buffer)) = self.layouts[i].decode_tpdo1(f) else {
             self.log(format!("{}: malformed TPDO1 {f}", self.axis(i).label()));
             return;
         };
         let before = drive_state(self.axes[i].statusword);
-        let now = self.now();
         let a = &mut self.axes[i];
         a.statusword = Some(sw);
         a.status_seq += 1;
-        a.status_at = now;
+        a.status_at = at;
         a.buffer = buffer.map(BufferStatus);
         let mode = a.mode;
         let now_state = drive_state(Some(sw));
@@ -67,11 +66,12 @@ impl Core {
         }
     }
 
-    pub(super) fn on_tpdo2(&mut self, i: usize, f: &Frame) {
+    pub(super) fn on_tpdo2(&mut self, i: usize, f: &Frame, at: std::time::Duration) {
         let Some((qc, ma)) = self.layouts[i].decode_tpdo2(f) else {
             self.log(format!("{}: malformed TPDO2 {f}", self.axis(i).label()));
             return;
         };
+        self.feedback_at[i] = self.feedback_at[i].max(at);
         let units = self.axis(i).units;
         let t = self.last_sync;
         let a = &mut self.axes[i];

@@ -12,13 +12,14 @@ mod reset;
 mod sdo;
 mod watchdog;
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio::time::Instant;
 
-use crate::can::{CanTransport, Frame};
+use crate::can::{CanTransport, Frame, Received};
 use crate::canopen::NodeId;
 use crate::canopen::cia402::{Mode, State, Step, Target, controlword as cw, next_step};
 use crate::canopen::epos::{BufferStatus, DriveTrajectory, TrajectoryStreamer};
@@ -27,6 +28,7 @@ use crate::canopen::sdo::{SdoAbort, SdoClient, SdoDone};
 use crate::canopen::sync::SyncProducer;
 use crate::rig::axis::AxisConfig;
 use crate::rig::layout::PdoLayout;
+use crate::rig::stop::StopFrames;
 use crate::rig::{
     AxisStatus, Cmd, Reply, RigConfig, RigError, RigEvent, RigFault, RigState, RigStatus,
 };
@@ -61,9 +63,26 @@ enum Class {
 
 enum Wake {
     Estop(Option<String>),
-    Frame(Result<Frame, crate::can::TransportError>),
-    Timer,
+    Frame(Result<Received, crate::can::TransportError>),
+    /// The receive queue was empty at `.0` (the bus time then, rig clock).
+    Timer(Duration),
     Cmd(Option<Cmd>),
+}
+
+/// The channels between the handle and the rig task.
+pub(super) struct Channels {
+    pub cmd_rx: mpsc::Receiver<Cmd>,
+    pub estop_rx: mpsc::UnboundedReceiver<String>,
+    pub events: broadcast::Sender<RigEvent>,
+    pub status_tx: watch::Sender<RigStatus>,
+}
+
+/// A stretch in which the rig task ran late (its own stall, not a drive's silence).
+#[derive(Clone, Copy, Debug)]
+struct Stall {
+    /// Rig clock when the lateness was first seen.
+    seen_at: Duration,
+    worst: Duration,
 }
 
 struct AxisRt {
@@ -117,6 +136,18 @@ pub(super) struct Core {
     events: broadcast::Sender<RigEvent>,
     status_tx: watch::Sender<RigStatus>,
     clock: Instant,
+    /// The time up to which every frame has been handled (rig clock, from frame stamps
+    /// and the bus time): watchdogs judge silence up to here and no further.
+    horizon: Duration,
+    stall: Option<Stall>,
+    /// SYNCs sent recently (rig clock), for the stale-feedback watch.
+    sync_sent: VecDeque<Duration>,
+    /// Stamp of each drive's last feedback TPDO (rig clock).
+    feedback_at: [Duration; 6],
+    stop_frames: Arc<StopFrames>,
+    /// The trip being handled is an e-stop from the handle (its quick stops are claimed
+    /// through `stop_frames`, shared with the stop thread).
+    estop_from_handle: bool,
     master: NodeId,
     axes: [AxisRt; 6],
     hb_producer: Option<HeartbeatProducer>,
@@ -182,11 +213,15 @@ impl Core {
     pub(super) fn new(
         cfg: Arc<RigConfig>,
         transport: Box<dyn CanTransport>,
-        cmd_rx: mpsc::Receiver<Cmd>,
-        estop_rx: mpsc::UnboundedReceiver<String>,
-        events: broadcast::Sender<RigEvent>,
-        status_tx: watch::Sender<RigStatus>,
+        channels: Channels,
+        stop_frames: Arc<StopFrames>,
     ) -> Core {
+        let Channels {
+            cmd_rx,
+            estop_rx,
+            events,
+            status_tx,
+        } = channels;
         let sdo_timeout = Duration::from_millis(u64::from(cfg.sdo_timeout_ms.max(1)));
         let layouts = std::array::from_fn(|i| PdoLayout::new(cfg.axes[i].node, cfg.axes[i].drive));
         let axes = std::array::from_fn(|i| AxisRt {
@@ -210,6 +245,12 @@ impl Core {
         });
         let master = NodeId::new(cfg.master_node_id)
             .unwrap_or_else(|_| NodeId::new(127).expect("127 is a node id"));
+        for (i, layout) in layouts.iter().enumerate() {
+            stop_frames.set(
+                i,
+                layout.controlword_frame(cw::QUICK_STOP_CMD, Mode::ProfilePosition),
+            );
+        }
         Core {
             uri: transport.uri().to_owned(),
             cfg,
@@ -220,6 +261,12 @@ impl Core {
             events,
             status_tx,
             clock: Instant::now(),
+            horizon: Duration::ZERO,
+            stall: None,
+            sync_sent: VecDeque::new(),
+            feedback_at: [Duration::ZERO; 6],
+            stop_frames,
+            estop_from_handle: false,
             master,
             axes,
             hb_producer: None,
@@ -374,6 +421,13 @@ impl Core {
         let f = self.layouts[i].controlword_frame(word, mode);
         self.send(f, Class::Normal).await?;
         self.axes[i].last_cw = word;
+        if self.axes[i].mode != mode {
+            // The stop thread's frame follows the drive into its new mode.
+            self.stop_frames.set(
+                i,
+                self.layouts[i].controlword_frame(cw::QUICK_STOP_CMD, mode),
+            );
+        }
         self.axes[i].mode = mode;
         Ok(())
     }
@@ -421,7 +475,7 @@ impl Core {
             if pending.is_empty() {
                 return Ok(());
             }
-            if now >= until {
+            if self.horizon >= until {
                 let names: Vec<String> = pending
                     .iter()
                     .map(|&i| {
@@ -550,6 +604,8 @@ impl Core {
                 let _ = reply.send(r);
             }
             Cmd::Disconnect(reply) => self.disconnect_req = Some(reply),
+            // Handled by `step` before it gets here.
+            Cmd::Stall(_) => {}
         }
         self.busy = false;
         for r in self.stop_req.drain(..) {

@@ -12,6 +12,10 @@ use crate::canopen::nmt::NmtState;
 use crate::canopen::sdo::AbortCode;
 use crate::rig::{QUICK_STOP_DECELERATION_RPM_S, RigError, RigEvent, RigFault, RigState};
 
+/// How long the rig task waits for the stop thread to finish writing a claimed e-stop
+/// before it writes the quick stops itself (the thread needs microseconds).
+const STOP_THREAD_GRACE: Duration = Duration::from_millis(5);
+
 impl Core {
     /// Queues a fault for the next step (used where a trip cannot run inline).
     pub(super) fn raise(&mut self, f: RigFault) {
@@ -31,13 +35,29 @@ impl Core {
             a.sdo_result = None;
             a.hold = None;
         }
+        // An e-stop from the handle is claimed once: by the stop thread (which has then
+        // written the quick stops, or is writing them: wait the moment it takes), or here.
+        let mut claim = None;
+        let mut thread_sent = false;
+        if std::mem::take(&mut self.estop_from_handle) {
+            claim = self.stop_frames.claim();
+            thread_sent = claim.is_none() && self.stop_frames.wait_sent(STOP_THREAD_GRACE);
+        }
         if first || estop {
             for i in 0..6 {
+                if thread_sent {
+                    // (A frame the thread could not write is repeated by the enforcement.)
+                    self.axes[i].last_cw = cw::QUICK_STOP_CMD;
+                    continue;
+                }
                 let mode = self.axes[i].mode;
                 let f = self.layouts[i].controlword_frame(cw::QUICK_STOP_CMD, mode);
                 if self.send(f, Class::Safety).await.is_ok() {
                     self.axes[i].last_cw = cw::QUICK_STOP_CMD;
                 }
+            }
+            if let Some(n) = claim {
+                self.stop_frames.sent(n);
             }
             // The slowest axis needs |v| / deceleration to stop.
             let max_rpm = (0..6)
