@@ -4,5 +4,6 @@
 pub mod bus;
 pub mod faults;
 pub mod fixtures;
+pub mod load;
 pub mod rig;
 pub mod tui;

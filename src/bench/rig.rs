@@ -1,7 +1,7 @@
 //! Figures of the rig for `pkmctl bench`: e-stop latency on the simulated bus and the bus
 //! load of streaming a plan.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crate::can::{Frame, FrameKind, SimBus};
 use crate::canopen::epos::DriveFamily;
@@ -74,11 +74,13 @@ pub struct EstopLatency {
     pub runs: usize,
     pub min: Duration,
     pub median: Duration,
+    pub p99: Duration,
     pub max: Duration,
 }
 
-/// From `Rig::estop` to the sixth quick-stop controlword on the bus, `runs` times
-/// (with a fault reset between runs). Needs a tokio runtime with time enabled.
+/// From `Rig::estop` to the sixth quick-stop controlword on the bus (the time the bus
+/// stamped it, not when this task got round to it), `runs` times with a fault reset
+/// between runs. Needs a tokio runtime with time enabled.
 pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatency, RigError> {
     let bus = SimBus::new();
     let nodes: Vec<u8> = profile.axis.iter().map(|a| a.node_id).collect();
@@ -93,26 +95,29 @@ pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatenc
     let mut lat = Vec::with_capacity(runs);
     for k in 0..runs.max(1) {
         let mut tap = bus.tap();
-        let t0 = Instant::now();
+        let t0 = tokio::time::Instant::now();
         rig.estop(&format!("bench run {k}"));
         let mut seen = 0;
+        let mut last = t0;
         while seen < rpdo1.len() {
             let Ok(t) = tap.recv().await else { break };
             let f = t.frame;
             if rpdo1.contains(&f.id()) && f.payload().get(1..3) == Some(&[0x02, 0x00][..]) {
                 seen += 1;
+                last = t.at;
             }
         }
-        lat.push(t0.elapsed());
+        lat.push(last.saturating_duration_since(t0));
         rig.fault_reset().await?;
     }
     rig.disconnect().await;
-    lat.sort();
+    let (median, p99, max) = crate::bench::load::percentiles(&mut lat);
     Ok(EstopLatency {
         runs: lat.len(),
         min: lat[0],
-        median: lat[lat.len() / 2],
-        max: lat[lat.len() - 1],
+        median,
+        p99,
+        max,
     })
 }
 

@@ -18,13 +18,26 @@ pub enum BenchKind {
     Tui,
     /// The fault matrix on the simulated rig: one row per case, reaction times on the sim clock.
     Faults,
+    /// The quickstart and the paper experiment on the simulated rig in real time while
+    /// every core runs other work: runs and spurious faults (goal: none).
+    Load,
 }
+
+/// Most runs `bench load` and `bench bus` take (each run is real time).
+pub const MAX_RUNS: usize = 10_000;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     pub what: BenchKind,
     #[command(flatten)]
     pub profile: ProfileArg,
+    /// `bus`: measure the e-stop latency with every core busy (twice as many busy
+    /// processes as cores).
+    #[arg(long)]
+    pub load: bool,
+    /// `load`: runs of each script; `bus`: e-stop runs (default 50, 500 with --load).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=MAX_RUNS as u64))]
+    pub runs: Option<u64>,
 }
 
 pub fn machine_line() -> String {
@@ -55,6 +68,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
         BenchKind::Study => bench_study(&a),
         BenchKind::Bus => bench_bus(&a),
         BenchKind::Faults => bench_faults(&a),
+        BenchKind::Load => bench_load(&a),
         BenchKind::Tui => {
             for (w, h, d) in pkmctl::bench::tui::frame_times() {
                 println!(
@@ -155,15 +169,34 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         r.sim_bus_frames_per_s
     );
     let profile = load_profile(&a.profile.profile)?;
+    let runs = a.runs.map_or(if a.load { 500 } else { 50 }, |n| n as usize);
+    let load = if a.load {
+        Some(pkmctl::bench::load::BusyLoad::every_core_twice()?)
+    } else {
+        None
+    };
     let rt = tokio::runtime::Runtime::new()?;
-    let lat = rt.block_on(pkmctl::bench::rig::estop_latency(&profile, 50))?;
+    let lat = rt.block_on(pkmctl::bench::rig::estop_latency(&profile, runs))?;
+    let under = load.as_ref().map_or(String::new(), |l| {
+        format!(", every core busy ({} busy processes)", l.processes())
+    });
+    drop(load);
     println!(
-        "e-stop latency (Rig::estop -> last quick-stop frame handed to the transport, {} runs): min {:.1} us, median {:.1} us, max {:.1} us",
+        "e-stop latency (Rig::estop -> last quick-stop frame on the bus, {} runs{under}): min {:.1} us, p50 {:.1} us, p99 {:.1} us, max {:.1} us",
         lat.runs,
         lat.min.as_secs_f64() * 1e6,
         lat.median.as_secs_f64() * 1e6,
+        lat.p99.as_secs_f64() * 1e6,
         lat.max.as_secs_f64() * 1e6
     );
+    if a.load {
+        let ok = lat.p99 < std::time::Duration::from_micros(100)
+            && lat.max < std::time::Duration::from_millis(1);
+        println!(
+            "goal p99 < 100 us, max < 1 ms: {}",
+            if ok { "met" } else { "NOT met" }
+        );
+    }
     let tasks = pkmctl::profile::TaskFile::tasks_dir_of(&a.profile.profile);
     let plan = pkmctl::bench::fixtures::paper_line_plan(
         &profile,
@@ -182,6 +215,58 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         100.0 * frac
     );
     Ok(0)
+}
+
+fn bench_load(a: &BenchArgs) -> anyhow::Result<i32> {
+    use pkmctl::bench::load::{BusyLoad, load_scripts, run_script_once};
+    let profile = load_profile(&a.profile.profile)?;
+    let runs = a.runs.map_or(1, |n| n as usize);
+    let logs = std::env::temp_dir().join(format!("pkmctl-bench-load-{}", std::process::id()));
+    std::fs::create_dir_all(&logs)?;
+    let load = BusyLoad::every_core_twice()?;
+    println!(
+        "every core busy: {} busy processes; the simulated rig in real time; logs in {}",
+        load.processes(),
+        logs.display()
+    );
+    let rt = tokio::runtime::Runtime::new()?;
+    let (mut total, mut spurious, mut stalls) = (0usize, 0usize, 0usize);
+    for script in load_scripts(&a.profile.profile) {
+        let name = script.file_name().map_or_else(
+            || script.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        for k in 1..=runs {
+            let r = rt.block_on(run_script_once(
+                &profile,
+                &a.profile.profile,
+                &script,
+                &logs,
+            ))?;
+            total += 1;
+            spurious += r.faults.len();
+            stalls += r.stall_warnings.len();
+            println!(
+                "  {name} run {k}: {} in {:.1} s, {} faults, {} console-stall warnings",
+                if r.passed { "passed" } else { "FAILED" },
+                r.wall.as_secs_f64(),
+                r.faults.len(),
+                r.stall_warnings.len()
+            );
+            for f in &r.faults {
+                println!("    fault: {f}");
+            }
+            for w in &r.stall_warnings {
+                println!("    {w}");
+            }
+            if let Some(e) = &r.error {
+                println!("    error: {e}");
+            }
+        }
+    }
+    drop(load);
+    println!("{total} runs, {spurious} spurious faults (goal 0), {stalls} console-stall warnings");
+    Ok(if spurious == 0 { 0 } else { 1 })
 }
 
 fn bench_faults(a: &BenchArgs) -> anyhow::Result<i32> {
