@@ -76,6 +76,8 @@ pub struct EstopLatency {
     pub median: Duration,
     pub p99: Duration,
     pub max: Duration,
+    /// Fault resets between runs that failed (a drive faulted meanwhile), with why.
+    pub resets_failed: Vec<String>,
 }
 
 /// From `Rig::estop` to the sixth quick-stop controlword on the bus (the time the bus
@@ -93,6 +95,7 @@ pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatenc
     let rig = connect(profile, UnlockSet::NONE, Box::new(bus.connect("console"))).await?;
     let rpdo1: Vec<u16> = nodes.iter().map(|&n| 0x200 + u16::from(n)).collect();
     let mut lat = Vec::with_capacity(runs);
+    let mut resets_failed = Vec::new();
     for k in 0..runs.max(1) {
         let mut tap = bus.tap();
         let t0 = tokio::time::Instant::now();
@@ -108,7 +111,12 @@ pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatenc
             }
         }
         lat.push(last.saturating_duration_since(t0));
-        rig.fault_reset().await?;
+        // On a starved machine a drive may fault meanwhile (the console's heartbeat late
+        // past the drives' consumer time): counted, and the stop path is measured on (the
+        // stop thread writes whatever state the rig is in).
+        if let Err(e) = rig.fault_reset().await {
+            resets_failed.push(e.to_string());
+        }
     }
     rig.disconnect().await;
     let (median, p99, max) = crate::bench::load::percentiles(&mut lat);
@@ -118,6 +126,7 @@ pub async fn estop_latency(profile: &Profile, runs: usize) -> Result<EstopLatenc
         median,
         p99,
         max,
+        resets_failed,
     })
 }
 

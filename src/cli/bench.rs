@@ -189,6 +189,13 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         lat.p99.as_secs_f64() * 1e6,
         lat.max.as_secs_f64() * 1e6
     );
+    if !lat.resets_failed.is_empty() {
+        println!(
+            "  {} fault resets between runs failed (a drive faulted meanwhile), first: {}",
+            lat.resets_failed.len(),
+            lat.resets_failed[0]
+        );
+    }
     if a.load {
         let ok = lat.p99 < std::time::Duration::from_micros(100)
             && lat.max < std::time::Duration::from_millis(1);

@@ -189,14 +189,19 @@ impl Core {
             tokio::select! {
                 biased;
                 r = self.estop_rx.recv(), if !self.estop_closed => Wake::Estop(r),
-                r = recv, if !self.transport_dead => Wake::Frame(r),
+                r = recv, if !self.transport_dead => {
+                    Wake::Frame(r, Duration::from_nanos(observed.load(Ordering::Relaxed)))
+                }
                 _ = sleep => Wake::Timer(Duration::from_nanos(observed.load(Ordering::Relaxed))),
                 c = self.cmd_rx.recv(), if !self.cmd_closed => Wake::Cmd(c),
             }
         };
         let now = self.now();
+        // A frame is late by how far the bus had got past its stamp when the task took it
+        // (on a real bus the bus time is now; a simulated rig that lags holds it back, so
+        // its own lag is not taken for the console's).
         let lateness = match &wake {
-            Wake::Frame(Ok(r)) => now.saturating_sub(self.rig_time(r.at)),
+            Wake::Frame(Ok(r), seen) => seen.saturating_sub(self.rig_time(r.at)),
             Wake::Timer(_) => now.saturating_sub(due),
             _ => Duration::ZERO,
         };
@@ -216,12 +221,12 @@ impl Core {
                 return Err(self.trip(f, true).await);
             }
             Wake::Estop(None) => self.estop_closed = true,
-            Wake::Frame(Ok(r)) => {
+            Wake::Frame(Ok(r), _) => {
                 let at = self.rig_time(r.at);
                 self.horizon = self.horizon.max(at);
                 self.on_frame(r.frame, at).await;
             }
-            Wake::Frame(Err(e)) => {
+            Wake::Frame(Err(e), _) => {
                 if e.is_disconnected() {
                     self.transport_dead = true;
                 }

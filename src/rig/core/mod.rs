@@ -63,7 +63,8 @@ enum Class {
 
 enum Wake {
     Estop(Option<String>),
-    Frame(Result<Received, crate::can::TransportError>),
+    /// A frame, and the bus time when it was taken from the queue (rig clock).
+    Frame(Result<Received, crate::can::TransportError>, Duration),
     /// The receive queue was empty at `.0` (the bus time then, rig clock).
     Timer(Duration),
     Cmd(Option<Cmd>),
