@@ -4,6 +4,7 @@
 pub mod bus;
 pub mod faults;
 pub mod fixtures;
+pub mod load;
 pub mod optimiser;
 pub mod rig;
 pub mod tui;

@@ -50,8 +50,8 @@ impl Drop for SlcanBridge {
 /// Relays `from` to `to` until either end is gone. A frame one side cannot carry (an
 /// error frame of the simulated bus, a bus-off moment) is lost, as on a real adapter.
 async fn relay(from: Arc<dyn CanTransport>, to: Arc<dyn CanTransport>) {
-    while let Ok(frame) = from.recv().await {
-        match to.send(frame).await {
+    while let Ok(received) = from.recv().await {
+        match to.send(received.frame).await {
             Ok(()) | Err(TransportError::Unsendable { .. } | TransportError::BusOff { .. }) => {}
             Err(e) => {
                 tracing::warn!(target: "pkmctl::sim", "slcan bridge stops: {e}");
@@ -140,7 +140,7 @@ mod tests {
     async fn recv_id(bus: &dyn CanTransport, id: u16) -> Frame {
         tokio::time::timeout(Duration::from_secs(10), async {
             loop {
-                let f = bus.recv().await.unwrap();
+                let f = bus.recv().await.unwrap().frame;
                 if f.id() == id {
                     return f;
                 }

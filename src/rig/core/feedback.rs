@@ -9,17 +9,16 @@ use crate::canopen::epos::{BufferStatus, StreamInput};
 use crate::rig::{JointSample, RigEvent};
 
 impl Core {
-    pub(super) async fn on_tpdo1(&mut self, i: usize, f: &Frame) {
+    pub(super) async fn on_tpdo1(&mut self, i: usize, f: &Frame, at: std::time::Duration) {
         let Some((sw, buffer)) = self.layouts[i].decode_tpdo1(f) else {
             self.log(format!("{}: malformed TPDO1 {f}", self.axis(i).label()));
             return;
         };
         let before = drive_state(self.axes[i].statusword);
-        let now = self.now();
         let a = &mut self.axes[i];
         a.statusword = Some(sw);
         a.status_seq += 1;
-        a.status_at = now;
+        a.status_at = at;
         a.buffer = buffer.map(BufferStatus);
         let mode = a.mode;
         let now_state = drive_state(Some(sw));
@@ -67,14 +66,14 @@ impl Core {
         }
     }
 
-    pub(super) fn on_tpdo2(&mut self, i: usize, f: &Frame) {
+    pub(super) fn on_tpdo2(&mut self, i: usize, f: &Frame, at: std::time::Duration) {
         let Some((qc, ma)) = self.layouts[i].decode_tpdo2(f) else {
             self.log(format!("{}: malformed TPDO2 {f}", self.axis(i).label()));
             return;
         };
+        self.feedback_at[i] = self.feedback_at[i].max(at);
         let units = self.axis(i).units;
         let t = self.last_sync;
-        let now = self.now();
         let a = &mut self.axes[i];
         let p = units.from_qc(f64::from(qc));
         if let Some((p0, t0)) = a.prev
@@ -84,7 +83,8 @@ impl Core {
         }
         a.prev = Some((p, t));
         a.feedback_sync = Some(t);
-        a.feedback_at = now;
+        // The frame's own stamp: feedback is as fresh as the drive sent it.
+        a.feedback_at = at;
         a.position = p;
         a.current_a = f64::from(ma) / 1000.0;
         a.torque_nm = units.torque_nm(f64::from(ma));

@@ -312,7 +312,9 @@ impl Core {
     fn end_unconfirmed(&self, i: usize, start: Duration) -> Option<String> {
         let a = &self.axes[i];
         let cfg = self.axis(i);
-        let now = self.now();
+        // Freshness is judged on the horizon (the frames handled), not the rig's own clock: a
+        // stall of this task must not make a drive's feedback look old.
+        let now = self.horizon;
         let period = Duration::from_millis(u64::from(self.cfg.sync_period_ms));
         let last = self
             .motion
