@@ -707,8 +707,10 @@ async fn a_move_whose_drives_fall_silent_mid_way_is_never_done() {
     let e = r
         .expect_err("a move no drive confirmed is not done")
         .to_string();
+    // The stale-feedback watchdog catches it first (5 SYNCs, long before the 600 ms
+    // heartbeat); the end confirmation and the heartbeat stand behind it.
     assert!(
-        e.contains("heartbeat lost") || e.contains("not confirmed"),
+        e.contains("stale feedback") || e.contains("heartbeat lost") || e.contains("not confirmed"),
         "{e}"
     );
     assert_eq!(s.rig.status().state, RigState::Faulted);
