@@ -21,6 +21,9 @@ pub enum BenchKind {
     /// The quickstart and the paper experiment on the simulated rig in real time while
     /// every core runs other work: runs and spurious faults (goal: none).
     Load,
+    /// The optimiser's reliability: per Table 5 row and 3PRRR spline:K, the cost over seeds,
+    /// a long-run reference, the gap, evaluations and wall time.
+    Optimiser,
 }
 
 /// Most runs `bench load` and `bench bus` take (each run is real time).
@@ -38,6 +41,15 @@ pub struct BenchArgs {
     /// `load`: runs of each script; `bus`: e-stop runs (default 50, 500 with --load).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=MAX_RUNS as u64))]
     pub runs: Option<u64>,
+    /// `optimiser`: seeds 1..N per scheme.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub seeds: u64,
+    /// `optimiser`: the reference's budget, in multiples of a seeded run's evaluations.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    pub reference_factor: u64,
+    /// `optimiser`: the 3PRRR splines K = 1..N after the Table 5 rows (0: none).
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(0..=8))]
+    pub max_via: u64,
 }
 
 pub fn machine_line() -> String {
@@ -69,6 +81,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<i32> {
         BenchKind::Bus => bench_bus(&a),
         BenchKind::Faults => bench_faults(&a),
         BenchKind::Load => bench_load(&a),
+        BenchKind::Optimiser => bench_optimiser(&a),
         BenchKind::Tui => {
             for (w, h, d) in pkmctl::bench::tui::frame_times() {
                 outln!(
@@ -221,6 +234,24 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
         profile.bus.bitrate_bps / 1000,
         100.0 * frac
     )?;
+    Ok(0)
+}
+
+fn bench_optimiser(a: &BenchArgs) -> anyhow::Result<i32> {
+    use pkmctl::bench::optimiser::{TABLE_HEADER, cases, row, run_case};
+    let profile = load_profile(&a.profile.profile)?;
+    let task = load_task("paper-line", &a.profile.profile)?;
+    outln!(
+        "paper line, weighted objective; seeds 1..{}; reference: restarted long runs on {} times a seeded run's evaluations",
+        a.seeds,
+        a.reference_factor
+    )?;
+    outln!()?;
+    outln!("{TABLE_HEADER}")?;
+    for case in cases(a.max_via as usize) {
+        let r = run_case(&profile, &task, case, a.seeds, a.reference_factor as usize);
+        outln!("{}", row(&r))?;
+    }
     Ok(0)
 }
 
