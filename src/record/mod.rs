@@ -14,6 +14,7 @@ pub mod naming;
 pub mod reader;
 pub mod recorder;
 pub mod report;
+mod schemas;
 
 pub use messages::*;
 pub use reader::{LogSummary, LoggedMessage, ReadError, TopicSummary, read_log, read_log_bytes};
