@@ -70,13 +70,9 @@ impl Injection {
     }
 
     /// Faults that end the console (the reaction is to stop and leave; a restart recovers).
+    /// They strike the operator's TUI, so the campaign runs one for them.
     pub fn ends_the_console(&self) -> bool {
         matches!(self, Injection::TerminalSignal { .. } | Injection::TuiPanic)
-    }
-
-    /// Faults that need the operator's TUI running to be injected.
-    pub fn needs_tui(&self) -> bool {
-        self.ends_the_console()
     }
 }
 

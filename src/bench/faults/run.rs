@@ -326,7 +326,7 @@ impl Run {
         if !ready {
             return None;
         }
-        if case.fault.injection.needs_tui() {
+        if case.fault.injection.ends_the_console() {
             self.start_tui();
         }
         match case.phase {
