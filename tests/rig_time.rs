@@ -28,6 +28,15 @@ struct Setup {
 /// The prototype's profile with the consumer time `heartbeat_timeout_ms`; for `quick`,
 /// the revolute homes where the simulated arms stand and quick prismatic homing.
 async fn setup_with(heartbeat_timeout_ms: u16, quick: bool) -> Setup {
+    setup_beat(None, heartbeat_timeout_ms, quick).await
+}
+
+/// [`setup_with`], with the console's heartbeat period `heartbeat_period_ms` if given.
+async fn setup_beat(
+    heartbeat_period_ms: Option<u16>,
+    heartbeat_timeout_ms: u16,
+    quick: bool,
+) -> Setup {
     let base = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
     let bus = SimBus::new();
     let sim = SimRig::spawn_with(&base, &bus, SimOptions::from_profile(&base));
@@ -45,6 +54,9 @@ async fn setup_with(heartbeat_timeout_ms: u16, quick: bool) -> Setup {
         }
     }
     profile.bus.heartbeat_timeout_ms = heartbeat_timeout_ms;
+    if let Some(p) = heartbeat_period_ms {
+        profile.bus.heartbeat_period_ms = p;
+    }
     let rig = rig::connect(&profile, UnlockSet::ALL, Box::new(bus.connect("console")))
         .await
         .unwrap();
@@ -117,6 +129,29 @@ async fn a_300_ms_stall_of_the_rig_task_is_warned_about_and_blamed_on_no_drive()
         "{warning}"
     );
     assert!(t0.elapsed() >= Duration::from_millis(1000));
+}
+
+/// In real time, not paused: the heartbeat keeper is a thread on the wall clock.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_heartbeat_keeper_beats_for_a_stalled_rig_task_so_no_drive_faults() {
+    // The console beats every 100 ms and the drives' consumer time is 300 ms; the rig task
+    // stalls 250 ms. Without the keeper the drives would go 250-350 ms without the
+    // console's heartbeat; with it the gap stays near 150 ms.
+    let s = setup_beat(Some(100), 300, true).await;
+    let mut events = s.rig.subscribe();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    s.rig.stall_task_for_test(Duration::from_millis(250)).await;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let st = s.rig.status();
+    assert_eq!(st.state, RigState::Connected, "{:?}", st.faults);
+    assert!(st.faults.is_empty(), "{:?}", st.faults);
+    let logs = logs(&mut events);
+    let warning = logs
+        .iter()
+        .find(|l| l.starts_with("console stall"))
+        .unwrap_or_else(|| panic!("no stall warning in {logs:?}"));
+    assert!(warning.contains("the heartbeat keeper sent"), "{warning}");
+    s.rig.disconnect().await;
 }
 
 #[tokio::test(start_paused = true)]
@@ -215,6 +250,42 @@ async fn feedback_that_stops_mid_run_faults_the_rig_within_k_syncs_and_the_run_i
             .any(|f| f.reason.contains("heartbeat lost")),
         "{:?}",
         st.faults
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn feedback_handled_after_a_stall_is_judged_at_the_sync_it_answers() {
+    // The rig task stalls 120 ms right after a SYNC, mid-run: the drives' answers to that
+    // SYNC wait stamped on time while the next SYNC falls due. Each answer is compared
+    // with where its axis was meant to be at the SYNC it answers, not at the next one
+    // (which would read the lag of the stall as a following error).
+    let s = setup_with(600, false).await;
+    s.rig.home().await.unwrap();
+    let plan = fixtures::paper_line_plan(
+        &s.profile,
+        Path::new("profiles/tasks"),
+        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
+    )
+    .unwrap();
+    let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
+    let transfer = transfer_plan(&s.profile, &plan, &from).unwrap();
+    let checked = fixtures::checked(&transfer, &s.profile, &s.rig).unwrap();
+    let mut events = s.rig.subscribe();
+    let r = s.rig.clone();
+    let run = tokio::spawn(async move { r.execute(&checked).await });
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    assert_eq!(s.rig.status().state, RigState::Executing);
+    s.rig
+        .stall_task_after_sync_for_test(Duration::from_millis(120))
+        .await;
+    let result = run.await.unwrap();
+    let st = s.rig.status();
+    assert!(result.is_ok(), "{result:?} {:?}", st.faults);
+    assert!(st.faults.is_empty(), "{:?}", st.faults);
+    let logs = logs(&mut events);
+    assert!(
+        logs.iter().any(|l| l.starts_with("console stall")),
+        "no stall warning in {logs:?}"
     );
 }
 

@@ -23,6 +23,10 @@ pub struct Received {
 pub trait DirectSend: Send + Sync {
     /// Puts `frame` on the bus now, from any thread.
     fn send_direct(&self, frame: Frame) -> Result<(), TransportError>;
+    /// The time on this bus's clock, from any thread (the simulated bus: its runtime's).
+    fn now(&self) -> Instant {
+        Instant::now()
+    }
 }
 
 /// A boxed, sendable future: keeps [`CanTransport`] object safe so backends are

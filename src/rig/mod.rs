@@ -19,12 +19,14 @@
 //! - RPDO4, TPDO3, TPDO4 disabled.
 
 mod axis;
+mod beat;
 mod core;
 mod layout;
 mod stop;
 mod trajectory;
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
@@ -279,6 +281,8 @@ enum Cmd {
     Disconnect(oneshot::Sender<()>),
     /// Test seam: the rig task handles nothing for this long, as if not scheduled.
     Stall(std::time::Duration),
+    /// Test seam: the same, starting right after the task's next SYNC has gone out.
+    StallAfterSync(std::time::Duration),
 }
 
 /// The handle on a connected rig. Cheap to clone; the rig task ends when
@@ -392,6 +396,17 @@ pub async fn connect(
             None
         }
     };
+    // The heartbeat keeper covers for a late rig task (see beat.rs); without a direct
+    // write path the rig task alone beats.
+    let beat = Arc::new(beat::Beat::new(tokio::time::Instant::now()));
+    if let Some(direct) = transport.direct_sender() {
+        let poll = beat::keeper_poll(Duration::from_millis(u64::from(
+            config.heartbeat_period_ms.max(1),
+        )));
+        if let Err(e) = beat::Beat::spawn_keeper(&beat, poll, direct) {
+            tracing::warn!(target: "pkmctl::rig", "no heartbeat keeper ({e}): a starved rig task can let the drives' heartbeat consumers fire");
+        }
+    }
     let core = core::Core::new(
         config.clone(),
         transport,
@@ -402,6 +417,7 @@ pub async fn connect(
             status_tx,
         },
         stop_frames.clone(),
+        beat,
     );
     tokio::spawn(core.run(ready_tx));
     ready_rx.await.map_err(|_| RigError::Gone)??;
@@ -527,6 +543,14 @@ impl Rig {
     #[doc(hidden)]
     pub async fn stall_task_for_test(&self, d: std::time::Duration) {
         let _ = self.cmd.send(Cmd::Stall(d)).await;
+    }
+
+    /// Test seam: [`stall_task_for_test`](Self::stall_task_for_test) from right after the
+    /// task's next SYNC, where a preemption hurts most: the drives' answers to that SYNC
+    /// queue behind the stall while the next SYNC falls due.
+    #[doc(hidden)]
+    pub async fn stall_task_after_sync_for_test(&self, d: std::time::Duration) {
+        let _ = self.cmd.send(Cmd::StallAfterSync(d)).await;
     }
 
     pub async fn fault_reset(&self) -> Result<(), RigError> {

@@ -15,9 +15,8 @@ use crate::can::{DirectSend, Frame};
 /// kernel's own interrupt threads (50).
 const STOP_PRIORITY: i32 = 40;
 
-/// The six quick-stop frames, packed so the rig task can replace one without a lock:
-/// bit 63 set, COB-ID in bits 32..43, the length in bits 24..26, the three RPDO1 bytes
-/// in bits 0..24. With them, the e-stop requests: whoever claims a request first (the
+/// The six quick-stop frames, packed ([`pack_frame`]) so the rig task can replace one
+/// without a lock. With them, the e-stop requests: whoever claims a request first (the
 /// stop thread, or the rig task where there is none or it is late) sends the frames, so
 /// each e-stop puts exactly one set on the bus.
 #[derive(Debug, Default)]
@@ -33,13 +32,8 @@ const PRESENT: u64 = 1 << 63;
 impl StopFrames {
     /// Encodes `frame` (an RPDO1 quick stop of at most 3 bytes) for axis `i`.
     pub fn set(&self, i: usize, frame: Frame) {
-        let p = frame.payload();
-        let mut v = PRESENT | (u64::from(frame.id()) << 32) | ((p.len() as u64) << 24);
-        for (k, b) in p.iter().take(3).enumerate() {
-            v |= u64::from(*b) << (8 * k);
-        }
         if let Some(slot) = self.packed.get(i) {
-            slot.store(v, Ordering::Release);
+            slot.store(pack_frame(frame), Ordering::Release);
         }
     }
 
@@ -86,18 +80,33 @@ impl StopFrames {
 
     /// The frame of axis `i`, if one was set.
     pub fn get(&self, i: usize) -> Option<Frame> {
-        let v = self.packed.get(i)?.load(Ordering::Acquire);
-        if v & PRESENT == 0 {
-            return None;
-        }
-        let len = ((v >> 24) & 0x3) as usize;
-        let bytes = [
-            (v & 0xFF) as u8,
-            ((v >> 8) & 0xFF) as u8,
-            ((v >> 16) & 0xFF) as u8,
-        ];
-        Some(Frame::data(((v >> 32) & 0x7FF) as u16, &bytes[..len]))
+        unpack_frame(self.packed.get(i)?.load(Ordering::Acquire))
     }
+}
+
+/// A frame of at most 3 data bytes in one word, for an atomic slot: bit 63 set, COB-ID in
+/// bits 32..43, the length in bits 24..26, the bytes in bits 0..24.
+pub(super) fn pack_frame(frame: Frame) -> u64 {
+    let p = frame.payload();
+    let mut v = PRESENT | (u64::from(frame.id()) << 32) | ((p.len().min(3) as u64) << 24);
+    for (k, b) in p.iter().take(3).enumerate() {
+        v |= u64::from(*b) << (8 * k);
+    }
+    v
+}
+
+/// The frame of [`pack_frame`]; `None` for an empty slot.
+pub(super) fn unpack_frame(v: u64) -> Option<Frame> {
+    if v & PRESENT == 0 {
+        return None;
+    }
+    let len = ((v >> 24) & 0x3) as usize;
+    let bytes = [
+        (v & 0xFF) as u8,
+        ((v >> 8) & 0xFF) as u8,
+        ((v >> 16) & 0xFF) as u8,
+    ];
+    Some(Frame::data(((v >> 32) & 0x7FF) as u16, &bytes[..len]))
 }
 
 /// The handle that triggers the stop thread. The thread ends with the last handle.
@@ -151,7 +160,7 @@ static MEMORY_LOCK: OnceLock<Result<(), String>> = OnceLock::new();
 /// a warning (once) where not.
 fn prepare_realtime(uri: &str) {
     let memory = MEMORY_LOCK.get_or_init(lock_memory);
-    let priority = set_fifo_priority();
+    let priority = set_fifo_priority(STOP_PRIORITY);
     static SAID: OnceLock<()> = OnceLock::new();
     SAID.get_or_init(|| match (memory, &priority) {
         (Ok(()), Ok(())) => tracing::info!(
@@ -177,9 +186,10 @@ fn prepare_realtime(uri: &str) {
     });
 }
 
-fn set_fifo_priority() -> Result<(), String> {
+/// SCHED_FIFO at `priority` for the calling thread, where the machine allows it.
+pub(super) fn set_fifo_priority(priority: i32) -> Result<(), String> {
     let param = libc::sched_param {
-        sched_priority: STOP_PRIORITY,
+        sched_priority: priority,
     };
     // SAFETY: plain syscall wrapper on the calling thread with a valid parameter.
     let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };

@@ -558,6 +558,11 @@ impl DirectSend for SimDirect {
         self.bus
             .send_from(self.id, &self.uri, frame, Instant::now())
     }
+
+    fn now(&self) -> Instant {
+        let _clock = self.runtime.as_ref().map(|r| r.enter());
+        Instant::now()
+    }
 }
 
 impl Drop for SimPort {

@@ -75,10 +75,15 @@ impl Core {
     /// over; one longer than the drives' heartbeat-consumer time is the console's fault.
     fn note_lateness(&mut self, now: Duration, lateness: Duration) -> Option<RigFault> {
         let limit = Duration::from_millis(u64::from(self.cfg.heartbeat_timeout_ms));
+        // The keeper's count as of the wake-up before this one: what it sent during a
+        // stall is counted by the time the stall is seen.
+        let beat_seen = std::mem::replace(&mut self.beat_seen, self.beat.covered());
         if lateness >= self.stall_warn_after() {
+            let covered_before = beat_seen;
             let s = self.stall.get_or_insert(Stall {
                 seen_at: now,
                 worst: Duration::ZERO,
+                covered_before,
             });
             s.worst = s.worst.max(lateness);
             if lateness > limit && self.watching && !self.tripped {
@@ -95,9 +100,15 @@ impl Core {
                 });
             }
         } else if let Some(s) = self.stall.take() {
+            let covered = self.beat.covered().saturating_sub(s.covered_before);
+            let kept = if covered > 0 {
+                format!("; the heartbeat keeper sent {covered} of the console's heartbeats")
+            } else {
+                String::new()
+            };
             let msg = format!(
                 "console stall: the rig task ran up to {} ms late (at {:.3} s); the frames \
-                 waited stamped on time, so no drive is blamed",
+                 waited stamped on time, so no drive is blamed{kept}",
                 s.worst.as_millis(),
                 secs(s.seen_at)
             );
@@ -240,6 +251,7 @@ impl Core {
             }
             // The test seam: the task stalls, frames and timers wait.
             Wake::Cmd(Some(Cmd::Stall(d))) => tokio::time::sleep(d).await,
+            Wake::Cmd(Some(Cmd::StallAfterSync(d))) => self.stall_after_sync = Some(d),
             Wake::Cmd(Some(c)) if self.busy => self.on_busy_cmd(c),
             Wake::Cmd(Some(c)) => out = Some(c),
             Wake::Cmd(None) => self.cmd_closed = true,
@@ -266,7 +278,7 @@ impl Core {
             Cmd::Execute { reply, .. } => {
                 let _ = reply.send(Err(busy()));
             }
-            Cmd::Stall(_) => {}
+            Cmd::Stall(_) | Cmd::StallAfterSync(_) => {}
         }
     }
 
@@ -292,9 +304,20 @@ impl Core {
             self.tpdo2_seen = [false; 6];
             self.sample_pending = true;
             self.stream_input(None, StreamInput::Sync).await;
+            if let Some(d) = self.stall_after_sync.take() {
+                tokio::time::sleep(d).await;
+            }
         }
-        if let Some(f) = self.hb_producer.as_mut().and_then(|h| h.poll(now)) {
-            let _ = self.send(f, Class::Service).await;
+        // Alive: the keeper may cover for this task up to the drives' consumer time.
+        let lease = Duration::from_millis(u64::from(self.cfg.heartbeat_timeout_ms.max(1)));
+        self.beat.renew(tokio::time::Instant::now(), lease);
+        if let Some(h) = self.hb_producer.as_mut()
+            && let Some(f) = h.poll(now)
+        {
+            let period = h.period();
+            if self.send(f, Class::Service).await.is_ok() {
+                self.beat.sent(f, period, tokio::time::Instant::now());
+            }
         }
         if self.watching {
             for ev in self.hb_consumer.poll(horizon) {

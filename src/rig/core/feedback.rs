@@ -73,7 +73,9 @@ impl Core {
         };
         self.feedback_at[i] = self.feedback_at[i].max(at);
         let units = self.axis(i).units;
-        let t = self.last_sync;
+        // The SYNC this frame answers, by its stamp: after a stall of this task the answers
+        // to an earlier SYNC may be handled after the next one went out.
+        let t = self.sync_answered(at);
         let a = &mut self.axes[i];
         let p = units.from_qc(f64::from(qc));
         if let Some((p0, t0)) = a.prev
@@ -94,23 +96,39 @@ impl Core {
         }
     }
 
-    /// One Sample (and Progress during motion) from the feedback of the last SYNC.
+    /// The time of the latest SYNC sent at or before `at` (rig clock), else the last one.
+    fn sync_answered(&self, at: std::time::Duration) -> std::time::Duration {
+        self.sync_sent
+            .iter()
+            .rev()
+            .find(|&&s| s <= at)
+            .copied()
+            .unwrap_or(self.last_sync)
+    }
+
+    /// One Sample (and Progress during motion) from the feedback of the last SYNC. Each
+    /// axis's setpoint is taken at the SYNC its feedback answers, so a late answer is
+    /// compared with where the axis was meant to be then.
     pub(super) fn emit_sample(&mut self) {
         self.sample_pending = false;
-        let t = self.last_sync;
+        let t = self
+            .axes
+            .iter()
+            .filter_map(|a| a.feedback_sync)
+            .max()
+            .unwrap_or(self.last_sync);
         let mut setpoint = [0.0; 6];
-        let elapsed_ms = self
-            .motion
-            .as_ref()
-            .and_then(|m| m.start)
-            .map(|s| secs(t.saturating_sub(s)) * 1000.0);
+        let start = self.motion.as_ref().and_then(|m| m.start);
+        let elapsed_ms = start.map(|s| secs(t.saturating_sub(s)) * 1000.0);
         for (i, sp) in setpoint.iter_mut().enumerate() {
             let a = &self.axes[i];
             let traj = self
                 .motion
                 .as_ref()
                 .and_then(|m| m.trajectories[i].as_ref());
-            *sp = match (traj, elapsed_ms) {
+            let at_ms =
+                start.map(|s| secs(a.feedback_sync.unwrap_or(t).saturating_sub(s)) * 1000.0);
+            *sp = match (traj, at_ms) {
                 (Some(tr), Some(ms)) => {
                     let u = self.cfg.axes[i].units;
                     u.from_qc(tr.position_at(ms, u.qc_per_motor_rev))

@@ -27,6 +27,7 @@ use crate::canopen::heartbeat::{HeartbeatConsumer, HeartbeatProducer};
 use crate::canopen::sdo::{SdoAbort, SdoClient, SdoDone};
 use crate::canopen::sync::SyncProducer;
 use crate::rig::axis::AxisConfig;
+use crate::rig::beat::Beat;
 use crate::rig::layout::PdoLayout;
 use crate::rig::stop::StopFrames;
 use crate::rig::{
@@ -84,6 +85,8 @@ struct Stall {
     /// Rig clock when the lateness was first seen.
     seen_at: Duration,
     worst: Duration,
+    /// The heartbeat keeper's count when the stall was first seen.
+    covered_before: u64,
 }
 
 struct AxisRt {
@@ -151,6 +154,12 @@ pub(super) struct Core {
     /// Stamp of each drive's last feedback TPDO (rig clock).
     feedback_at: [Duration; 6],
     stop_frames: Arc<StopFrames>,
+    /// Shared with the heartbeat keeper thread, which covers for this task when late.
+    beat: Arc<Beat>,
+    /// [`Beat::covered`] at the last wake-up.
+    beat_seen: u64,
+    /// Test seam: stall this long right after the next SYNC.
+    stall_after_sync: Option<Duration>,
     /// The trip being handled is an e-stop from the handle (its quick stops are claimed
     /// through `stop_frames`, shared with the stop thread).
     estop_from_handle: bool,
@@ -221,6 +230,7 @@ impl Core {
         transport: Box<dyn CanTransport>,
         channels: Channels,
         stop_frames: Arc<StopFrames>,
+        beat: Arc<Beat>,
     ) -> Core {
         let Channels {
             cmd_rx,
@@ -274,6 +284,9 @@ impl Core {
             sync_sent: VecDeque::new(),
             feedback_at: [Duration::ZERO; 6],
             stop_frames,
+            beat,
+            beat_seen: 0,
+            stall_after_sync: None,
             estop_from_handle: false,
             master,
             axes,
@@ -613,7 +626,7 @@ impl Core {
             }
             Cmd::Disconnect(reply) => self.disconnect_req = Some(reply),
             // Handled by `step` before it gets here.
-            Cmd::Stall(_) => {}
+            Cmd::Stall(_) | Cmd::StallAfterSync(_) => {}
         }
         self.busy = false;
         for r in self.stop_req.drain(..) {

@@ -68,6 +68,7 @@ impl Core {
             .await;
         self.sync = None;
         self.hb_producer = None;
+        self.beat.stop();
         self.set_state(RigState::Disconnected);
     }
 
