@@ -273,3 +273,38 @@ async fn connect_through_the_wiring_takes_its_timeout_from_the_profile() {
         "{msg}"
     );
 }
+
+#[tokio::test]
+async fn a_tcp_adapter_has_a_direct_write_path_for_the_stop_thread() {
+    // The stop thread (and the heartbeat keeper) write from outside the runtime: the line
+    // goes out through the transport's writer thread, in order with the async sends.
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    // Answers the three opening commands, then keeps everything until the end of stream.
+    let adapter = tokio::spawn(async move {
+        let (mut s, _) = listener.accept().await.unwrap();
+        for _ in 0..3 {
+            read_lines(&mut s, 1).await;
+            s.write_all(b"\r").await.unwrap();
+        }
+        let mut received = Vec::new();
+        s.read_to_end(&mut received).await.unwrap();
+        received
+    });
+    let t = within(can::open(&format!("slcan+tcp:{addr}")))
+        .await
+        .unwrap();
+    let direct = t.direct_sender().expect("slcan over TCP has a direct path");
+    within(t.send(Frame::data(0x201, &[0x07, 0x0F, 0x00])))
+        .await
+        .unwrap();
+    std::thread::spawn(move || direct.send_direct(Frame::data(0x201, &[0x07, 0x02, 0x00])))
+        .join()
+        .unwrap()
+        .unwrap();
+    within(t.send(Frame::data(0x080, &[]))).await.unwrap();
+    drop(t);
+    let received = within(adapter).await.unwrap();
+    let text = String::from_utf8_lossy(&received).into_owned();
+    assert_eq!(text, "t2013070F00\rt2013070200\rt0800\r");
+}

@@ -1,12 +1,13 @@
 //! slcan transports: a Lawicel adapter on a serial device (blocking I/O on
-//! dedicated threads, bridged to tokio channels) or behind a TCP socket.
+//! dedicated threads, bridged to tokio channels) or behind a TCP socket (read by the
+//! runtime). Both write through a thread of their own, so the stop thread's direct
+//! path never waits for the runtime.
 
 use std::io::{Read, Write};
 use std::sync::Arc;
 use std::time::Duration;
 
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::tcp::OwnedWriteHalf;
+use tokio::io::AsyncReadExt;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
 
@@ -31,10 +32,71 @@ enum ReaderEvent {
     Closed(String),
 }
 
-enum Writer {
-    Tcp(tokio::sync::Mutex<OwnedWriteHalf>),
-    /// Lines for the serial writer thread.
-    Serial(mpsc::Sender<Line>),
+/// Lines for the writer thread (serial device or TCP socket).
+type Writer = mpsc::Sender<Line>;
+
+/// Starts the thread that writes every line to `out`, in order; it ends (closing the
+/// channel, so later sends report Disconnected) on the first failed write.
+fn spawn_writer(
+    name: &str,
+    uri: &str,
+    mut out: impl Write + Send + 'static,
+) -> std::io::Result<Writer> {
+    let (line_tx, mut line_rx) = mpsc::channel::<Line>(EVENT_QUEUE);
+    let writer_uri = uri.to_owned();
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || {
+            while let Some(line) = line_rx.blocking_recv() {
+                if let Err(e) = out.write_all(line.as_bytes()).and_then(|()| out.flush()) {
+                    tracing::warn!(uri = %writer_uri, "slcan write failed: {e}");
+                    return;
+                }
+            }
+        })?;
+    Ok(line_tx)
+}
+
+/// A non-blocking socket (shared with the runtime's reader, so it stays non-blocking)
+/// written from a plain thread: waits in poll(2) when the send buffer is full.
+struct PollingWriter(std::net::TcpStream);
+
+impl Write for PollingWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        loop {
+            match self.0.write(buf) {
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    use std::os::fd::AsRawFd;
+                    let mut fd = libc::pollfd {
+                        fd: self.0.as_raw_fd(),
+                        events: libc::POLLOUT,
+                        revents: 0,
+                    };
+                    // SAFETY: one valid pollfd for the duration of the call.
+                    let rc = unsafe { libc::poll(&mut fd, 1, 1000) };
+                    if rc < 0 {
+                        let e = std::io::Error::last_os_error();
+                        if e.kind() != std::io::ErrorKind::Interrupted {
+                            return Err(e);
+                        }
+                    }
+                }
+                r => return r,
+            }
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Drop for PollingWriter {
+    /// The last writer gone (the transport and every direct path): the adapter sees the
+    /// end of the stream, as when the socket's write half closes.
+    fn drop(&mut self) {
+        let _ = self.0.shutdown(std::net::Shutdown::Write);
+    }
 }
 
 /// A CAN bus reached through an slcan adapter.
@@ -108,7 +170,17 @@ impl SlcanTransport {
             })?;
         // slcan lines are tiny and latency matters more than packing.
         let _ = stream.set_nodelay(true);
-        let (mut read_half, write_half) = stream.into_split();
+        let io_err = |source| OpenError::Connect {
+            uri: uri.to_owned(),
+            addr: addr.to_owned(),
+            source,
+        };
+        // One socket: the runtime reads it, the writer thread writes a clone of it.
+        let std_stream = stream.into_std().map_err(io_err)?;
+        let write_half = std_stream.try_clone().map_err(io_err)?;
+        let mut read_half = tokio::net::TcpStream::from_std(std_stream).map_err(io_err)?;
+        let writer =
+            spawn_writer("slcan-tcp-tx", uri, PollingWriter(write_half)).map_err(io_err)?;
         let (tx, rx) = mpsc::channel(EVENT_QUEUE);
         let reader_uri = uri.to_owned();
         tokio::spawn(async move {
@@ -138,7 +210,7 @@ impl SlcanTransport {
         });
         let transport = SlcanTransport {
             uri: uri.to_owned(),
-            writer: Writer::Tcp(tokio::sync::Mutex::new(write_half)),
+            writer,
             events: tokio::sync::Mutex::new(rx),
         };
         transport.handshake(bitrate).await?;
@@ -162,7 +234,7 @@ impl SlcanTransport {
             .open()
             .map_err(serial_err)?;
         let mut reader = port.try_clone().map_err(serial_err)?;
-        let mut writer = port;
+        let writer = port;
 
         let (tx, rx) = mpsc::channel(EVENT_QUEUE);
         let reader_uri = uri.to_owned();
@@ -197,24 +269,12 @@ impl SlcanTransport {
             })
             .map_err(|e| serial_err(e.into()))?;
 
-        let (line_tx, mut line_rx) = mpsc::channel::<Line>(EVENT_QUEUE);
-        let writer_uri = uri.to_owned();
-        std::thread::Builder::new()
-            .name("slcan-serial-tx".into())
-            .spawn(move || {
-                while let Some(line) = line_rx.blocking_recv() {
-                    if let Err(e) = writer.write_all(line.as_bytes()) {
-                        // Ending the thread closes the channel: later sends report Disconnected.
-                        tracing::warn!(uri = %writer_uri, "serial write failed: {e}");
-                        return;
-                    }
-                }
-            })
-            .map_err(|e| serial_err(e.into()))?;
+        let line_tx =
+            spawn_writer("slcan-serial-tx", uri, writer).map_err(|e| serial_err(e.into()))?;
 
         let transport = SlcanTransport {
             uri: uri.to_owned(),
-            writer: Writer::Serial(line_tx),
+            writer: line_tx,
             events: tokio::sync::Mutex::new(rx),
         };
         transport.handshake(bitrate).await?;
@@ -280,37 +340,19 @@ impl SlcanTransport {
     }
 
     async fn write_line(&self, line: Line) -> Result<(), TransportError> {
-        match &self.writer {
-            Writer::Tcp(w) => w
-                .lock()
-                .await
-                .write_all(line.as_bytes())
-                .await
-                .map_err(|e| match e.kind() {
-                    std::io::ErrorKind::BrokenPipe
-                    | std::io::ErrorKind::ConnectionReset
-                    | std::io::ErrorKind::ConnectionAborted => TransportError::Disconnected {
-                        uri: self.uri.clone(),
-                        reason: e.to_string(),
-                    },
-                    _ => TransportError::Io {
-                        uri: self.uri.clone(),
-                        source: e,
-                    },
-                }),
-            Writer::Serial(tx) => tx
-                .send(line)
-                .await
-                .map_err(|_| TransportError::Disconnected {
-                    uri: self.uri.clone(),
-                    reason: "serial writer stopped".into(),
-                }),
-        }
+        self.writer
+            .send(line)
+            .await
+            .map_err(|_| TransportError::Disconnected {
+                uri: self.uri.clone(),
+                reason: "the adapter's writer stopped (a write failed: see the log)".into(),
+            })
     }
 }
 
 impl CanTransport for SlcanTransport {
-    /// Resolves once the line is written; the adapter's `z` ack is not awaited
+    /// Resolves once the line is queued for the writer thread (in order with the stop
+    /// path's lines); the adapter's `z` ack is not awaited
     /// (a refusal, BEL, is logged by `recv`).
     fn send(&self, frame: Frame) -> BoxFuture<'_, Result<(), TransportError>> {
         Box::pin(async move {
@@ -364,25 +406,21 @@ impl CanTransport for SlcanTransport {
         &self.uri
     }
 
-    /// Serial adapters: the writer thread's queue, outside the runtime. TCP: none (its
-    /// writer is the runtime's), so the stop goes through the rig task.
+    /// The writer thread's queue, outside the runtime.
     fn direct_sender(&self) -> Option<Arc<dyn DirectSend>> {
-        match &self.writer {
-            Writer::Serial(tx) => Some(Arc::new(SerialDirect {
-                uri: self.uri.clone(),
-                tx: tx.clone(),
-            })),
-            Writer::Tcp(_) => None,
-        }
+        Some(Arc::new(WriterDirect {
+            uri: self.uri.clone(),
+            tx: self.writer.clone(),
+        }))
     }
 }
 
-struct SerialDirect {
+struct WriterDirect {
     uri: String,
     tx: mpsc::Sender<Line>,
 }
 
-impl DirectSend for SerialDirect {
+impl DirectSend for WriterDirect {
     fn send_direct(&self, frame: Frame) -> Result<(), TransportError> {
         let line =
             codec::encode(&Command::Transmit(frame)).map_err(|_| TransportError::Unsendable {
@@ -394,7 +432,7 @@ impl DirectSend for SerialDirect {
             .try_send(line)
             .map_err(|_| TransportError::Disconnected {
                 uri: self.uri.clone(),
-                reason: "serial writer stopped or full".into(),
+                reason: "the adapter's writer stopped or is full".into(),
             })
     }
 }
