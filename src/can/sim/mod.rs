@@ -11,7 +11,9 @@
 
 use std::ops::RangeInclusive;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, Weak};
+use std::sync::{Arc, Weak};
+
+use pi_mutex::{PiGuard, PiMutex};
 use std::time::Duration;
 
 use tokio::sync::{broadcast, mpsc};
@@ -80,7 +82,8 @@ pub struct SimBus {
 }
 
 struct BusInner {
-    state: Mutex<BusState>,
+    /// Priority-inheriting: the stop thread sends through it (see pi_mutex.rs).
+    state: PiMutex<BusState>,
     counters: Counters,
     tap: broadcast::Sender<TappedFrame>,
     queue_capacity: usize,
@@ -156,7 +159,7 @@ impl SimBus {
         let (tap, _) = broadcast::channel(TAP_CAPACITY);
         SimBus {
             inner: Arc::new(BusInner {
-                state: Mutex::new(BusState {
+                state: PiMutex::new(BusState {
                     ports: Vec::new(),
                     next_port: 0,
                     faults: Faults::default(),
@@ -352,10 +355,10 @@ impl Drop for BusClock {
 }
 
 impl BusInner {
-    fn lock(&self) -> MutexGuard<'_, BusState> {
+    fn lock(&self) -> PiGuard<'_, BusState> {
         // A panic while holding this lock cannot leave the state half-updated in a
-        // way that matters to a simulation, so poisoning is ignored.
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
+        // way that matters to a simulation; the guard unlocks while unwinding.
+        self.state.lock()
     }
 
     fn bus_time(&self) -> Instant {
@@ -610,6 +613,8 @@ impl CanTransport for SimPort {
         }))
     }
 }
+
+mod pi_mutex;
 
 #[cfg(test)]
 mod tests;
