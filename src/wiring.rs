@@ -111,3 +111,36 @@ pub fn spawn_session_with(
     let opener = Arc::new(BusOpener::new(&opts.bus_uri, &opts.profile));
     session::spawn(opts, opener, hooks)
 }
+
+/// Niceness of the console's runtime threads where the machine allows it: ahead of the
+/// ordinary processes of a busy rig PC (a builder, a browser) for the rig task's SYNC,
+/// heartbeat and streaming, yet under the scheduler's fairness (not real time: the rig task
+/// also plans and checks, and must not be able to lock a core).
+const CONSOLE_NICE: i32 = -10;
+
+/// The multi-threaded runtime the console runs on, its threads at [`CONSOLE_NICE`] where
+/// allowed (said once where not).
+pub fn console_runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .on_thread_start(raise_thread_priority)
+        .build()
+}
+
+fn raise_thread_priority() {
+    // SAFETY: plain syscalls on the calling thread (a Linux thread id is a valid `who`).
+    let rc = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, CONSOLE_NICE)
+    };
+    if rc != 0 {
+        let e = std::io::Error::last_os_error();
+        static SAID: std::sync::Once = std::sync::Once::new();
+        SAID.call_once(|| {
+            tracing::warn!(
+                target: "pkmctl::rig",
+                "console threads at normal priority (nice {CONSOLE_NICE} refused: {e}); a busy machine can delay the console's heartbeat and SYNC"
+            );
+        });
+    }
+}

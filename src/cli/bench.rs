@@ -188,7 +188,7 @@ fn bench_bus(a: &BenchArgs) -> anyhow::Result<i32> {
     } else {
         None
     };
-    let rt = tokio::runtime::Runtime::new()?;
+    let rt = pkmctl::wiring::console_runtime()?;
     let lat = rt.block_on(pkmctl::bench::rig::estop_latency(&profile, runs))?;
     let under = load.as_ref().map_or(String::new(), |l| {
         format!(", every core busy ({} busy processes)", l.processes())
@@ -267,7 +267,7 @@ fn bench_load(a: &BenchArgs) -> anyhow::Result<i32> {
         load.processes(),
         logs.display()
     )?;
-    let rt = tokio::runtime::Runtime::new()?;
+    let rt = pkmctl::wiring::console_runtime()?;
     let (mut total, mut spurious, mut stalls) = (0usize, 0usize, 0usize);
     for script in load_scripts(&a.profile.profile) {
         let name = script.file_name().map_or_else(

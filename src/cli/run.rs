@@ -46,7 +46,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
     let profile = super::load_profile(&a.profile.profile)?;
     // A bad --bus is refused here, before a session or a log exists.
     let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;
-    let rt = tokio::runtime::Runtime::new()?;
+    let rt = pkmctl::wiring::console_runtime()?;
     rt.block_on(async move {
         // Signals first: from here on SIGINT, SIGTERM and SIGHUP stop the rig, not the process.
         let signals = pkmctl::tui::terminal_signals()?;
@@ -157,7 +157,7 @@ pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
     let profile_path = a.profile.map_or_else(super::default_profile, |p| p.profile);
     let profile = super::load_profile(&profile_path)?;
     let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;
-    let rt = tokio::runtime::Runtime::new()?;
+    let rt = pkmctl::wiring::console_runtime()?;
     rt.block_on(async move {
         let (handle, join) = spawn_session(SessionOptions {
             profile,

@@ -44,7 +44,7 @@ pub fn sim(a: SimArgs) -> anyhow::Result<i32> {
     if a.detached {
         opts.mechanism = Mechanism::Detached;
     }
-    let rt = tokio::runtime::Runtime::new()?;
+    let rt = pkmctl::wiring::console_runtime()?;
     rt.block_on(async move {
         use tokio::signal::unix::{SignalKind, signal};
         // Signals first: one that arrives while the hub starts is not lost.
