@@ -248,7 +248,8 @@ fn optimisation_view_shows_progress_and_convergence() {
     press(&mut app, &mut snap, &[key(KeyCode::F(2))]);
     screen!("optimisation_80x24", capture(&app, &snap, 80, 24));
     screen!("optimisation_160x48", capture(&app, &snap, 160, 48));
-    let cmds = press(&mut app, &mut snap, &[ch('c')]);
+    // x stops what runs: here the optimiser.
+    let cmds = press(&mut app, &mut snap, &[ch('x')]);
     assert_eq!(cmds, vec![Command::Cancel]);
 }
 

@@ -91,6 +91,24 @@ impl Operator {
         }
     }
 
+    /// Say yes to the motion the last key asked about (`y` answers the question; it is no
+    /// binding of its own).
+    async fn confirm(&mut self) {
+        let asked = self.app.confirm.clone().expect("the last key asked first");
+        assert!(
+            self.screen(80, 24).contains(&format!("{}?", asked.preview.title)),
+            "{}",
+            self.screen(80, 24)
+        );
+        let cmds = self.app.on_key(ch('y'), &self.handle.snapshot());
+        assert_eq!(cmds, vec![asked.command.clone()]);
+        for cmd in cmds {
+            if let Err(r) = self.handle.submit(cmd.clone()).await {
+                panic!("y gave {cmd:?}, refused: {r}");
+            }
+        }
+    }
+
     fn screen(&self, w: u16, h: u16) -> String {
         capture(&self.app, &self.handle.snapshot(), w, h)
     }
@@ -183,6 +201,7 @@ async fn an_operator_goes_from_the_machine_to_a_finished_execution_and_a_log_by_
         assert!(row(&exec, axis).contains("op-enabled"), "{axis}:\n{exec}");
     }
     op.press(ch('g')).await;
+    op.confirm().await;
     // How long the move to the start takes is on the status line before it starts.
     let moving = handle
         .wait_until(Duration::from_secs(10), |s| {
@@ -207,6 +226,7 @@ async fn an_operator_goes_from_the_machine_to_a_finished_execution_and_a_log_by_
     );
     op.until(State::Ready).await;
     op.press(ch('e')).await;
+    op.confirm().await;
     // While the plan runs, the drives of the moving axes are enabled, and the rows say so.
     let moving = [0, 1, 2, 3];
     let running = handle

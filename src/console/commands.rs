@@ -83,6 +83,7 @@ impl Console {
                 "connected: disconnect before changing the lock pattern",
             ));
         }
+        self.steady_guard(name)?;
         if self.state == State::Planning {
             return Err(refuse(name, "planning: cancel first"));
         }
@@ -152,6 +153,7 @@ impl Console {
     // --- planning -------------------------------------------------------------------------
 
     fn optimise(&mut self, name: &str, fx: &mut Fx) -> Result<(), Refusal> {
+        self.steady_guard(name)?;
         self.idle_guard(name)?;
         self.plan = None;
         self.checks.clear();
@@ -164,6 +166,7 @@ impl Console {
     }
 
     fn pareto(&mut self, name: &str, points: usize, fx: &mut Fx) -> Result<(), Refusal> {
+        self.steady_guard(name)?;
         self.idle_guard(name)?;
         if !PARETO_RANGE.contains(&points) {
             return Err(refuse(
@@ -209,6 +212,7 @@ impl Console {
         if self.connected {
             return Err(refuse(name, "already connected"));
         }
+        self.steady_guard(name)?;
         self.idle_guard(name)?;
         fx.push(Effect::Connect(self.selection.unlocked));
         self.go(State::Connecting, "connecting", fx);
@@ -416,11 +420,30 @@ impl Console {
     }
 
     fn planning_guard(&self, name: &str) -> Result<(), Refusal> {
+        self.steady_guard(name)?;
         if self.state == State::Planning {
             return Err(refuse(name, "planning: cancel first"));
         }
         if self.state == State::Executing {
             return Err(refuse(name, "executing: stop first"));
+        }
+        Ok(())
+    }
+
+    /// Neither moving nor faulted: what changes the plan, the lock pattern or the connection
+    /// waits until the rig stands still and every fault is acknowledged.
+    fn steady_guard(&self, name: &str) -> Result<(), Refusal> {
+        if self.state == State::Faulted {
+            return Err(refuse(
+                name,
+                format!("faulted ({}); reset first", self.reason),
+            ));
+        }
+        if self.state.is_motion() {
+            return Err(refuse(
+                name,
+                format!("{}: the rig is moving; stop first", self.state),
+            ));
         }
         Ok(())
     }

@@ -8,7 +8,8 @@
 //! Files: `command` (the commands and their text form), `commands` (what each does to the
 //! console), `effects` (effects, events and their errors), `events` (what each event does),
 //! `session` (the driver) and `handle` (what the faces hold), `recording` (what the session logs), `optimiser` (the optimiser and
-//! the Pareto sweep on their std threads), `opener` (how the session is handed a rig), `platform_jog` (its stepping task).
+//! the Pareto sweep on their std threads), `opener` (how the session is handed a rig), `platform_jog` (its stepping task), `preview`
+//! (what a motion command would move, for the faces to ask first).
 
 pub mod command;
 mod commands;
@@ -18,6 +19,7 @@ mod handle;
 pub mod opener;
 pub mod optimiser;
 mod platform_jog;
+mod preview;
 pub mod recording;
 pub mod session;
 
@@ -27,6 +29,7 @@ pub use effects::{
     PlatformJogError,
 };
 pub use events::move_to_start_text;
+pub use preview::MotionPreview;
 
 use crate::model::UnlockSet;
 use crate::plan::{CheckFailure, Plan, PlanningError, RigStanding};

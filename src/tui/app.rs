@@ -5,7 +5,9 @@
 use super::geometry::KappaRegion;
 use super::keymap::{self, Action};
 use crate::console::session::Snapshot;
-use crate::console::{Command, PARETO_POINTS, ParseError, PlatformDof, State, parse_command};
+use crate::console::{
+    Command, Console, MotionPreview, PARETO_POINTS, ParseError, PlatformDof, State, parse_command,
+};
 use crate::model::Task;
 use crate::profile::TaskFile;
 use crate::resolve::{Objective, SchemeKind};
@@ -110,6 +112,13 @@ pub struct JogHold {
 /// than this (first repeat delay is 250-660 ms) counts as a release.
 pub const JOG_DEADMAN_S: f64 = 0.75;
 
+/// A motion command waiting for the operator's yes, with what it will move.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Confirm {
+    pub command: Command,
+    pub preview: MotionPreview,
+}
+
 /// The `:` line.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct CommandLine {
@@ -175,6 +184,10 @@ pub struct App {
     pub command_history: Vec<String>,
     pub help: bool,
     pub confirm_quit: bool,
+    /// `g`, `e` or `h` asked first: y or Enter sends the command, any other key drops it.
+    pub confirm: Option<Confirm>,
+    /// What the TUI itself last said (a dropped confirmation), until the next key.
+    pub note: Option<String>,
     pub no_color: bool,
     pub tasks: Vec<TaskEntry>,
     pub task_cursor: usize,
@@ -193,6 +206,8 @@ impl App {
             command_history: Vec::new(),
             help: false,
             confirm_quit: false,
+            confirm: None,
+            note: None,
             no_color,
             tasks,
             task_cursor: 0,
@@ -261,6 +276,8 @@ impl App {
         // something moves: then the reflex matters more than the character.
         if ctrl_c || (space && (!typing || con.state.is_motion())) {
             self.jog = None;
+            // Nothing asked before the e-stop may start after it.
+            self.confirm = None;
             out.push(Command::EStop);
             return out;
         }
@@ -269,8 +286,20 @@ impl App {
             self.jog = None;
             out.push(Command::JogStop);
         }
+        self.note = None;
         if typing {
             out.extend(self.on_command_line_key(key));
+            return out;
+        }
+        if let Some(c) = self.confirm.take() {
+            let plain = !key
+                .modifiers
+                .intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
+            if plain && matches!(key.code, KeyCode::Char('y' | 'Y') | KeyCode::Enter) {
+                out.push(c.command);
+            } else {
+                self.note = Some(format!("{}: not started", c.preview.title));
+            }
             return out;
         }
         if self.confirm_quit {
@@ -350,7 +379,6 @@ impl App {
                     points: PARETO_POINTS,
                 }]
             }
-            Action::Cancel => vec![Command::Cancel],
             Action::ToggleAxis(i) => {
                 let axis = crate::model::UnlockSet::NONE.with(i, true);
                 if sel.unlocked.contains(i) {
@@ -435,9 +463,11 @@ impl App {
             }
             Action::Connect => vec![Command::Connect],
             Action::Disconnect => vec![Command::Disconnect],
-            Action::Home => vec![Command::Home],
-            Action::GoToStart => vec![Command::GoToStart],
-            Action::Execute => vec![Command::Execute],
+            Action::Home => self.ask(Command::Home, con),
+            Action::GoToStart => self.ask(Command::GoToStart, con),
+            Action::Execute => self.ask(Command::Execute, con),
+            // One key stops whatever runs: the optimiser is cancelled, motion stopped.
+            Action::Stop if con.state == State::Planning => vec![Command::Cancel],
             Action::Stop => vec![Command::Stop],
             Action::JogSelectPrev => {
                 self.jog_target = (self.jog_target + JOG_TARGETS.len() - 1) % JOG_TARGETS.len();
@@ -460,6 +490,18 @@ impl App {
                 out.push(self.jog_target().command(sign));
                 out
             }
+        }
+    }
+
+    /// A motion command the console would accept waits for a yes, showing what it moves;
+    /// one it would refuse (or one that moves nothing) goes at once and the refusal shows.
+    fn ask(&mut self, command: Command, con: &Console) -> Vec<Command> {
+        match con.preview(&command) {
+            Ok(Some(preview)) => {
+                self.confirm = Some(Confirm { command, preview });
+                vec![]
+            }
+            Ok(None) | Err(_) => vec![command],
         }
     }
 

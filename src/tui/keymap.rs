@@ -85,7 +85,6 @@ pub enum Action {
     Reset,
     Optimise,
     Pareto,
-    Cancel,
     ToggleAxis(usize),
     TaskUp,
     TaskDown,
@@ -126,8 +125,26 @@ use Key::{Char, Code, Ctrl};
 
 const SCRUB_VIEWS: &[View] = &[View::Workspace, View::Torque];
 const SETUP: &[View] = &[View::Setup];
-const OPTIMISE: &[View] = &[View::Optimisation];
 const EXEC: &[View] = &[View::Execution];
+
+/// Keys that move or stop the machine: global, the same in every view, and no view-local key
+/// reuses them (tested), so a letter never moves the rig in one view and edits in another.
+/// The jog keys only jog in the Execution view, where the jogged axis is shown.
+pub const MOTION_KEYS: &[Key] = &[
+    Char(' '),
+    Ctrl('c'),
+    Char('x'),
+    Char('h'),
+    Char('g'),
+    Char('e'),
+    Char('+'),
+    Char('='),
+    Char('-'),
+    Char('_'),
+];
+
+/// Where the footer also lists the global keys with a hint (the rig's keys).
+pub const RIG_FOOTER_VIEWS: &[View] = &[View::Execution];
 
 /// Every key. Order: what the help lists first. The first matching binding wins, so a view's
 /// binding must not be shadowed by a global one with the same key (tested).
@@ -138,6 +155,48 @@ pub const KEYMAP: &[Binding] = &[
         action: Action::EStop,
         help: "E-STOP (also in the : line while moving; Ctrl-C always)",
         hint: "",
+    },
+    Binding {
+        keys: &[Char('x')],
+        scope: Scope::Global,
+        action: Action::Stop,
+        help: "stop what runs: the motion (controlled stop) or the optimisation",
+        hint: "stop",
+    },
+    Binding {
+        keys: &[Char('h')],
+        scope: Scope::Global,
+        action: Action::Home,
+        help: "home every axis (asks first where homing moves)",
+        hint: "home",
+    },
+    Binding {
+        keys: &[Char('g')],
+        scope: Scope::Global,
+        action: Action::GoToStart,
+        help: "go to the plan's start pose (asks first: y or Enter goes)",
+        hint: "start",
+    },
+    Binding {
+        keys: &[Char('e')],
+        scope: Scope::Global,
+        action: Action::Execute,
+        help: "execute the plan (asks first: y or Enter goes)",
+        hint: "execute",
+    },
+    Binding {
+        keys: &[Char('c')],
+        scope: Scope::Global,
+        action: Action::Connect,
+        help: "connect to the rig",
+        hint: "connect",
+    },
+    Binding {
+        keys: &[Char('d')],
+        scope: Scope::Global,
+        action: Action::Disconnect,
+        help: "disconnect",
+        hint: "disconnect",
     },
     Binding {
         keys: &[Char('R')],
@@ -301,13 +360,6 @@ pub const KEYMAP: &[Binding] = &[
         hint: "weights",
     },
     Binding {
-        keys: &[Char('c')],
-        scope: Scope::Views(OPTIMISE),
-        action: Action::Cancel,
-        help: "cancel the optimisation",
-        hint: "cancel",
-    },
-    Binding {
         keys: &[Code(KeyCode::Left)],
         scope: Scope::Views(SCRUB_VIEWS),
         action: Action::ScrubBack,
@@ -348,48 +400,6 @@ pub const KEYMAP: &[Binding] = &[
         action: Action::ScrubEnd,
         help: "plan end",
         hint: "start/end",
-    },
-    Binding {
-        keys: &[Char('c')],
-        scope: Scope::Views(EXEC),
-        action: Action::Connect,
-        help: "connect to the rig",
-        hint: "connect",
-    },
-    Binding {
-        keys: &[Char('d')],
-        scope: Scope::Views(EXEC),
-        action: Action::Disconnect,
-        help: "disconnect",
-        hint: "disconnect",
-    },
-    Binding {
-        keys: &[Char('h')],
-        scope: Scope::Views(EXEC),
-        action: Action::Home,
-        help: "home every axis",
-        hint: "home",
-    },
-    Binding {
-        keys: &[Char('g')],
-        scope: Scope::Views(EXEC),
-        action: Action::GoToStart,
-        help: "go to the plan's start pose",
-        hint: "start",
-    },
-    Binding {
-        keys: &[Char('e')],
-        scope: Scope::Views(EXEC),
-        action: Action::Execute,
-        help: "execute the plan",
-        hint: "execute",
-    },
-    Binding {
-        keys: &[Char('s')],
-        scope: Scope::Views(EXEC),
-        action: Action::Stop,
-        help: "stop (controlled)",
-        hint: "stop",
     },
     Binding {
         keys: &[Code(KeyCode::Up), Char('k')],

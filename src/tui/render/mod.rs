@@ -53,7 +53,7 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
             View::Execution => execution::render(frame, body, app, snap, &theme),
         }
     }
-    draw_status(frame, status, snap, &theme);
+    draw_status(frame, status, app, snap, &theme);
     draw_footer(frame, footer, app, &theme);
     if app.help {
         draw_help(frame, area, app, &theme);
@@ -61,6 +61,47 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
     if app.confirm_quit {
         draw_confirm(frame, area, snap, &theme);
     }
+    if let Some(c) = &app.confirm {
+        draw_confirm_motion(frame, area, c, &theme);
+    }
+}
+
+/// What `g`, `e` or `h` will move, and the keys: the answer line first, so that it stays
+/// on screen however small the terminal.
+fn draw_confirm_motion(frame: &mut Frame, area: Rect, c: &super::app::Confirm, theme: &Theme) {
+    let p = &c.preview;
+    let mut lines = vec![
+        Line::from(vec![
+            Span::styled("y", theme.title()),
+            Span::raw("/"),
+            Span::styled("Enter", theme.title()),
+            Span::raw(" go   any other key: cancel   "),
+            Span::styled("Space", theme.bad()),
+            Span::raw(" e-stop"),
+        ]),
+        Line::from(""),
+    ];
+    lines.extend(p.summary.iter().map(|l| Line::from(l.clone())));
+    if !p.axes.is_empty() {
+        lines.push(Line::from(Span::styled("moves:", theme.title())));
+        lines.extend(p.axes.iter().map(|l| Line::from(format!("  {l}"))));
+    }
+    let w = lines
+        .iter()
+        .map(|l| l.width() as u16)
+        .max()
+        .unwrap_or(0)
+        .saturating_add(4)
+        .max(40);
+    let h = lines.len() as u16 + 2;
+    let popup = centered(area, w, h);
+    frame.render_widget(Clear, popup);
+    let para = Paragraph::new(lines).wrap(Wrap { trim: false }).block(
+        Block::default()
+            .borders(Borders::ALL)
+            .title(Span::styled(format!(" {}? ", p.title), theme.warn())),
+    );
+    frame.render_widget(para, popup);
 }
 
 fn draw_header(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
@@ -107,9 +148,14 @@ fn draw_banner(frame: &mut Frame, area: Rect, state: State, reason: &str, theme:
 }
 
 /// The last refusal, else what the console last said.
-fn draw_status(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
+fn draw_status(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
     let c = &snap.console;
-    let line = if let Some(r) = &snap.last_refusal {
+    let line = if let Some(n) = &app.note {
+        Line::from(vec![
+            Span::styled(format!("{} ", c.state.name()), theme.title()),
+            Span::raw(n.clone()),
+        ])
+    } else if let Some(r) = &snap.last_refusal {
         Line::from(vec![
             Span::styled("refused ", theme.bad()),
             Span::raw(r.to_string()),
@@ -164,18 +210,27 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App, theme: &Theme) {
         frame.set_cursor_position((cx, area.y));
         return;
     }
+    // e-stop and quit first: they are on screen at every width.
     let mut spans = vec![
         Span::styled("Space", theme.bad()),
         Span::raw(" e-stop  "),
+        Span::styled("q", theme.title()),
+        Span::raw(" quit  "),
         Span::styled("?", theme.title()),
         Span::raw(" help  "),
         Span::styled(":", theme.title()),
         Span::raw(" command  "),
     ];
-    // View keys, those with one hint merged: "1/2/3 axes".
+    // View keys, those with one hint merged: "1/2/3 axes"; in the rig's views the global
+    // rig keys too.
+    let rig_view = keymap::RIG_FOOTER_VIEWS.contains(&app.view);
     let mut hints: Vec<(&str, Vec<String>)> = Vec::new();
     for b in KEYMAP.iter().filter(|b| {
-        matches!(b.scope, Scope::Views(_)) && b.scope.applies(app.view) && !b.hint.is_empty()
+        let here = match b.scope {
+            Scope::Global => rig_view,
+            Scope::Views(_) => b.scope.applies(app.view),
+        };
+        here && !b.hint.is_empty()
     }) {
         let k = b.keys[0].label();
         match hints.iter_mut().find(|(h, _)| *h == b.hint) {
