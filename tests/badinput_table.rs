@@ -295,7 +295,7 @@ const CLI: &[Cli] = &[
         ],
         what: "an unreachable task, `--json`",
         code: 2,
-        expected: "{\"error\":\"at sample 691 (t = 0.6910 s): chain 3 cannot reach the pose (x=0.2438 m, y=-0.0280 m, alpha=0.0000 rad) with delta=0.0000 m: |C-A| = 0.4232 m outside [0.0410, 0.4230] m\",\"scheme\":\"none\",\"unlock\":[]}",
+        expected: "{\"error\":\"at sample 691 (t = 0.6910 s): chain 3 cannot reach the pose (x=0.2438 m, y=-0.0280 m, alpha=0.0000 rad) with delta=0.0000 m: |C-A| = 0.4232 m outside [0.0410, 0.4230] m\",\"exit_code\":2,\"scheme\":\"none\",\"unlock\":[]}",
     },
     Cli {
         args: &[
@@ -308,7 +308,7 @@ const CLI: &[Cli] = &[
             "0.5",
         ],
         what: "a prepositioning beyond the guide",
-        code: 1,
+        code: 2,
         expected: "pkmctl: decision variable 0.5 m is outside the stroke [-0.3, 0.3] m (geometry.stroke_m)",
     },
     Cli {
@@ -324,25 +324,25 @@ const CLI: &[Cli] = &[
     Cli {
         args: &["evaluate", "--samples", "1e11"],
         what: "a sample count beyond the maximum",
-        code: 1,
+        code: 2,
         expected: "pkmctl: --samples 1e11: at most 100000",
     },
     Cli {
         args: &["evaluate", "--samples", "-3"],
         what: "a negative sample count (taken as a value)",
-        code: 1,
+        code: 2,
         expected: "pkmctl: --samples -3: at least 2",
     },
     Cli {
         args: &["pareto", "--points", "1000"],
         what: "a Pareto sweep beyond the maximum",
-        code: 1,
+        code: 2,
         expected: "pkmctl: --points 1000: at most 101",
     },
     Cli {
         args: &["evaluate", "--kappa-norm", "-3"],
         what: "a negative normaliser (taken as a value)",
-        code: 1,
+        code: 2,
         expected: "pkmctl: --kappa-norm: expected a positive number, got -3",
     },
     Cli {
@@ -355,7 +355,7 @@ const CLI: &[Cli] = &[
             "profiles/scripts/quickstart.pkm",
         ],
         what: "a bus URI without its scheme on the command line (before any session or log)",
-        code: 1,
+        code: 2,
         expected: "pkmctl: --bus: unknown CAN URI \"can0\"; valid forms: sim[:NAME], socketcan:IFACE, slcan:/dev/ttyXXX[@BITRATE], slcan+tcp:HOST:PORT[@BITRATE] (BITRATE in bit/s, e.g. 500000 or 500k; default 1M)",
     },
 ];
@@ -428,7 +428,7 @@ fn a_bad_bus_uri_is_refused_before_any_session_or_log_exists() {
         .find(|c| c.args.contains(&BAD_BUS_LOG_DIR))
         .unwrap();
     let (code, text) = run(c);
-    assert_eq!(code, 1, "{text}");
+    assert_eq!(code, 2, "{text}");
     assert!(
         text.contains("--bus") && text.contains("\"can0\""),
         "{text}"

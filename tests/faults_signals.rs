@@ -16,14 +16,14 @@ fn signal_during_execution(signal: i32, name: &str) {
 }
 
 /// Runs the script to its execution, stops it with `stop` 400 ms in, and checks the way out:
-/// exit 1, `why` on stderr and in the log's e-stop, no panic, the log complete.
+/// exit 4 (e-stopped), `why` on stderr and in the log's e-stop, no panic, the log complete.
 fn stopped_during_execution(name: &str, why: &str, stop: impl FnOnce(&mut std::process::Child)) {
     let dir = pkmctl_run::temp_dir(name);
     let mut child = pkmctl_run::run_until_start(&dir, Stdio::piped());
     std::thread::sleep(Duration::from_millis(400));
     stop(&mut child);
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    assert_eq!(out.status.code(), Some(4), "{out:?}");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains(why), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");

@@ -64,7 +64,10 @@ fn execute_asks_first_with_the_plan_its_duration_axes_and_speeds() {
     let snap = at_start();
     let mut app = app();
     app.view = View::Torque; // the same key in every view
-    assert!(app.on_key(ch('e'), &snap).is_empty(), "e must not start at once");
+    assert!(
+        app.on_key(ch('e'), &snap).is_empty(),
+        "e must not start at once"
+    );
     let asked = app.confirm.clone().expect("e asks first");
     assert_eq!(asked.command, Command::Execute);
     let screen = capture(&app, &snap, 80, 24);
@@ -85,9 +88,18 @@ fn execute_asks_first_with_the_plan_its_duration_axes_and_speeds() {
     assert!(app.confirm.is_none());
     // Enter goes too.
     app.on_key(ch('e'), &snap);
-    assert_eq!(app.on_key(key(KeyCode::Enter), &snap), vec![Command::Execute]);
+    assert_eq!(
+        app.on_key(key(KeyCode::Enter), &snap),
+        vec![Command::Execute]
+    );
     // Any other key cancels, and the status line says nothing started.
-    for other in [ch('n'), ch('e'), key(KeyCode::Esc), ch('g'), key(KeyCode::Tab)] {
+    for other in [
+        ch('n'),
+        ch('e'),
+        key(KeyCode::Esc),
+        ch('g'),
+        key(KeyCode::Tab),
+    ] {
         app.on_key(ch('e'), &snap);
         assert!(app.on_key(other, &snap).is_empty(), "{other:?}");
         assert!(app.confirm.is_none());
@@ -246,7 +258,12 @@ fn replanning_lock_changes_and_connect_are_refused_while_moving_or_faulted() {
         "weights 0.5 0.5",
     ];
     // Moving: the rig is connected and something runs.
-    for state in [State::Moving, State::Executing, State::Homing, State::Jogging] {
+    for state in [
+        State::Moving,
+        State::Executing,
+        State::Homing,
+        State::Jogging,
+    ] {
         let mut c = at_start().console;
         c.state = state;
         for l in lines {

@@ -96,7 +96,8 @@ impl Operator {
     async fn confirm(&mut self) {
         let asked = self.app.confirm.clone().expect("the last key asked first");
         assert!(
-            self.screen(80, 24).contains(&format!("{}?", asked.preview.title)),
+            self.screen(80, 24)
+                .contains(&format!("{}?", asked.preview.title)),
             "{}",
             self.screen(80, 24)
         );

@@ -33,7 +33,7 @@ fn the_command_line_takes_all_and_lists_and_refuses_a_repeated_axis() {
     assert_eq!(code, 0, "{out}");
     assert!(out.contains("\"unlock\":[1,3]"), "{out}");
     let (code, _, err) = pkmctl(&["evaluate", "--unlock", "2,2"]);
-    assert_eq!(code, 1);
+    assert_eq!(code, 2);
     assert_eq!(
         err.trim(),
         "pkmctl: --unlock: unlock set: chain 2 is listed twice"

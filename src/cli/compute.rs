@@ -1,6 +1,6 @@
 //! `evaluate`, `plan`, `study`, `pareto`: the model and the optimiser from the command line.
 
-use super::{ProfileArg, load_profile, load_task};
+use super::{BadInput, ProfileArg, bad_input, load_profile, load_task};
 use anyhow::{Context, bail};
 use clap::Args;
 use pkmctl::console::{PARETO_POINTS, PARETO_RANGE};
@@ -9,8 +9,7 @@ use pkmctl::plan::{Plan, PlanSummary};
 use pkmctl::profile::Profile;
 use pkmctl::resolve::study::{StudyRow, run_study, study_cases};
 use pkmctl::resolve::{
-    FINE_SAMPLES, Objective, OptimiseOptions, Phase, Problem, ProblemSpec, SchemeKind, Weights,
-    optimise,
+    FINE_SAMPLES, Objective, OptimiseOptions, Problem, ProblemSpec, SchemeKind, Weights, optimise,
 };
 use serde_json::json;
 use std::io::IsTerminal;
@@ -43,7 +42,7 @@ impl WeightArgs {
             |name: &str, v: Option<f64>, target: &mut f64, positive: bool| -> anyhow::Result<()> {
                 if let Some(v) = v {
                     if !v.is_finite() || v < 0.0 || (positive && v == 0.0) {
-                        bail!(
+                        bad_input!(
                             "--{name}: expected a {} number, got {v}",
                             if positive { "positive" } else { "non-negative" }
                         );
@@ -152,12 +151,16 @@ fn count(flag: &str, text: &str, range: RangeInclusive<usize>) -> anyhow::Result
         .parse::<f64>()
         .ok()
         .filter(|v| v.is_finite() && v.fract() == 0.0)
-        .with_context(|| format!("--{flag} {text}: expected a whole number in {lo}..={hi}"))?;
+        .ok_or_else(|| {
+            BadInput(format!(
+                "--{flag} {text}: expected a whole number in {lo}..={hi}"
+            ))
+        })?;
     if v < lo as f64 {
-        bail!("--{flag} {text}: at least {lo}");
+        bad_input!("--{flag} {text}: at least {lo}");
     }
     if v > hi as f64 {
-        bail!("--{flag} {text}: at most {hi}");
+        bad_input!("--{flag} {text}: at most {hi}");
     }
     Ok(v as usize)
 }
@@ -171,11 +174,13 @@ fn parse_list(flag: &str, s: &str, expected: usize) -> anyhow::Result<Vec<f64>> 
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .with_context(|| format!("--{flag}: `{}` is not a number (metres)", p.trim()))
+                .ok_or_else(|| {
+                    BadInput(format!("--{flag}: `{}` is not a number (metres)", p.trim())).into()
+                })
         })
         .collect::<anyhow::Result<_>>()?;
     if v.len() != expected {
-        bail!(
+        bad_input!(
             "--{flag}: expected {expected} value(s), one per unlocked axis in chain order, got {}",
             v.len()
         );
@@ -188,7 +193,9 @@ fn decision_vars(a: &EvaluateArgs, s: &Setup) -> anyhow::Result<Vec<f64>> {
     let [lo, hi] = s.profile.geometry.stroke_m;
     if let Some(v) = x.iter().find(|v| !(lo..=hi).contains(*v)) {
         let v = pkmctl::profile::readable(*v);
-        bail!("decision variable {v} m is outside the stroke [{lo}, {hi}] m (geometry.stroke_m)");
+        bad_input!(
+            "decision variable {v} m is outside the stroke [{lo}, {hi}] m (geometry.stroke_m)"
+        );
     }
     Ok(x)
 }
@@ -201,18 +208,18 @@ fn decision_vars_unchecked(a: &EvaluateArgs, s: &Setup) -> anyhow::Result<Vec<f6
             let d = a
                 .delta
                 .as_deref()
-                .context("--scheme prepositioning needs --delta")?;
+                .ok_or_else(|| BadInput("--scheme prepositioning needs --delta".into()))?;
             parse_list("delta", d, m)
         }
         SchemeKind::Ongoing => {
             let d0 = a
                 .delta0
                 .as_deref()
-                .context("--scheme ongoing needs --delta0 and --deltaf")?;
+                .ok_or_else(|| BadInput("--scheme ongoing needs --delta0 and --deltaf".into()))?;
             let df = a
                 .deltaf
                 .as_deref()
-                .context("--scheme ongoing needs --delta0 and --deltaf")?;
+                .ok_or_else(|| BadInput("--scheme ongoing needs --delta0 and --deltaf".into()))?;
             let mut x = parse_list("delta0", d0, m)?;
             x.extend(parse_list("deltaf", df, m)?);
             Ok(x)
@@ -221,7 +228,7 @@ fn decision_vars_unchecked(a: &EvaluateArgs, s: &Setup) -> anyhow::Result<Vec<f6
             let p = a
                 .points
                 .as_deref()
-                .context("--scheme ongoing-spline needs --points")?;
+                .ok_or_else(|| BadInput("--scheme ongoing-spline needs --points".into()))?;
             parse_list("points", p, (via + 2) * m)
         }
     }
@@ -270,12 +277,12 @@ fn report_unreachable(msg: &str, s: &Setup, json: bool) -> anyhow::Result<i32> {
     if json {
         outln!(
             "{}",
-            json!({"error": msg, "unlock": s.unlocked.to_vec(), "scheme": s.kind.to_string()})
+            json!({"error": msg, "exit_code": super::exit::BAD_INPUT, "unlock": s.unlocked.to_vec(), "scheme": s.kind.to_string()})
         )?;
     } else {
         errln!("pkmctl: unreachable: {msg}");
     }
-    Ok(2)
+    Ok(super::exit::BAD_INPUT)
 }
 
 fn print_plan(plan: &Plan, json: bool, trace: bool) -> anyhow::Result<()> {
@@ -383,6 +390,7 @@ pub fn optimise_plan(
     let cancel = AtomicBool::new(false);
     let tty = show_progress && std::io::stderr().is_terminal();
     let (mid, fine) = (&sampled.mid, &sampled.fine);
+    let mut throttle = pkmctl::script::Throttle::default();
     let r = optimise(
         &sampled.coarse,
         mid,
@@ -390,7 +398,7 @@ pub fn optimise_plan(
         &sampled.opts,
         &cancel,
         &mut |p| {
-            if tty && (p.phase != Phase::Global || p.iteration % 10 == 0) {
+            if tty && throttle.due(p.elapsed_s) {
                 super::out::write_err(format_args!(
                     "\r{:<6} iter {:>4}  evals {:>6}  best {:.5}  {:.2} s   ",
                     p.phase.to_string(),
@@ -419,12 +427,12 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<i32> {
                 if a.machine.json {
                     outln!(
                         "{}",
-                        json!({"error": "no feasible plan: every candidate was unreachable, singular or outside the stroke"})
+                        json!({"error": "no feasible plan: every candidate was unreachable, singular or outside the stroke", "exit_code": super::exit::BAD_INPUT})
                     )?;
                 } else {
                     errln!("pkmctl: no feasible plan found");
                 }
-                return Ok(2);
+                return Ok(super::exit::BAD_INPUT);
             }
             print_plan(&plan, a.machine.json, false)?;
             Ok(0)

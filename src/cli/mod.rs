@@ -15,7 +15,8 @@ use std::path::{Path, PathBuf};
 #[command(
     name = "pkmctl",
     version,
-    about = "Operator console for kinematically redundant planar parallel manipulators (3PRRR)"
+    about = "Operator console for kinematically redundant planar parallel manipulators (3PRRR)",
+    after_help = EXIT_CODES
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -42,6 +43,98 @@ enum Command {
     Tui(run::TuiArgs),
     /// Serve the simulated rig on an slcan TCP hub for any CANopen master: --serve URI.
     Sim(sim::SimArgs),
+    /// Print a shell completion script: `pkmctl completions bash > /etc/bash_completion.d/pkmctl`.
+    Completions(CompletionsArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CompletionsArgs {
+    /// The shell.
+    pub shell: CompletionShell,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum CompletionShell {
+    Bash,
+    Zsh,
+    Fish,
+}
+
+fn completions(a: CompletionsArgs) -> anyhow::Result<i32> {
+    use clap::CommandFactory;
+    use clap_complete::{Shell, generate};
+    let shell = match a.shell {
+        CompletionShell::Bash => Shell::Bash,
+        CompletionShell::Zsh => Shell::Zsh,
+        CompletionShell::Fish => Shell::Fish,
+    };
+    let mut script = Vec::new();
+    generate(shell, &mut Cli::command(), "pkmctl", &mut script);
+    out!("{}", String::from_utf8_lossy(&script))?;
+    Ok(exit::OK)
+}
+
+/// The exit codes of every command: one table, printed by `--help` and kept in the README
+/// (tests/cli_conventions.rs compares them).
+pub const EXIT_CODES: &str = "\
+Exit codes (every command):
+  0  ok
+  1  failed: an I/O or internal error; stdout closed under `run` with nothing moving
+  2  bad input or usage: arguments, a profile, task, script or log that does not parse or
+     validate, a pose out of reach, no feasible plan
+  3  refused or failed: a command the console refused, an expectation not met, a motion
+     that did not finish
+  4  faulted or e-stopped: a drive fault, an e-stop, a signal or a closed stdout stopped
+     the rig
+With --json, an error is one JSON object on stdout: {\"error\": TEXT, \"exit_code\": N}.";
+
+/// The codes of [`EXIT_CODES`].
+pub mod exit {
+    pub const OK: i32 = 0;
+    pub const FAILED: i32 = 1;
+    pub const BAD_INPUT: i32 = 2;
+    pub const REFUSED: i32 = 3;
+    pub const STOPPED: i32 = 4;
+}
+
+/// An error in what the operator gave (a flag's value, a file): exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// `bail!` for bad input.
+macro_rules! bad_input {
+    ($($arg:tt)*) => {
+        return Err($crate::cli::BadInput(format!($($arg)*)).into())
+    };
+}
+pub(crate) use bad_input;
+
+/// Bad input (exit 2) when any cause in the chain is one of the input errors.
+fn is_bad_input(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.is::<BadInput>()
+            || c.is::<pkmctl::profile::ConfigError>()
+            || c.is::<pkmctl::model::UnlockSetError>()
+            || c.is::<pkmctl::resolve::SchemeParseError>()
+            || c.is::<pkmctl::resolve::ObjectiveParseError>()
+            || c.is::<pkmctl::wiring::BusUriError>()
+            || c.is::<pkmctl::record::ReadError>()
+            || c.is::<pkmctl::script::ScriptError>()
+    })
+}
+
+/// `--json` anywhere before a `--`: errors are JSON too.
+fn json_requested() -> bool {
+    std::env::args_os()
+        .skip(1)
+        .take_while(|a| a != "--")
+        .any(|a| a == "--json")
+}
+
+/// The error as `--json` prints it.
+pub fn json_error(text: &str, code: i32) -> String {
+    serde_json::json!({ "error": text, "exit_code": code }).to_string()
 }
 
 /// Options every command that loads a profile shares.
@@ -72,10 +165,26 @@ pub fn load_task(name: &str, profile: &Path) -> anyhow::Result<pkmctl::model::Ta
     Ok(pkmctl::model::Task::from_file(&file))
 }
 
-/// Exit codes: 0 ok, 1 failure, 2 bad input or an unreachable pose. A closed stdout (`| head`)
-/// ends a command quietly with 0; `run` then stops its script (e-stopping what moves) with 1.
+/// Exit codes: [`EXIT_CODES`]. A closed stdout (`| head`) ends a command quietly with 0; `run`
+/// then stops its script (e-stopping what moves).
 pub fn main() -> i32 {
-    let cli = Cli::parse();
+    let json = json_requested();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if json && e.use_stderr() => {
+            // A usage error: clap's text without its colours, as JSON.
+            let text = e.render().to_string();
+            let first = text
+                .lines()
+                .next()
+                .unwrap_or("")
+                .trim_start_matches("error: ");
+            let _ = outln!("{}", json_error(first, exit::BAD_INPUT));
+            return exit::BAD_INPUT;
+        }
+        // --help and --version (0) and usage errors (2), as clap prints them.
+        Err(e) => e.exit(),
+    };
     let result = match cli.command {
         Some(Command::Evaluate(a)) => compute::evaluate(a),
         Some(Command::Plan(a)) => compute::plan(a),
@@ -86,6 +195,7 @@ pub fn main() -> i32 {
         Some(Command::Log(a)) => run::log(a),
         Some(Command::Tui(a)) => run::tui(a),
         Some(Command::Sim(a)) => sim::sim(a),
+        Some(Command::Completions(a)) => completions(a),
         None => run::tui(run::TuiArgs {
             log_dir: PathBuf::from("logs"),
             ..Default::default()
@@ -96,12 +206,17 @@ pub fn main() -> i32 {
         // The reader of our output has what it wanted (`| head`): stop quietly, as `ls` does.
         Err(e) if e.downcast_ref::<out::StdoutClosed>().is_some() => 0,
         Err(e) => {
-            errln!("pkmctl: {}", error_text(&e));
-            if e.downcast_ref::<pkmctl::profile::ConfigError>().is_some() {
-                2
+            let code = if is_bad_input(&e) {
+                exit::BAD_INPUT
             } else {
-                1
+                exit::FAILED
+            };
+            if json {
+                let _ = outln!("{}", json_error(&error_text(&e), code));
+            } else {
+                errln!("pkmctl: {}", error_text(&e));
             }
+            code
         }
     }
 }

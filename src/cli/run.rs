@@ -30,19 +30,15 @@ pub struct RunArgs {
 /// What stopped a script before its end.
 const STDOUT_CLOSED: &str = "stdout closed (its reader went away)";
 
-/// `pkmctl run`: 0 when the script ran to its end; 1 when it failed, or was stopped by a
-/// signal (SIGINT, SIGTERM, SIGHUP: e-stopped, named in the log) or by its stdout closing
-/// (e-stopped if anything moved); 2 for a script that does not parse.
+/// `pkmctl run` ([`super::EXIT_CODES`]): 0 when the script ran to its end; 2 for a script that
+/// does not parse; 3 when a line failed (refused, an expectation not met, a motion that did
+/// not finish); 4 when the rig ended faulted or e-stopped (a fault, an e-stop, a signal:
+/// SIGINT, SIGTERM, SIGHUP, named in the log, or stdout closing while it moved); 1 when stdout
+/// closed with nothing moving. With `--json` the last line is the result: `{"result": {...}}`.
 pub fn run(a: RunArgs) -> anyhow::Result<i32> {
     let src = std::fs::read_to_string(&a.file)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read script: {e}", a.file.display()))?;
-    let lines = match parse_script(&src, &a.file) {
-        Ok(l) => l,
-        Err(e) => {
-            errln!("pkmctl: {e}");
-            return Ok(2);
-        }
-    };
+        .map_err(|e| super::BadInput(format!("{}: cannot read script: {e}", a.file.display())))?;
+    let lines = parse_script(&src, &a.file)?;
     let profile = super::load_profile(&a.profile.profile)?;
     // A bad --bus is refused here, before a session or a log exists.
     let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;
@@ -58,11 +54,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
             log_dir: Some(a.log_dir.clone()),
         });
         let out: Output = Box::new(super::out::Stdout);
-        let mut rep: Box<dyn Reporter> = if a.json {
+        let inner: Box<dyn Reporter> = if a.json {
             Box::new(JsonReporter::new(out))
         } else {
             Box::new(TextReporter::new(std::io::stderr().is_terminal(), out))
         };
+        let mut rep = Counting::new(inner);
         let stopped = |message: String| ScriptError {
             file: a.file.clone(),
             line: 0,
@@ -83,7 +80,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
                 Err(stopped(reason))
             }
             () = super::out::closed() => Err(stopped(stop_for_closed_stdout(&handle).await)),
-            r = run_script(&lines, &a.file, &handle, rep.as_mut()) => match r {
+            r = run_script(&lines, &a.file, &handle, &mut rep) => match r {
                 // The last lines went nowhere: the run did not report its end.
                 Ok(()) if super::out::is_closed() => {
                     Err(stopped(stop_for_closed_stdout(&handle).await))
@@ -94,23 +91,88 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
         // Leave safely whatever happened: quit stops motion and closes the log.
         let _ = handle.submit(pkmctl::console::Command::Quit).await;
         let _ = join.await;
-        if let Some(p) = &handle.snapshot().log_path {
+        let snap = handle.snapshot();
+        if let Some(p) = &snap.log_path {
             errln!("log: {}", p.display());
         }
-        match result {
-            Ok(()) => Ok(0),
-            Err(e) => {
-                errln!("pkmctl: {e}");
-                let snap = handle.snapshot();
-                let n = snap.log_lines.len();
-                errln!("last session events:");
-                for l in &snap.log_lines[n.saturating_sub(8)..] {
-                    errln!("  {l}");
-                }
-                Ok(1)
+        let code = run_exit_code(&result, snap.console.state);
+        if let Err(e) = &result {
+            errln!("pkmctl: {e}");
+            let n = snap.log_lines.len();
+            errln!("last session events:");
+            for l in &snap.log_lines[n.saturating_sub(8)..] {
+                errln!("  {l}");
             }
         }
+        if a.json && !super::out::is_closed() {
+            let v = serde_json::json!({ "result": {
+                "ok": result.is_ok(),
+                "state": snap.console.state.name(),
+                "lines_passed": rep.passed,
+                "lines_failed": rep.failed,
+                "error": result.as_ref().err().map(|e| e.to_string()),
+                "log": snap.log_path.as_ref().map(|p| p.display().to_string()),
+                "exit_code": code,
+            }});
+            outln!("{v}")?;
+        }
+        Ok(code)
     })
+}
+
+/// The exit code of a finished run, by what the rig was left in: faulted or e-stopped (4) above
+/// a failed line (3); a closed stdout with nothing moving is the run's own failure (1).
+fn run_exit_code(result: &Result<(), ScriptError>, end: pkmctl::console::State) -> i32 {
+    use pkmctl::console::State;
+    match result {
+        Ok(()) => super::exit::OK,
+        Err(_) if matches!(end, State::Faulted | State::EStopped) => super::exit::STOPPED,
+        Err(e) if e.message == STDOUT_CLOSED => super::exit::FAILED,
+        Err(_) => super::exit::REFUSED,
+    }
+}
+
+/// Counts the lines that passed and failed for the result line.
+struct Counting {
+    inner: Box<dyn Reporter>,
+    passed: usize,
+    failed: usize,
+}
+
+impl Counting {
+    fn new(inner: Box<dyn Reporter>) -> Counting {
+        Counting {
+            inner,
+            passed: 0,
+            failed: 0,
+        }
+    }
+}
+
+impl Reporter for Counting {
+    fn step(
+        &mut self,
+        line: &pkmctl::script::ScriptLine,
+        ok: bool,
+        detail: &str,
+        snap: &pkmctl::console::session::Snapshot,
+    ) {
+        if ok {
+            self.passed += 1;
+        } else {
+            self.failed += 1;
+        }
+        self.inner.step(line, ok, detail, snap);
+    }
+    fn text(&mut self, text: &str) {
+        self.inner.text(text);
+    }
+    fn progress(&mut self, snap: &pkmctl::console::session::Snapshot) {
+        self.inner.progress(snap);
+    }
+    fn event(&mut self, line: &pkmctl::script::ScriptLine, text: &str) {
+        self.inner.event(line, text);
+    }
 }
 
 /// stdout has closed under a run: nobody reads what the rig does any more. e-stop if anything
@@ -153,7 +215,15 @@ pub struct TuiArgs {
     pub log_dir: PathBuf,
 }
 
+/// Why the console cannot open here: it draws on a terminal and reads keys from one.
+pub const NEEDS_A_TERMINAL: &str = "the TUI needs a terminal (stdin and stdout must both be one); \
+     without one, run a script of console commands headless: `pkmctl run SCRIPT` \
+     (examples in profiles/scripts/)";
+
 pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
+    if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
+        return Err(super::BadInput(NEEDS_A_TERMINAL.into()).into());
+    }
     let profile_path = a.profile.map_or_else(super::default_profile, |p| p.profile);
     let profile = super::load_profile(&profile_path)?;
     let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;

@@ -30,23 +30,25 @@ impl Console {
         let p = &self.profile;
         Ok(fx.iter().find_map(|e| match e {
             Effect::Execute(checked) => Some(plan_preview("execute the plan", checked.plan(), p)),
-            Effect::PlanMoveToStart { target, from } => Some(match transfer_plan(p, target, from) {
-                Ok(t) => {
-                    let mut pv = plan_preview("move to the start pose", &t, p);
-                    pv.summary[0] = format!("to the start of {}", plan_words(target));
-                    pv.summary[1] = format!(
-                        "takes {:.1} s at the approach speeds (limits.approach_*)",
-                        transfer_duration_s(&t)
-                    );
-                    pv
-                }
-                // The session will say so too; the operator sees why before choosing.
-                Err(e) => MotionPreview {
-                    title: "move to the start pose".into(),
-                    summary: vec![format!("cannot be planned: {e}")],
-                    axes: Vec::new(),
-                },
-            }),
+            Effect::PlanMoveToStart { target, from } => {
+                Some(match transfer_plan(p, target, from) {
+                    Ok(t) => {
+                        let mut pv = plan_preview("move to the start pose", &t, p);
+                        pv.summary[0] = format!("to the start of {}", plan_words(target));
+                        pv.summary[1] = format!(
+                            "takes {:.1} s at the approach speeds (limits.approach_*)",
+                            transfer_duration_s(&t)
+                        );
+                        pv
+                    }
+                    // The session will say so too; the operator sees why before choosing.
+                    Err(e) => MotionPreview {
+                        title: "move to the start pose".into(),
+                        summary: vec![format!("cannot be planned: {e}")],
+                        axes: Vec::new(),
+                    },
+                })
+            }
             Effect::Home => home_preview(p),
             _ => None,
         }))
@@ -76,7 +78,10 @@ fn plan_preview(title: &str, plan: &Plan, profile: &Profile) -> MotionPreview {
         ));
     }
     for c in plan.unlocked.chains() {
-        let peak = t.delta_dot.iter().fold(0.0_f64, |m, v| m.max(v[c - 1].abs()));
+        let peak = t
+            .delta_dot
+            .iter()
+            .fold(0.0_f64, |m, v| m.max(v[c - 1].abs()));
         let travel = t.delta_m.last().map_or(0.0, |e| e[c - 1]) - t.delta_m[0][c - 1];
         axes.push(format!(
             "delta{c:<2} {:+.4} m  peak {:.4} m/s (limit {})",
@@ -127,7 +132,11 @@ fn home_preview(profile: &Profile) -> Option<MotionPreview> {
                 };
                 format!(
                     "{:<7} method {}  {} rpm, current limit {} mA, home at {} {unit}",
-                    a.name, a.homing_method, a.homing_speed_rpm, a.homing_current_ma, a.home_position
+                    a.name,
+                    a.homing_method,
+                    a.homing_speed_rpm,
+                    a.homing_current_ma,
+                    a.home_position
                 )
             })
             .collect(),

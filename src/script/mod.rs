@@ -302,16 +302,43 @@ fn put(out: &mut Output, line: std::fmt::Arguments<'_>) {
     let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
 }
 
+/// Progress lines at most ten a second, judged by the progress's own time stamp (the
+/// optimiser's elapsed seconds), not by when the printer got round to it.
+#[derive(Debug, Clone, Default)]
+pub struct Throttle {
+    last_s: Option<f64>,
+}
+
+impl Throttle {
+    pub const MIN_INTERVAL_S: f64 = 0.1;
+
+    /// Whether a line stamped `t_s` is due; a stamp that goes back (a new run) starts afresh.
+    pub fn due(&mut self, t_s: f64) -> bool {
+        match self.last_s {
+            Some(last) if t_s >= last && t_s - last < Self::MIN_INTERVAL_S => false,
+            _ => {
+                self.last_s = Some(t_s);
+                true
+            }
+        }
+    }
+}
+
 /// Readable lines.
 pub struct TextReporter {
     /// stderr is a terminal: progress lines go there.
     pub tty: bool,
     pub out: Output,
+    throttle: Throttle,
 }
 
 impl TextReporter {
     pub fn new(tty: bool, out: Output) -> TextReporter {
-        TextReporter { tty, out }
+        TextReporter {
+            tty,
+            out,
+            throttle: Throttle::default(),
+        }
     }
 }
 
@@ -349,7 +376,9 @@ impl Reporter for TextReporter {
         );
     }
     fn progress(&mut self, snap: &Snapshot) {
-        if let (true, Some(p)) = (self.tty, &snap.console.progress) {
+        if let (true, Some(p)) = (self.tty, &snap.console.progress)
+            && self.throttle.due(p.elapsed_s)
+        {
             let filled = ((p.elapsed_s * 8.0) as usize) % 21;
             let _ = write!(
                 std::io::stderr(),
@@ -627,6 +656,17 @@ pub fn report_line(label: &str, snap: &Snapshot) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn progress_lines_are_at_most_ten_a_second_by_their_own_stamps() {
+        let mut t = Throttle::default();
+        // 1000 progress reports a second for 3 s: 30 lines, one per 0.1 s.
+        let shown = (0..3000).filter(|i| t.due(*i as f64 * 1e-3)).count();
+        assert_eq!(shown, 30);
+        // A new run (its clock starts again at 0) shows at once.
+        assert!(t.due(0.0));
+        assert!(!t.due(0.05));
+    }
 
     #[test]
     fn parse_errors_name_line_and_column() {

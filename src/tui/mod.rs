@@ -11,7 +11,9 @@ mod run;
 mod theme;
 mod widgets;
 
-pub use app::{App, CommandLine, Confirm, JOG_DEADMAN_S, JOG_TARGETS, JogHold, JogTarget, TaskEntry, View};
+pub use app::{
+    App, CommandLine, Confirm, JOG_DEADMAN_S, JOG_TARGETS, JogHold, JogTarget, TaskEntry, View,
+};
 pub use capture::{buffer_text, capture};
 pub use geometry::{Configuration, KappaRegion, RegionKey, configuration, forward_kinematics};
 pub use render::draw;
