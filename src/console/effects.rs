@@ -79,6 +79,9 @@ pub enum Event {
     Fault(String),
     /// The rig reports its axes (theta1..3 rad, delta1..3 m) and measured torques.
     Joints(JointView),
+    /// Where the running motion (move to the start, execution) is in its plan, by the rig's
+    /// clock: the faces draw the gauge and the plan time the rig is at.
+    MotionProgress(MotionProgress),
     ResetDone(Result<(), RigError>),
     Disconnected(String),
     /// Something the operator should know that changes no state (a warning).
@@ -136,6 +139,13 @@ pub struct JointView {
     pub setpoint: [f64; 6],
     /// CiA 402 state of each drive from its last statusword (None before the first).
     pub drive_state: [Option<DriveState>; 6],
+}
+
+/// Plan time the rig is at in the running motion, of how long it takes (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MotionProgress {
+    pub t_s: f64,
+    pub total_s: f64,
 }
 
 /// The Pareto sweep the console has run or is running.

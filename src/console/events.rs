@@ -156,6 +156,11 @@ impl Console {
             }
             Event::Fault(reason) => self.fault(reason, &mut fx),
             Event::Joints(j) => self.joints = j,
+            Event::MotionProgress(m) => {
+                if matches!(self.state, State::Moving | State::Executing) {
+                    self.motion = Some(m);
+                }
+            }
             Event::ResetDone(r) => match r {
                 Ok(()) => {
                     self.faults.clear();

@@ -25,7 +25,7 @@ pub mod session;
 
 pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
 pub use effects::{
-    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, ParetoSweep,
+    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
     PlatformJogError,
 };
 pub use events::move_to_start_text;
@@ -173,6 +173,9 @@ pub struct Console {
     /// How long the move to the start under way (or the last one) takes (s), known once it
     /// is planned and checked, before it starts.
     pub move_to_start_s: Option<f64>,
+    /// The running move to the start or execution: where the rig is in its plan (None
+    /// outside those motions).
+    pub motion: Option<MotionProgress>,
     pub faults: Vec<String>,
     /// Why the console is in its state (the e-stop or fault reason, a refusal ...).
     pub reason: String,
@@ -206,6 +209,7 @@ impl Console {
             joints: JointView::default(),
             last_execution: None,
             move_to_start_s: None,
+            motion: None,
             faults: Vec::new(),
             reason: String::new(),
             messages: Vec::new(),
@@ -235,6 +239,9 @@ impl Console {
 
     fn go(&mut self, to: State, reason: impl Into<String>, fx: &mut Vec<Effect>) {
         let reason = reason.into();
+        if !matches!(to, State::Moving | State::Executing) {
+            self.motion = None;
+        }
         if self.state != to {
             fx.push(Effect::Transition {
                 from: self.state,

@@ -10,8 +10,8 @@ use super::opener::{ConnectError, KeepAlive, Opened, RigOpener};
 use super::platform_jog::PlatformJog;
 use super::recording::SessionLog;
 use super::{
-    Command, Console, Effect, Event, Execution, JogEnd, JogError, JointView, PlatformDof, Refusal,
-    Selection, State,
+    Command, Console, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress,
+    PlatformDof, Refusal, Selection, State,
 };
 use crate::model::{Manipulator, UnlockSet, pose_of_joints};
 use crate::plan::transfer::transfer_plan;
@@ -315,7 +315,10 @@ impl Driver {
                     }
                 }
                 RigEvent::Log(line) => self.log(LogLevel::Info, line),
-                RigEvent::State(_) | RigEvent::Progress { .. } | RigEvent::Stopped { .. } => {}
+                RigEvent::Progress { t_s, total_s } => {
+                    self.feed(Event::MotionProgress(MotionProgress { t_s, total_s }))
+                }
+                RigEvent::State(_) | RigEvent::Stopped { .. } => {}
             },
         }
     }
@@ -586,7 +589,7 @@ fn event_line(ev: &Event) -> Option<(LogLevel, String)> {
     }
     let info = |s: String| Some((LogLevel::Info, s));
     match ev {
-        Event::Progress(_) | Event::Joints(_) => None,
+        Event::Progress(_) | Event::Joints(_) | Event::MotionProgress(_) => None,
         Event::Planned(Ok(p)) => info(format!("planned: cost {:.4}", p.cost.cost)),
         Event::Planned(Err(e)) => info(format!("planning: {e}")),
         Event::ParetoPoint(_, p) => info(format!(

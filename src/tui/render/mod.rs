@@ -5,6 +5,7 @@
 mod execution;
 mod optimisation;
 mod setup;
+mod status;
 mod torque;
 mod workspace;
 
@@ -32,10 +33,14 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
     } else {
         0
     };
-    let [header, banner_area, body, status, footer] = Layout::vertical([
+    let gauge = status::gauge(&snap.console);
+    // The gauge row only while something long runs, and only where the body keeps some room.
+    let gauge_h = u16::from(gauge.is_some() && area.height >= 8);
+    let [header, banner_area, body, gauge_area, status, footer] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(banner_h),
         Constraint::Min(0),
+        Constraint::Length(gauge_h),
         Constraint::Length(1),
         Constraint::Length(1),
     ])
@@ -53,7 +58,10 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
             View::Execution => execution::render(frame, body, app, snap, &theme),
         }
     }
-    draw_status(frame, status, app, snap, &theme);
+    if let (Some(g), true) = (&gauge, gauge_h > 0) {
+        status::draw_gauge(frame, gauge_area, g, &theme);
+    }
+    status::draw_status(frame, status, app, snap, &theme);
     draw_footer(frame, footer, app, &theme);
     if app.help {
         draw_help(frame, area, app, &theme);
@@ -145,40 +153,6 @@ fn draw_banner(frame: &mut Frame, area: Rect, state: State, reason: &str, theme:
             .wrap(Wrap { trim: true }),
         area,
     );
-}
-
-/// The last refusal, else what the console last said.
-fn draw_status(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
-    let c = &snap.console;
-    let line = if let Some(n) = &app.note {
-        Line::from(vec![
-            Span::styled(format!("{} ", c.state.name()), theme.title()),
-            Span::raw(n.clone()),
-        ])
-    } else if let Some(r) = &snap.last_refusal {
-        Line::from(vec![
-            Span::styled("refused ", theme.bad()),
-            Span::raw(r.to_string()),
-        ])
-    } else {
-        let said = snap
-            .log_lines
-            .last()
-            .cloned()
-            .or_else(|| c.messages.last().cloned())
-            .unwrap_or_else(|| {
-                if c.reason.is_empty() {
-                    "ready; ? for help".into()
-                } else {
-                    c.reason.clone()
-                }
-            });
-        Line::from(vec![
-            Span::styled(format!("{} ", c.state.name()), theme.title()),
-            Span::raw(said),
-        ])
-    };
-    frame.render_widget(Paragraph::new(line), area);
 }
 
 /// The `:` line while open (with the parse error's column marked), else key hints.

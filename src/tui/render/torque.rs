@@ -26,14 +26,16 @@ pub(crate) fn joint_index(name: &str) -> Option<usize> {
     (1..=3).contains(&i).then_some(base + i - 1)
 }
 
-/// The plan sample shown: the execution's time while executing, else the scrub index.
+/// The plan sample shown: while the plan executes, the plan time the rig is at (the rig's
+/// own progress, not its clock since connect), so measured is beside predicted at that time;
+/// else the scrub index.
 pub(crate) fn sample_index(app: &App, snap: &Snapshot, plan: &Plan) -> usize {
     let n = plan.trace.t_s.len();
     let c = &snap.console;
-    if c.connected && c.state == State::Executing && n > 1 {
+    if let (State::Executing, Some(m), true) = (c.state, c.motion, n > 1) {
         let dt = plan.duration_s() / (n - 1) as f64;
-        if dt > 0.0 && c.joints.t_s.is_finite() {
-            return ((c.joints.t_s / dt).round().max(0.0) as usize).min(n - 1);
+        if dt > 0.0 && m.t_s.is_finite() {
+            return ((m.t_s / dt).round().max(0.0) as usize).min(n - 1);
         }
     }
     app.scrub_index(n)

@@ -1,0 +1,198 @@
+//! Progress and the next step (issue 17, point 3), and the live views while the plan runs
+//! (point 2): gauges with elapsed and remaining time for the optimiser, the Pareto sweep, homing,
+//! the move to the start and the execution; the status line names the next step; the Torque
+//! view's cursor is at the plan time the rig is at.
+
+use pkmctl::bench::tui as bench;
+use pkmctl::console::session::Snapshot;
+use pkmctl::console::{Console, Event, MotionProgress, State};
+use pkmctl::model::UnlockSet;
+use pkmctl::profile::Profile;
+use pkmctl::resolve::{Phase, Progress};
+use pkmctl::tui::{App, TaskEntry, View, capture};
+use std::path::Path;
+
+fn profile() -> Profile {
+    Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap()
+}
+
+fn app() -> App {
+    App::new(TaskEntry::list(Path::new("profiles/tasks")), true)
+}
+
+fn planned() -> Snapshot {
+    let mut s = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    s.console.checks.clear();
+    s
+}
+
+fn ready(at_start: bool) -> Snapshot {
+    let mut snap = planned();
+    let c = &mut snap.console;
+    c.connected = true;
+    c.homed = true;
+    c.rig_unlocked = Some(UnlockSet::ALL);
+    c.state = State::Ready;
+    if at_start {
+        c.joints.position = c.plan.as_ref().unwrap().start_position();
+    }
+    snap
+}
+
+fn line_with<'a>(screen: &'a str, what: &str) -> &'a str {
+    screen
+        .lines()
+        .find(|l| l.contains(what))
+        .unwrap_or_else(|| panic!("no line with `{what}`:\n{screen}"))
+}
+
+#[test]
+fn the_execution_and_the_move_to_the_start_show_elapsed_and_remaining_time() {
+    let app = app();
+    let mut snap = ready(true);
+    snap.console.state = State::Executing;
+    snap.console.motion = Some(MotionProgress {
+        t_s: 0.3,
+        total_s: 1.0,
+    });
+    let s = capture(&app, &snap, 80, 24);
+    let g = line_with(&s, "execution [");
+    assert!(
+        g.contains("30%") && g.contains("0.3 s elapsed, 0.7 s left of 1.0 s"),
+        "{g}"
+    );
+    // The move to the start: its planned duration first, then the gauge.
+    let mut snap = ready(false);
+    snap.console.state = State::Moving;
+    snap.console.move_to_start_s = Some(4.2);
+    let s = capture(&app, &snap, 80, 24);
+    assert!(
+        line_with(&s, "move to the start").contains("planned: 4.2 s"),
+        "{s}"
+    );
+    snap.console.motion = Some(MotionProgress {
+        t_s: 2.1,
+        total_s: 4.2,
+    });
+    let s = capture(&app, &snap, 80, 24);
+    let g = line_with(&s, "move to the start [");
+    assert!(
+        g.contains("50%") && g.contains("2.1 s left of 4.2 s"),
+        "{g}"
+    );
+    // At 40x12 the words stay (the bar gives way).
+    let s = capture(&app, &snap, 40, 12);
+    assert!(s.contains("move to the start"), "{s}");
+}
+
+#[test]
+fn the_optimiser_and_the_pareto_sweep_show_their_gauges() {
+    let app = app();
+    let mut snap = planned();
+    let c = &mut snap.console;
+    c.state = State::Planning;
+    c.progress = Some(Progress {
+        phase: Phase::Global,
+        iteration: 30,
+        evaluations: 3000,
+        best_cost: 0.9,
+        torque_term: 0.5,
+        kappa_term: 0.4,
+        best_x: vec![0.0; 6],
+        elapsed_s: 3.0,
+    });
+    let s = capture(&app, &snap, 80, 24);
+    let g = line_with(&s, "optimising [");
+    // 30 of at most 300 generations in 3 s: at most 27 s more.
+    assert!(
+        g.contains("10%") && g.contains("3.0 s elapsed, at most 27 s left"),
+        "{g}"
+    );
+    assert!(line_with(&s, "next:").contains("x cancels"), "{s}");
+    snap.console.pareto.running = true;
+    snap.console.pareto.total = 11;
+    let s = capture(&app, &snap, 80, 24);
+    assert!(
+        line_with(&s, "Pareto sweep: 0 of 11 optima").contains("0%"),
+        "{s}"
+    );
+    // Homing has no known end: its words, no bar.
+    let mut snap = ready(false);
+    snap.console.state = State::Homing;
+    let s = capture(&app, &snap, 80, 24);
+    assert!(
+        s.contains("homing until every drive reports its home"),
+        "{s}"
+    );
+    // Nothing runs: no gauge row.
+    let s = capture(&app, &ready(false), 80, 24);
+    assert!(!s.contains('█'), "{s}");
+}
+
+#[test]
+fn the_status_line_names_the_next_step() {
+    let app = app();
+    let idle = pkmctl::console::session::Snapshot {
+        console: Console::new(profile()),
+        ..planned()
+    };
+    let cases = [
+        (idle, "next: p to optimise"),
+        (planned(), "next: F5, then c to connect"),
+        (
+            ready(false),
+            "next: g to go to the start, then e to execute",
+        ),
+        (ready(true), "next: e to execute"),
+    ];
+    for (snap, want) in cases {
+        let s = capture(&app, &snap, 80, 24);
+        assert!(s.contains(want), "{want}:\n{s}");
+    }
+    let mut connected = ready(false);
+    connected.console.homed = false;
+    connected.console.state = State::Connected;
+    assert!(capture(&app, &connected, 80, 24).contains("next: h to home"));
+    let mut stopped = ready(false);
+    stopped.console.state = State::EStopped;
+    stopped.console.reason = "operator e-stop".into();
+    assert!(capture(&app, &stopped, 80, 24).contains("next: R to reset"));
+}
+
+#[test]
+fn the_console_keeps_the_rigs_plan_time_only_while_the_plan_or_the_move_runs() {
+    let mut c = ready(true).console;
+    let m = MotionProgress {
+        t_s: 0.5,
+        total_s: 1.0,
+    };
+    c.event(Event::MotionProgress(m));
+    assert_eq!(c.motion, None, "nothing runs in ready");
+    c.command(&pkmctl::console::Command::Execute).unwrap();
+    c.event(Event::MotionProgress(m));
+    assert_eq!(c.motion, Some(m));
+    c.estop("operator e-stop");
+    assert_eq!(c.motion, None);
+}
+
+#[test]
+fn during_the_execution_the_torque_view_is_at_the_plan_time_the_rig_is_at() {
+    let mut app = app();
+    app.view = View::Torque;
+    app.scrub = 900; // where the operator left the cursor before the run
+    let mut snap = ready(true);
+    snap.console.state = State::Executing;
+    // The rig's clock since connect is far past the plan's end: not the plan time.
+    snap.console.joints.t_s = 42.0;
+    snap.console.motion = Some(MotionProgress {
+        t_s: 0.3,
+        total_s: 1.0,
+    });
+    let s = capture(&app, &snap, 80, 24);
+    assert!(s.contains("t 0.300 s (300/1000)"), "{s}");
+    // After the run the cursor is the operator's again.
+    snap.console.state = State::Done;
+    snap.console.motion = None;
+    let s = capture(&app, &snap, 80, 24);
+    assert!(s.contains("t 0.900 s (900/1000)"), "{s}");
+}
