@@ -15,6 +15,22 @@ pub enum TimeLaw {
     Trapezoidal { accel_fraction: f64 },
 }
 
+/// The law in words, as the task file names it (`quintic`, `cubic`, `trapezoidal, 25 %
+/// accelerating`): the screen shows no Rust debug text.
+impl std::fmt::Display for TimeLaw {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TimeLaw::Quintic => f.write_str("quintic"),
+            TimeLaw::Cubic => f.write_str("cubic"),
+            TimeLaw::Trapezoidal { accel_fraction } => write!(
+                f,
+                "trapezoidal, {} % accelerating",
+                crate::profile::readable(accel_fraction * 100.0)
+            ),
+        }
+    }
+}
+
 impl TimeLaw {
     /// (s, ds/du, d2s/du2) at u (clamped to [0, 1]).
     #[inline]

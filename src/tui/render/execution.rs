@@ -24,10 +24,15 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     // CiA 402's own names where they fit, else at most 10 columns.
     let long_names = axes_area.width >= 80;
     let drive_w = if long_names { 22 } else { 10 };
-    let mut head = vec!["", "axis", "mode", "drive", "pos", "f.err", "tau"];
+    // Rows mix rad and m: each row names its units where there is room for the column.
+    let units = axes_area.width >= 76;
+    let mut head = vec!["", "axis", "mode", "drive", "pos", "f.err", "tau N.m"];
     if wide {
         head.insert(5, "set");
-        head.insert(7, "vel");
+        head.insert(7, "vel /s");
+    }
+    if units {
+        head.push("units");
     }
     let header = Row::new(head).style(theme.title());
     let mut rows = Vec::new();
@@ -77,6 +82,9 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                     cells.insert(5, Cell::from(show(j.setpoint[i])));
                     cells.insert(7, Cell::from(show(j.velocity[i])));
                 }
+                if units {
+                    cells.push(Cell::from(if i < 3 { "rad" } else { "m" }).style(theme.dim()));
+                }
                 cells
             }
             JogTarget::Platform(_) => vec![
@@ -102,11 +110,14 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         Constraint::Length(drive_w),
         Constraint::Length(7),
         Constraint::Length(7),
-        Constraint::Length(6),
+        Constraint::Length(7),
     ];
     if wide {
         widths.insert(5, Constraint::Length(7));
         widths.insert(7, Constraint::Length(7));
+    }
+    if units {
+        widths.push(Constraint::Length(5));
     }
     let table = Table::new(rows, widths)
         .header(header)

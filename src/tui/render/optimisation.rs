@@ -72,12 +72,16 @@ pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme:
                 "iteration   {}   evaluations {}",
                 p.iteration, p.evaluations
             )));
+            // The phases resample the task, so the phase's best may rise a little: the panel
+            // shows the best so far, which never rises.
+            let best = best_so_far(c).unwrap_or(p.best_cost);
             lines.push(Line::from(vec![
-                Span::raw("best cost   "),
-                Span::styled(num(p.best_cost, 5), theme.title()),
+                Span::raw("best so far "),
+                Span::styled(num(best, 5), theme.title()),
+                Span::raw(format!(" (unitless; this phase {})", num(p.best_cost, 5))),
             ]));
             lines.push(Line::from(format!(
-                "  torque    {}   kappa {}",
+                "  terms     w1 tau/tau_max {}   w2 kappa/kappa_max {}",
                 num(p.torque_term, 5),
                 num(p.kappa_term, 5)
             )));
@@ -98,8 +102,12 @@ pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme:
 
     // Convergence: best cost against evaluations.
     let cblock = block("convergence: best cost vs evaluations", theme);
+    let mut low = f64::INFINITY;
     let hist: Vec<(f64, f64)> = thin(
-        c.history.iter().map(|&(e, cost)| (e as f64, cost)),
+        c.history.iter().map(|&(e, cost)| {
+            low = low.min(cost);
+            (e as f64, low)
+        }),
         c.history.len(),
         400,
     );
@@ -200,4 +208,14 @@ fn pareto(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
                 .labels(axis_labels(yb, 3)),
         );
     frame.render_widget(chart, area);
+}
+
+/// The lowest cost of the run so far (finite), over its history and its latest progress.
+fn best_so_far(c: &crate::console::Console) -> Option<f64> {
+    c.history
+        .iter()
+        .map(|h| h.1)
+        .chain(c.progress.as_ref().map(|p| p.best_cost))
+        .filter(|v| v.is_finite())
+        .reduce(f64::min)
 }

@@ -179,7 +179,11 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 let start = k.at(0.0).x;
                 let end = k.at(k.duration_s).x;
                 vec![
-                    Line::from(format!("{} s, {:?} law", num(k.duration_s, 2), k.time_law)),
+                    Line::from(format!(
+                        "{} s, {} time law",
+                        num(k.duration_s, 2),
+                        k.time_law
+                    )),
                     Line::from(format!(
                         "({}, {}) -> ({}, {}) m",
                         num(start[0], 3),

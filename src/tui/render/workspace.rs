@@ -244,10 +244,17 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         None => lines.push(Line::styled("no reachable configuration", theme.bad())),
     }
     lines.push(Line::from(""));
-    lines.push(Line::styled("guides + strokes  grey", theme.dim()));
-    lines.push(Line::styled("A-B cyan, B-C yellow", theme.fg(Color::Cyan)));
-    lines.push(Line::styled("platform green", theme.good()));
-    lines.push(Line::styled("task path magenta", theme.fg(Color::Magenta)));
+    if app.no_color {
+        // No colour words where there is no colour: say what the drawing holds.
+        lines.push(Line::from("drawn: guides + strokes,"));
+        lines.push(Line::from("links A-B and B-C, platform,"));
+        lines.push(Line::from("task path (NO_COLOR: alike)"));
+    } else {
+        lines.push(Line::styled("guides + strokes  grey", theme.dim()));
+        lines.push(Line::styled("A-B cyan, B-C yellow", theme.fg(Color::Cyan)));
+        lines.push(Line::styled("platform green", theme.good()));
+        lines.push(Line::styled("task path magenta", theme.fg(Color::Magenta)));
+    }
     lines.push(Line::styled(
         format!("dots: kappa > {}", num(limit, 1)),
         theme.bad(),

@@ -1,0 +1,106 @@
+//! Units and words on screen (issue 17, point 5): no Rust debug text, the best cost so far
+//! never rises, the optimiser's terms named as the cost's terms, units in the axes table, and
+//! NO_COLOR legends without colour words.
+
+use pkmctl::bench::tui as bench;
+use pkmctl::console::State;
+use pkmctl::profile::Profile;
+use pkmctl::resolve::{Phase, Progress};
+use pkmctl::tui::{App, TaskEntry, View, capture};
+use std::path::Path;
+
+fn profile() -> Profile {
+    Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap()
+}
+
+fn app(no_color: bool) -> App {
+    App::new(TaskEntry::list(Path::new("profiles/tasks")), no_color)
+}
+
+#[test]
+fn the_setup_view_names_every_tasks_time_law_in_words() {
+    let snap = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    let mut app = app(true);
+    assert!(!app.tasks.is_empty());
+    for i in 0..app.tasks.len() {
+        app.task_cursor = i;
+        let s = capture(&app, &snap, 80, 24);
+        let law = s
+            .lines()
+            .find(|l| l.contains("time law"))
+            .unwrap_or_else(|| panic!("no time law for task {i}:\n{s}"));
+        for debug in [
+            "{",
+            "}",
+            "Quintic",
+            "Cubic",
+            "Trapezoidal",
+            "accel_fraction",
+        ] {
+            assert!(!law.contains(debug), "debug text `{debug}`: {law}");
+        }
+    }
+}
+
+#[test]
+fn the_optimiser_shows_the_best_cost_so_far_which_never_rises() {
+    let mut snap = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    let c = &mut snap.console;
+    c.state = State::Planning;
+    // The run the issue saw: 0.849, then 0.855 in the next phase (a finer sampling), 0.851.
+    c.history = vec![(100, 0.9), (200, 0.849), (300, 0.855), (400, 0.851)];
+    c.progress = Some(Progress {
+        phase: Phase::Local,
+        iteration: 3,
+        evaluations: 400,
+        best_cost: 0.851,
+        torque_term: 0.45,
+        kappa_term: 0.401,
+        best_x: vec![0.0; 6],
+        elapsed_s: 1.0,
+    });
+    let mut app = app(true);
+    app.view = View::Optimisation;
+    let s = capture(&app, &snap, 120, 30);
+    assert!(s.contains("best so far 0.84900"), "{s}");
+    assert!(s.contains("this phase 0.85100"), "{s}");
+    assert!(s.contains("w1 tau/tau_max 0.45000"), "{s}");
+    assert!(s.contains("w2 kappa/kappa_max 0.40100"), "{s}");
+}
+
+#[test]
+fn the_axes_table_names_its_units() {
+    let snap = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    let mut app = app(true);
+    app.view = View::Execution;
+    let s = capture(&app, &snap, 200, 50);
+    let head = s.lines().find(|l| l.contains(" axis ")).unwrap();
+    assert!(head.contains("tau N.m") && head.contains("units"), "{head}");
+    // The axes table's own cell of the row (other panels share the line).
+    let row = |name: &str| -> String {
+        let l = s
+            .lines()
+            .find(|l| l.contains(&format!(" {name} ")))
+            .unwrap();
+        l.split('│')
+            .find(|cell| cell.contains(name))
+            .unwrap()
+            .trim_end()
+            .to_string()
+    };
+    assert!(row("theta1").ends_with("rad"), "{}", row("theta1"));
+    assert!(row("delta1").ends_with(" m"), "{}", row("delta1"));
+}
+
+#[test]
+fn no_color_legends_name_no_colour() {
+    let snap = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    for no_color in [true, false] {
+        let mut app = app(no_color);
+        app.view = View::Workspace;
+        let s = capture(&app, &snap, 120, 40);
+        let words = ["grey", "cyan", "yellow", "green", "magenta"];
+        let named = words.iter().any(|w| s.contains(w));
+        assert_eq!(named, !no_color, "NO_COLOR {no_color}:\n{s}");
+    }
+}
