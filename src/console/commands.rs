@@ -233,7 +233,7 @@ impl Console {
         if self.connected {
             fx.push(Effect::FaultReset);
         } else {
-            self.faults.clear();
+            self.clear_faults();
             let to = self.resting();
             self.go(to, "reset", fx);
         }
@@ -315,10 +315,12 @@ impl Console {
     }
 
     fn jog_stop(&mut self, name: &str, fx: &mut Fx) -> Result<(), Refusal> {
-        if self.state != State::Jogging {
-            return Err(refuse(name, "not jogging"));
+        // A jog key's release when the jog has already ended (the dead-man, a refusal) stops
+        // nothing and is no refusal: stopping is always allowed.
+        let _ = name;
+        if self.state == State::Jogging {
+            fx.push(Effect::JogStop);
         }
-        fx.push(Effect::JogStop);
         Ok(())
     }
 

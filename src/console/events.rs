@@ -163,7 +163,7 @@ impl Console {
             }
             Event::ResetDone(r) => match r {
                 Ok(()) => {
-                    self.faults.clear();
+                    self.clear_faults();
                     let to = self.resting();
                     self.go(to, "reset", &mut fx);
                 }

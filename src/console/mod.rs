@@ -177,6 +177,9 @@ pub struct Console {
     /// outside those motions).
     pub motion: Option<MotionProgress>,
     pub faults: Vec<String>,
+    /// Faults a reset acknowledged, oldest first (the last `KEEP_CLEARED`): the faults panel
+    /// keeps them, marked cleared, so a reset does not wipe what happened.
+    pub cleared_faults: Vec<String>,
     /// Why the console is in its state (the e-stop or fault reason, a refusal ...).
     pub reason: String,
     pub messages: Vec<String>,
@@ -211,6 +214,7 @@ impl Console {
             move_to_start_s: None,
             motion: None,
             faults: Vec::new(),
+            cleared_faults: Vec::new(),
             reason: String::new(),
             messages: Vec::new(),
             quit: false,
@@ -278,6 +282,16 @@ impl Console {
                 let to = self.resting();
                 self.go(to, "selection changed", fx);
             }
+        }
+    }
+
+    /// A reset acknowledges the faults: they leave the active list for the cleared history.
+    fn clear_faults(&mut self) {
+        const KEEP_CLEARED: usize = 100;
+        self.cleared_faults.append(&mut self.faults);
+        if self.cleared_faults.len() > KEEP_CLEARED {
+            self.cleared_faults
+                .drain(..self.cleared_faults.len() - KEEP_CLEARED);
         }
     }
 

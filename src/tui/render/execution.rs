@@ -179,8 +179,8 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
 
     let [faults_area, log_area] =
         Layout::horizontal([Constraint::Percentage(40), Constraint::Percentage(60)]).areas(bottom);
-    let faults: Vec<Line> = if c.faults.is_empty() {
-        vec![Line::styled("none", theme.good())]
+    let mut faults: Vec<Line> = if c.faults.is_empty() {
+        vec![Line::styled("none active", theme.good())]
     } else {
         c.faults
             .iter()
@@ -188,6 +188,13 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
             .map(|f| Line::styled(f.clone(), theme.bad()))
             .collect()
     };
+    // What a reset acknowledged stays, marked.
+    faults.extend(
+        c.cleared_faults
+            .iter()
+            .rev()
+            .map(|f| Line::styled(format!("cleared: {f}"), theme.dim())),
+    );
     frame.render_widget(
         Paragraph::new(faults)
             .wrap(Wrap { trim: true })
