@@ -156,9 +156,14 @@ impl Console {
             }
             Event::Fault(reason) => self.fault(reason, &mut fx),
             Event::Joints(j) => self.joints = j,
+            Event::MotionProgress(m) => {
+                if matches!(self.state, State::Moving | State::Executing) {
+                    self.motion = Some(m);
+                }
+            }
             Event::ResetDone(r) => match r {
                 Ok(()) => {
-                    self.faults.clear();
+                    self.clear_faults();
                     let to = self.resting();
                     self.go(to, "reset", &mut fx);
                 }

@@ -8,7 +8,8 @@
 //! Files: `command` (the commands and their text form), `commands` (what each does to the
 //! console), `effects` (effects, events and their errors), `events` (what each event does),
 //! `session` (the driver) and `handle` (what the faces hold), `recording` (what the session logs), `optimiser` (the optimiser and
-//! the Pareto sweep on their std threads), `opener` (how the session is handed a rig), `platform_jog` (its stepping task).
+//! the Pareto sweep on their std threads), `opener` (how the session is handed a rig), `platform_jog` (its stepping task), `preview`
+//! (what a motion command would move, for the faces to ask first).
 
 pub mod command;
 mod commands;
@@ -18,15 +19,17 @@ mod handle;
 pub mod opener;
 pub mod optimiser;
 mod platform_jog;
+mod preview;
 pub mod recording;
 pub mod session;
 
 pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
 pub use effects::{
-    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, ParetoSweep,
+    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
     PlatformJogError,
 };
 pub use events::move_to_start_text;
+pub use preview::MotionPreview;
 
 use crate::model::UnlockSet;
 use crate::plan::{CheckFailure, Plan, PlanningError, RigStanding};
@@ -170,7 +173,13 @@ pub struct Console {
     /// How long the move to the start under way (or the last one) takes (s), known once it
     /// is planned and checked, before it starts.
     pub move_to_start_s: Option<f64>,
+    /// The running move to the start or execution: where the rig is in its plan (None
+    /// outside those motions).
+    pub motion: Option<MotionProgress>,
     pub faults: Vec<String>,
+    /// Faults a reset acknowledged, oldest first (the last `KEEP_CLEARED`): the faults panel
+    /// keeps them, marked cleared, so a reset does not wipe what happened.
+    pub cleared_faults: Vec<String>,
     /// Why the console is in its state (the e-stop or fault reason, a refusal ...).
     pub reason: String,
     pub messages: Vec<String>,
@@ -203,7 +212,9 @@ impl Console {
             joints: JointView::default(),
             last_execution: None,
             move_to_start_s: None,
+            motion: None,
             faults: Vec::new(),
+            cleared_faults: Vec::new(),
             reason: String::new(),
             messages: Vec::new(),
             quit: false,
@@ -232,6 +243,9 @@ impl Console {
 
     fn go(&mut self, to: State, reason: impl Into<String>, fx: &mut Vec<Effect>) {
         let reason = reason.into();
+        if !matches!(to, State::Moving | State::Executing) {
+            self.motion = None;
+        }
         if self.state != to {
             fx.push(Effect::Transition {
                 from: self.state,
@@ -268,6 +282,16 @@ impl Console {
                 let to = self.resting();
                 self.go(to, "selection changed", fx);
             }
+        }
+    }
+
+    /// A reset acknowledges the faults: they leave the active list for the cleared history.
+    fn clear_faults(&mut self) {
+        const KEEP_CLEARED: usize = 100;
+        self.cleared_faults.append(&mut self.faults);
+        if self.cleared_faults.len() > KEEP_CLEARED {
+            self.cleared_faults
+                .drain(..self.cleared_faults.len() - KEEP_CLEARED);
         }
     }
 
