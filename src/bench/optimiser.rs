@@ -7,7 +7,9 @@
 use crate::model::{Task, UnlockSet};
 use crate::profile::Profile;
 use crate::resolve::study::study_cases;
-use crate::resolve::{Objective, OptimiseOptions, ProblemSpec, SchemeKind, Weights, optimise};
+use crate::resolve::{
+    LocalMethod, Objective, OptimiseOptions, ProblemSpec, SchemeKind, Weights, optimise,
+};
 use std::sync::atomic::AtomicBool;
 
 /// One row of the figures.
@@ -55,13 +57,15 @@ pub fn cases(max_via: usize) -> Vec<(UnlockSet, SchemeKind)> {
     c
 }
 
-/// Runs one case: `seeds` seeded runs with the default options, then long reference runs.
+/// Runs one case: `seeds` seeded runs with the default options and the `local` method, then
+/// long reference runs (the gradient method from many starts after a long global phase).
 pub fn run_case(
     profile: &Profile,
     task: &Task,
     (unlocked, scheme): (UnlockSet, SchemeKind),
     seeds: u64,
     reference_factor: usize,
+    local: LocalMethod,
 ) -> OptimiserRow {
     let spec = ProblemSpec {
         profile,
@@ -82,6 +86,7 @@ pub fn run_case(
     for seed in 1..=seeds.max(1) {
         let r = run(OptimiseOptions {
             seed,
+            local,
             ..OptimiseOptions::default()
         });
         costs.push(r.eval.cost);
@@ -103,6 +108,8 @@ pub fn run_case(
             population: Some(90),
             max_generations: 1000,
             stall_generations: 100,
+            local: LocalMethod::Gradient,
+            local_starts: 16,
             ..OptimiseOptions::default()
         });
         spent += r.evaluations.max(1);

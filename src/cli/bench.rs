@@ -50,6 +50,9 @@ pub struct BenchArgs {
     /// `optimiser`: the 3PRRR splines K = 1..N after the Table 5 rows (0: none).
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(0..=8))]
     pub max_via: u64,
+    /// `optimiser`: the local method of the seeded runs (gradient or direct), to compare them.
+    #[arg(long, default_value = "gradient", value_parser = ["gradient", "direct"])]
+    pub local: String,
 }
 
 pub fn machine_line() -> String {
@@ -242,14 +245,27 @@ fn bench_optimiser(a: &BenchArgs) -> anyhow::Result<i32> {
     let profile = load_profile(&a.profile.profile)?;
     let task = load_task("paper-line", &a.profile.profile)?;
     outln!(
-        "paper line, weighted objective; seeds 1..{}; reference: restarted long runs on {} times a seeded run's evaluations",
+        "paper line, weighted objective; seeds 1..{}, {} local method; reference: restarted long runs on {} times a seeded run's evaluations",
         a.seeds,
+        a.local,
         a.reference_factor
     )?;
     outln!()?;
     outln!("{TABLE_HEADER}")?;
     for case in cases(a.max_via as usize) {
-        let r = run_case(&profile, &task, case, a.seeds, a.reference_factor as usize);
+        let local = if a.local == "direct" {
+            pkmctl::resolve::LocalMethod::Direct
+        } else {
+            pkmctl::resolve::LocalMethod::Gradient
+        };
+        let r = run_case(
+            &profile,
+            &task,
+            case,
+            a.seeds,
+            a.reference_factor as usize,
+            local,
+        );
         outln!("{}", row(&r))?;
     }
     Ok(0)

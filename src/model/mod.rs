@@ -5,6 +5,7 @@
 //! parallel with one workspace per thread.
 
 mod conditioning;
+mod dual;
 mod dynamics;
 mod evaluate;
 mod forward;
@@ -15,6 +16,7 @@ mod unlock;
 mod vec2;
 
 pub use conditioning::{KappaParts, kappa, kappa_of};
+pub use dual::{DELTA_DIRECTIONS, Dual, SampleGradient, sample_gradient};
 pub use dynamics::{
     BodyJacobians, Jacobians, generalised_forces, jacobians, kinetic_energy_rate, motor_torques,
 };

@@ -2,6 +2,8 @@
 //! resulting trajectory; the optimiser (global then local) finds the best decision variables.
 //! CPU-heavy: runs on rayon/std threads, never on the async runtime.
 
+mod gradient;
+mod lp;
 mod nested;
 mod objective;
 mod optimise;
@@ -12,7 +14,7 @@ pub mod study;
 
 pub use nested::optimise;
 pub use objective::{CostEval, Objective, ObjectiveParseError, Problem, Weights};
-pub use optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, search};
+pub use optimise::{LocalMethod, OptimiseOptions, OptimiseResult, Phase, Progress, search};
 pub use pareto::ParetoPoint;
 pub use samplings::{COARSE_SAMPLES, FINE_SAMPLES, MID_SAMPLES, ProblemSpec, Samplings};
 pub use scheme::{DeltaSampler, SamplerKind, Scheme, SchemeKind, SchemeParseError, ongoing_deltas};

@@ -4,6 +4,7 @@
 //! non-smooth where the worst sample changes; direct search handles those kinks without
 //! gradients, and every result is re-evaluated at the fine sampling.
 
+use super::gradient;
 use super::objective::{CostEval, Problem};
 use crate::model::Workspace;
 use rayon::prelude::*;
@@ -58,6 +59,23 @@ pub struct OptimiseOptions {
     /// At most this many evaluations in the local phase (Nelder-Mead and the compass polish);
     /// unbounded by default.
     pub local_budget: usize,
+    /// The local phase's method.
+    pub local: LocalMethod,
+    /// The gradient method starts from this many points at most: the warm starts, then the
+    /// best distinct members of the population.
+    pub local_starts: usize,
+}
+
+/// How the local phase refines the global phase's best points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LocalMethod {
+    /// Nelder-Mead restarts on the mid sampling, then a compass polish on the fine one: no
+    /// derivatives.
+    Direct,
+    /// Sequential linear programming with a trust region on the epigraph form, with exact
+    /// derivatives, on the fine sampling (`gradient.rs`); the energy objective, not a max,
+    /// falls back to `Direct`.
+    Gradient,
 }
 
 impl Default for OptimiseOptions {
@@ -70,6 +88,8 @@ impl Default for OptimiseOptions {
             parallel: true,
             warm_starts: Vec::new(),
             local_budget: usize::MAX,
+            local: LocalMethod::Gradient,
+            local_starts: 4,
         }
     }
 }
@@ -304,9 +324,17 @@ pub fn search(
         }
     }
 
-    // Local phase on the fine sampling, from the best few distinct population members.
     let mut order: Vec<usize> = (0..np).collect();
     order.sort_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
+    if opts.local == LocalMethod::Gradient && gradient::supported(fine) {
+        let members: Vec<Vec<f64>> = order
+            .iter()
+            .filter(|&&i| scores[i].feasible())
+            .map(|&i| pop[i].clone())
+            .collect();
+        return gradient_phase(t, fine, opts, &members, &lo, &hi, cancelled, cancel);
+    }
+    // Local phase on the fine sampling, from the best few distinct population members.
     let mut starts: Vec<Vec<f64>> = Vec::new();
     for &i in &order {
         if starts.len() >= 2 || !scores[i].feasible() {
@@ -401,6 +429,88 @@ pub fn search(
         &best,
     );
     let best = t.best.clone().unwrap_or(best);
+    finish(t, best, cancelled)
+}
+
+/// The gradient local phase: sequential linear programming on the fine sampling from the warm
+/// starts and the best distinct members of the population (`members`, best first), each
+/// start farther than 1 cm (max norm) from the others; the lowest result stands.
+#[allow(clippy::too_many_arguments)]
+fn gradient_phase(
+    mut t: Tracker<'_>,
+    fine: &Problem,
+    opts: &OptimiseOptions,
+    members: &[Vec<f64>],
+    lo: &[f64],
+    hi: &[f64],
+    mut cancelled: bool,
+    cancel: &AtomicBool,
+) -> OptimiseResult {
+    let far = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+            > 0.01
+    };
+    let mut starts: Vec<Vec<f64>> = Vec::new();
+    let warm = opts.warm_starts.iter().filter(|w| w.len() == lo.len());
+    for x in warm.chain(members) {
+        if starts.len() >= opts.local_starts.max(1) {
+            break;
+        }
+        let mut x = x.clone();
+        project(&mut x, lo, hi);
+        if starts.iter().all(|s| far(s, &x)) {
+            starts.push(x);
+        }
+    }
+    t.local_end = t.evaluations.saturating_add(opts.local_budget);
+    let mut iteration = 0;
+    for x0 in starts {
+        if cancelled || cancel.load(Ordering::Relaxed) {
+            cancelled = true;
+            break;
+        }
+        let mut ws = Workspace::new();
+        let e0 = fine.cost(&x0, &mut ws);
+        t.evaluations += 1;
+        t.offer_scored(&x0, e0);
+        let base = t.evaluations;
+        let budget = t.local_end.saturating_sub(base);
+        let r = gradient::refine(
+            fine,
+            (x0, e0),
+            lo,
+            hi,
+            0.02,
+            budget,
+            cancel,
+            &mut |best, spent| {
+                t.evaluations = base + spent;
+                t.offer_scored(&best.0, best.1);
+                iteration += 1;
+                if iteration % 5 == 0 {
+                    t.report(Phase::Local, iteration, best);
+                }
+            },
+        );
+        t.evaluations = base + r.evaluations;
+        t.offer_scored(&r.x, r.eval);
+    }
+    if cancel.load(Ordering::Relaxed) {
+        cancelled = true;
+    }
+    let best = t
+        .best
+        .clone()
+        .unwrap_or_else(|| (Vec::new(), CostEval::infeasible()));
+    let phase = if cancelled {
+        Phase::Cancelled
+    } else {
+        Phase::Done
+    };
+    t.report(phase, iteration, &best);
     finish(t, best, cancelled)
 }
 

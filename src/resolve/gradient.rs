@@ -1,0 +1,433 @@
+//! The gradient-based local method: sequential linear programming with a trust region on the
+//! epigraph form of the cost (the paper's SQP, with exact derivatives). The cost is
+//! a1 max|tau| + a2 max kappa over the samples; written as minimise a1 t1 + a2 t2 subject to
+//! every sample's |tau_j| <= t1 and kappa <= t2, each step linearises the samples near either
+//! maximum (their torques and kappa with exact derivatives from the model's dual numbers,
+//! chained through the scheme's deltas, which are linear in the decision variables) and solves
+//! the linear program for the step within a box (the strokes, and the trust region); the true
+//! cost on the same sampling accepts or refuses it, and the box grows or shrinks by how well
+//! the linear model predicted the decrease. A max-type cost's optimum sits on a kink where
+//! several samples tie: the linear program finds that corner directly, where a derivative-free
+//! search walks towards it along the ridge.
+
+use super::lp;
+use super::objective::{CostEval, Objective, Problem};
+use super::scheme::SchemeKind;
+use crate::model::{
+    DELTA_DIRECTIONS, Trace, TrajectoryInput, Workspace, evaluate_trajectory, sample_gradient,
+};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The local method applies: a max-type objective (not the energy integral) with variables.
+pub(crate) fn supported(p: &Problem) -> bool {
+    p.objective != Objective::Energy && p.scheme.n_vars() > 0
+}
+
+/// The weights of the two maxima in the cost.
+fn scales(p: &Problem) -> (f64, f64) {
+    let w = &p.weights;
+    match p.objective {
+        Objective::Weighted => (w.w_torque / w.torque_norm_nm, w.w_kappa / w.kappa_norm),
+        Objective::Torque => (1.0 / w.torque_norm_nm, 0.0),
+        Objective::Kappa => (0.0, 1.0 / w.kappa_norm),
+        Objective::Energy => (0.0, 0.0),
+    }
+}
+
+/// Which epigraph variable a row bounds.
+#[derive(Clone, Copy, PartialEq)]
+enum Bound {
+    Torque,
+    Kappa,
+    /// A stroke limit between the knots (no epigraph variable).
+    Stroke,
+}
+
+/// The linear model at one point: rows `g.d - t <= r` (r >= 0 at d = 0).
+struct Linear {
+    rows: Vec<(Vec<f64>, f64, Bound)>,
+}
+
+/// A sample is linearised where its value is a local maximum over the samples within this
+/// fraction of the range below the maximum (its neighbours too: the peak moves between samples).
+const NEAR_MAX: f64 = 0.3;
+/// Stroke rows where a spline's delta has an extremum within this of a stroke end (m).
+const NEAR_STROKE_M: f64 = 0.03;
+
+/// Local maxima of `v` (indices) within `NEAR_MAX` of its range below the maximum, with their
+/// neighbours.
+fn peaks(v: &[f64], out: &mut Vec<usize>) {
+    let n = v.len();
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let floor = hi - NEAR_MAX * (hi - lo);
+    for k in 0..n {
+        let left = if k > 0 { v[k - 1] } else { f64::NEG_INFINITY };
+        let right = if k + 1 < n {
+            v[k + 1]
+        } else {
+            f64::NEG_INFINITY
+        };
+        if v[k] >= floor && v[k] >= left && v[k] >= right {
+            for q in k.saturating_sub(1)..(k + 2).min(n) {
+                out.push(q);
+            }
+        }
+    }
+}
+
+/// The derivative of each chain's delta, rate and acceleration at `t_s` with respect to the
+/// value at each of the scheme's points (the same for every chain: x is points major).
+fn basis(p: &Problem, t_s: f64, unit: &mut [f64]) -> Vec<[f64; 3]> {
+    let m = p.scheme.unlocked.len();
+    let points = p.scheme.n_vars() / m;
+    let c0 = p.scheme.unlocked.chains().next().unwrap_or(1) - 1;
+    unit.fill(0.0);
+    (0..points)
+        .map(|q| {
+            unit[q * m] = 1.0;
+            let d = p.scheme.deltas(unit, t_s);
+            unit[q * m] = 0.0;
+            [d.delta_m[c0], d.delta_dot[c0], d.delta_ddot[c0]]
+        })
+        .collect()
+}
+
+/// Linearise the cost of `p` at x; None where x is infeasible.
+fn linearise(p: &Problem, x: &[f64], ws: &mut Workspace, trace: &mut Trace) -> Option<Linear> {
+    let (a1, a2) = scales(p);
+    let scheme = &p.scheme;
+    let t_s = &p.samples.t_s;
+    let input = TrajectoryInput {
+        count_prismatic: scheme.moves_prismatic(),
+    };
+    let m = &p.manipulator;
+    let ev = evaluate_trajectory(
+        m,
+        &p.samples,
+        |k| scheme.deltas(x, t_s[k]),
+        input,
+        ws,
+        Some(trace),
+    )
+    .ok()?;
+    if ev.singular || !ev.max_torque_nm.is_finite() || !ev.max_kappa.is_finite() {
+        return None;
+    }
+    let n = scheme.n_vars();
+    let chains: Vec<usize> = scheme.unlocked.chains().map(|c| c - 1).collect();
+    let mm = chains.len();
+    let counted: Vec<usize> = (0..trace.n_theta)
+        .filter(|&j| j < 3 || input.count_prismatic)
+        .collect();
+    // The samples near each maximum.
+    let mut torque_at: Vec<(usize, usize)> = Vec::new();
+    let mut buf = Vec::new();
+    if a1 > 0.0 {
+        let mut all = Vec::new();
+        for &j in &counted {
+            all.extend(trace.tau_nm.iter().map(|t| t[j].abs()));
+        }
+        // One range for every joint: the maximum is over all of them.
+        let hi = all.iter().copied().fold(0.0, f64::max);
+        for &j in &counted {
+            let v: Vec<f64> = trace.tau_nm.iter().map(|t| t[j].abs()).collect();
+            buf.clear();
+            peaks(&v, &mut buf);
+            torque_at.extend(
+                buf.iter()
+                    .filter(|&&k| v[k] >= (1.0 - NEAR_MAX) * hi)
+                    .map(|&k| (k, j)),
+            );
+        }
+    }
+    let mut kappa_at = Vec::new();
+    if a2 > 0.0 {
+        peaks(&trace.kappa, &mut kappa_at);
+    }
+    let mut samples: Vec<usize> = torque_at
+        .iter()
+        .map(|&(k, _)| k)
+        .chain(kappa_at.iter().copied())
+        .collect();
+    samples.sort_unstable();
+    samples.dedup();
+    let mut unit = vec![0.0; n];
+    let mut rows = Vec::new();
+    // d(quantity)/dx from its derivatives along the nine delta directions.
+    let chain_rule = |dq: &[f64; DELTA_DIRECTIONS], b: &[[f64; 3]]| -> Vec<f64> {
+        let mut g = vec![0.0; n];
+        for (q, bq) in b.iter().enumerate() {
+            for (ci, &c) in chains.iter().enumerate() {
+                g[q * mm + ci] = dq[c] * bq[0] + dq[3 + c] * bq[1] + dq[6 + c] * bq[2];
+            }
+        }
+        g
+    };
+    for &k in &samples {
+        let d = scheme.deltas(x, t_s[k]);
+        let sg = sample_gradient(m, &p.samples.points[k], &d).ok()?;
+        let b = basis(p, t_s[k], &mut unit);
+        for &(_, j) in torque_at.iter().filter(|&&(kk, _)| kk == k) {
+            let tau = trace.tau_nm[k][j];
+            let s = if tau < 0.0 { -1.0 } else { 1.0 };
+            let g: Vec<f64> = chain_rule(&sg.dtau_nm[j], &b)
+                .iter()
+                .map(|v| s * a1 * v)
+                .collect();
+            rows.push((g, a1 * (ev.max_torque_nm - tau.abs()), Bound::Torque));
+        }
+        if kappa_at.contains(&k) {
+            let g: Vec<f64> = chain_rule(&sg.dkappa, &b).iter().map(|v| a2 * v).collect();
+            rows.push((g, a2 * (ev.max_kappa - trace.kappa[k]), Bound::Kappa));
+        }
+    }
+    // A spline can pass beyond the stroke between its knots: its extrema near a stroke end
+    // bound the step (the knots themselves are bounded as variables).
+    if matches!(scheme.kind, SchemeKind::OngoingSpline { .. }) {
+        let [lo, hi] = scheme.stroke_m;
+        for (ci, &c) in chains.iter().enumerate() {
+            let v: Vec<f64> = trace.delta_m.iter().map(|d| d[c]).collect();
+            for k in 1..v.len().saturating_sub(1) {
+                let top = v[k] >= v[k - 1] && v[k] >= v[k + 1] && hi - v[k] < NEAR_STROKE_M;
+                let bottom = v[k] <= v[k - 1] && v[k] <= v[k + 1] && v[k] - lo < NEAR_STROKE_M;
+                if !(top || bottom) {
+                    continue;
+                }
+                let b = basis(p, t_s[k], &mut unit);
+                let s = if top { 1.0 } else { -1.0 };
+                let mut g = vec![0.0; n];
+                for (q, bq) in b.iter().enumerate() {
+                    g[q * mm + ci] = s * bq[0];
+                }
+                let r = if top { hi - v[k] } else { v[k] - lo };
+                rows.push((g, r.max(0.0), Bound::Stroke));
+            }
+        }
+    }
+    Some(Linear { rows })
+}
+
+/// The step of the linear model within [l, u] (l <= 0 <= u) and its predicted decrease.
+fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
+    let n = l.len();
+    let has = |b: Bound| lin.rows.iter().any(|r| r.1.is_finite() && r.2 == b);
+    let (has_t, has_k) = (has(Bound::Torque), has(Bound::Kappa));
+    // Columns: d+ (n), d- (n), then t+ and t- of each epigraph variable present.
+    let t_col = 2 * n;
+    let k_col = t_col + if has_t { 2 } else { 0 };
+    let width = k_col + if has_k { 2 } else { 0 };
+    let mut a = Vec::with_capacity(lin.rows.len() + 2 * n);
+    let mut b = Vec::with_capacity(a.capacity());
+    for (g, r, bound) in &lin.rows {
+        let mut row = vec![0.0; width];
+        for j in 0..n {
+            row[j] = g[j];
+            row[n + j] = -g[j];
+        }
+        match bound {
+            Bound::Torque => {
+                row[t_col] = -1.0;
+                row[t_col + 1] = 1.0;
+            }
+            Bound::Kappa => {
+                row[k_col] = -1.0;
+                row[k_col + 1] = 1.0;
+            }
+            Bound::Stroke => {}
+        }
+        a.push(row);
+        b.push(*r);
+    }
+    for j in 0..n {
+        let mut up = vec![0.0; width];
+        up[j] = 1.0;
+        a.push(up);
+        b.push(u[j]);
+        let mut down = vec![0.0; width];
+        down[n + j] = 1.0;
+        a.push(down);
+        b.push(-l[j]);
+    }
+    let mut c = vec![0.0; width];
+    if has_t {
+        c[t_col] = -1.0;
+        c[t_col + 1] = 1.0;
+    }
+    if has_k {
+        c[k_col] = -1.0;
+        c[k_col + 1] = 1.0;
+    }
+    let z = lp::maximise(&c, &a, &b, 50 * (a.len() + width))?;
+    let d: Vec<f64> = (0..n)
+        .map(|j| (z[j] - z[n + j]).clamp(l[j], u[j]))
+        .collect();
+    // c.z = -(t1 + t2): the decrease the linear model predicts.
+    let pred = c.iter().zip(&z).map(|(c, z)| c * z).sum::<f64>();
+    Some((d, pred))
+}
+
+/// What one local run found and spent.
+pub(crate) struct Refined {
+    pub x: Vec<f64>,
+    pub eval: CostEval,
+    pub evaluations: usize,
+    pub iterations: usize,
+}
+
+/// Sequential linear programming from `start` on `p` within the box [lo, hi], until the trust
+/// region is below `min_step_m` or `budget` evaluations are spent (a linearisation counts as
+/// two: the traced evaluation and the dual-number samples, about one evaluation's work).
+/// `on_iteration` sees the best point after every step.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn refine(
+    p: &Problem,
+    start: (Vec<f64>, CostEval),
+    lo: &[f64],
+    hi: &[f64],
+    first_step_m: f64,
+    budget: usize,
+    cancel: &AtomicBool,
+    on_iteration: &mut dyn FnMut(&(Vec<f64>, CostEval), usize),
+) -> Refined {
+    let mut ws = Workspace::new();
+    let mut trace = Trace::default();
+    let (mut x, mut e) = start;
+    let mut evaluations = 0;
+    let mut iterations = 0;
+    let mut radius = first_step_m;
+    let mut lin: Option<Linear> = None;
+    let min_step_m = 1e-8;
+    while radius > min_step_m && evaluations < budget && e.feasible() {
+        if cancel.load(Ordering::Relaxed) {
+            break;
+        }
+        if lin.is_none() {
+            lin = linearise(p, &x, &mut ws, &mut trace);
+            evaluations += 2;
+        }
+        let Some(model) = &lin else { break };
+        let l: Vec<f64> = (0..x.len())
+            .map(|j| (lo[j] - x[j]).max(-radius).min(0.0))
+            .collect();
+        let u: Vec<f64> = (0..x.len())
+            .map(|j| (hi[j] - x[j]).min(radius).max(0.0))
+            .collect();
+        let Some((d, pred)) = step(model, &l, &u) else {
+            break;
+        };
+        iterations += 1;
+        // No decrease left in the linear model: a stationary point of the max, to rounding.
+        if pred <= 1e-12 * e.cost.abs().max(1e-9) {
+            break;
+        }
+        let xn: Vec<f64> = (0..x.len())
+            .map(|j| (x[j] + d[j]).clamp(lo[j], hi[j]))
+            .collect();
+        let en = p.cost(&xn, &mut ws);
+        evaluations += 1;
+        let actual = e.cost - en.cost;
+        let ratio = if en.feasible() { actual / pred } else { -1.0 };
+        let length = d.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        if ratio > 1e-2 {
+            x = xn;
+            e = en;
+            lin = None;
+            if ratio > 0.75 && length >= 0.99 * radius {
+                radius = (2.0 * radius).min(0.2);
+            } else if ratio < 0.25 {
+                radius = 0.5 * length.min(radius);
+            }
+        } else {
+            radius = 0.5 * length.min(radius);
+        }
+        on_iteration(&(x.clone(), e), evaluations);
+    }
+    Refined {
+        x,
+        eval: e,
+        evaluations,
+        iterations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Task, UnlockSet};
+    use crate::profile::{Profile, TaskFile};
+    use crate::resolve::Weights;
+    use std::path::Path;
+
+    fn problem(kind: SchemeKind, n: usize) -> Problem {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles");
+        let p = Profile::load(&dir.join("usp-3prrr.toml")).unwrap();
+        let task = Task::from_file(&TaskFile::load(&dir.join("tasks/paper-line.toml")).unwrap());
+        Problem::new(
+            &p,
+            &task,
+            UnlockSet::ALL,
+            kind,
+            Objective::Weighted,
+            Weights::from(&p.cost),
+            n,
+        )
+    }
+
+    /// The rows' gradients (exact, from dual numbers through the scheme) against central
+    /// differences of the sampled torque and kappa, for every scheme with variables.
+    #[test]
+    fn the_linear_model_has_the_costs_exact_derivatives() {
+        for kind in [
+            SchemeKind::Prepositioning,
+            SchemeKind::Ongoing,
+            SchemeKind::OngoingSpline { via: 3 },
+        ] {
+            let p = problem(kind, 201);
+            let n = p.scheme.n_vars();
+            let x: Vec<f64> = (0..n)
+                .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
+                .collect();
+            let (a1, a2) = scales(&p);
+            let mut ws = Workspace::new();
+            let mut trace = Trace::default();
+            let lin = linearise(&p, &x, &mut ws, &mut trace).unwrap();
+            let ev = p.cost(&x, &mut ws);
+            let ev = ev.evaluation.unwrap();
+            // The row of the maximum torque sample (r = 0) predicts the first-order change of
+            // the maximum along each axis; so does the kappa row of the max-kappa sample.
+            for (bound, value, scale) in [
+                (Bound::Torque, ev.max_torque_nm, a1),
+                (Bound::Kappa, ev.max_kappa, a2),
+            ] {
+                let (g, _, _) = lin
+                    .rows
+                    .iter()
+                    .find(|r| r.2 == bound && r.1 == 0.0)
+                    .expect("a row at the maximum");
+                for j in 0..n {
+                    let h = 1e-6;
+                    let mut at = |v: f64| {
+                        let mut y = x.clone();
+                        y[j] += v;
+                        let e = p.cost(&y, &mut ws).evaluation.unwrap();
+                        if bound == Bound::Torque {
+                            e.max_torque_nm
+                        } else {
+                            e.max_kappa
+                        }
+                    };
+                    let fd = (at(h) - at(-h)) / (2.0 * h) * scale;
+                    assert!(
+                        (fd - g[j]).abs() <= 1e-5 * (1.0 + g[j].abs()),
+                        "{kind} {j}: exact {} vs central difference {fd} (value {value})",
+                        g[j]
+                    );
+                }
+            }
+        }
+    }
+}
