@@ -153,6 +153,7 @@ fn bench_study(a: &BenchArgs) -> anyhow::Result<i32> {
         profile: a.profile.clone(),
         task: "paper-line".into(),
         all_unlock_sets: false,
+        schemes: "paper".into(),
         seed: 1,
         json: false,
     };

@@ -7,7 +7,7 @@ use pkmctl::console::{PARETO_POINTS, PARETO_RANGE};
 use pkmctl::model::{Task, UnlockSet};
 use pkmctl::plan::{Plan, PlanSummary};
 use pkmctl::profile::Profile;
-use pkmctl::resolve::study::{StudyRow, run_study, study_cases};
+use pkmctl::resolve::study::{StudyRow, run_study, study_cases_with_splines};
 use pkmctl::resolve::{
     FINE_SAMPLES, Objective, OptimiseOptions, Phase, Problem, ProblemSpec, SchemeKind, Weights,
     optimise,
@@ -442,6 +442,9 @@ pub struct StudyArgs {
     /// Add the unlock sets {2}, {3}, {1,3}, {2,3}.
     #[arg(long)]
     pub all_unlock_sets: bool,
+    /// `paper`: Table 5's schemes; `all`: also ongoing-spline:1..8 after each ongoing row.
+    #[arg(long, default_value = "paper", value_parser = ["paper", "all"])]
+    pub schemes: String,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[arg(long)]
@@ -456,7 +459,9 @@ pub fn run_study_rows(a: &StudyArgs) -> anyhow::Result<(Vec<StudyRow>, f64)> {
         seed: a.seed,
         ..OptimiseOptions::default()
     };
-    let rows = run_study(&profile, &task, &study_cases(a.all_unlock_sets), &opts);
+    let max_via = if a.schemes == "all" { 8 } else { 0 };
+    let cases = study_cases_with_splines(a.all_unlock_sets, max_via);
+    let rows = run_study(&profile, &task, &cases, &opts);
     Ok((rows, t0.elapsed().as_secs_f64()))
 }
 

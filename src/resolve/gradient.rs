@@ -189,9 +189,17 @@ fn linearise(p: &Problem, x: &[f64], ws: &mut Workspace, trace: &mut Trace) -> O
     // bound the step (the knots themselves are bounded as variables).
     if matches!(scheme.kind, SchemeKind::OngoingSpline { .. }) {
         let [lo, hi] = scheme.stroke_m;
+        // A chain flat at a stroke end is an extremum at every sample: there, rows a few per
+        // spline segment apart (a knot moved inwards lifts its neighbours' segments).
+        let points = n / mm.max(1);
+        let stride = (t_s.len() / (4 * points)).max(1);
         for (ci, &c) in chains.iter().enumerate() {
             let v: Vec<f64> = trace.delta_m.iter().map(|d| d[c]).collect();
             for k in 1..v.len().saturating_sub(1) {
+                let strict = v[k] != v[k - 1] || v[k] != v[k + 1];
+                if !strict && k % stride != 0 {
+                    continue;
+                }
                 let top = v[k] >= v[k - 1] && v[k] >= v[k + 1] && hi - v[k] < NEAR_STROKE_M;
                 let bottom = v[k] <= v[k - 1] && v[k] <= v[k + 1] && v[k] - lo < NEAR_STROKE_M;
                 if !(top || bottom) {
@@ -275,11 +283,10 @@ pub(crate) struct Refined {
     pub x: Vec<f64>,
     pub eval: CostEval,
     pub evaluations: usize,
-    pub iterations: usize,
 }
 
-/// Sequential linear programming from `start` on `p` within the box [lo, hi], until the trust
-/// region is below `min_step_m` or `budget` evaluations are spent (a linearisation counts as
+/// Sequential linear programming from `start` on `p` within the box [lo, hi], the trust region
+/// first `first_step_m` wide (max norm), until it is below `min_step_m` or `budget` evaluations are spent (a linearisation counts as
 /// two: the traced evaluation and the dual-number samples, about one evaluation's work).
 /// `on_iteration` sees the best point after every step.
 #[allow(clippy::too_many_arguments)]
@@ -288,7 +295,7 @@ pub(crate) fn refine(
     start: (Vec<f64>, CostEval),
     lo: &[f64],
     hi: &[f64],
-    first_step_m: f64,
+    [first_step_m, min_step_m]: [f64; 2],
     budget: usize,
     cancel: &AtomicBool,
     on_iteration: &mut dyn FnMut(&(Vec<f64>, CostEval), usize),
@@ -297,10 +304,8 @@ pub(crate) fn refine(
     let mut trace = Trace::default();
     let (mut x, mut e) = start;
     let mut evaluations = 0;
-    let mut iterations = 0;
     let mut radius = first_step_m;
     let mut lin: Option<Linear> = None;
-    let min_step_m = 1e-8;
     while radius > min_step_m && evaluations < budget && e.feasible() {
         if cancel.load(Ordering::Relaxed) {
             break;
@@ -319,9 +324,8 @@ pub(crate) fn refine(
         let Some((d, pred)) = step(model, &l, &u) else {
             break;
         };
-        iterations += 1;
         // No decrease left in the linear model: a stationary point of the max, to rounding.
-        if pred <= 1e-12 * e.cost.abs().max(1e-9) {
+        if pred <= 1e-10 * e.cost.abs().max(1e-9) {
             break;
         }
         let xn: Vec<f64> = (0..x.len())
@@ -350,7 +354,6 @@ pub(crate) fn refine(
         x,
         eval: e,
         evaluations,
-        iterations,
     }
 }
 

@@ -332,7 +332,7 @@ pub fn search(
             .filter(|&&i| scores[i].feasible())
             .map(|&i| pop[i].clone())
             .collect();
-        return gradient_phase(t, fine, opts, &members, &lo, &hi, cancelled, cancel);
+        return gradient_phase(t, mid, fine, opts, &members, &lo, &hi, cancelled, cancel);
     }
     // Local phase on the fine sampling, from the best few distinct population members.
     let mut starts: Vec<Vec<f64>> = Vec::new();
@@ -432,12 +432,14 @@ pub fn search(
     finish(t, best, cancelled)
 }
 
-/// The gradient local phase: sequential linear programming on the fine sampling from the warm
-/// starts and the best distinct members of the population (`members`, best first), each
-/// start farther than 1 cm (max norm) from the others; the lowest result stands.
+/// The gradient local phase: sequential linear programming on the mid sampling from the warm
+/// starts and the best distinct members of the population (`members`, best first), each start
+/// farther than 1 cm (max norm) from the others; then on the fine sampling from the best two
+/// of those results (scored on the fine sampling), to 0.1 um. The lowest result stands.
 #[allow(clippy::too_many_arguments)]
 fn gradient_phase(
     mut t: Tracker<'_>,
+    mid: &Problem,
     fine: &Problem,
     opts: &OptimiseOptions,
     members: &[Vec<f64>],
@@ -467,23 +469,57 @@ fn gradient_phase(
     }
     t.local_end = t.evaluations.saturating_add(opts.local_budget);
     let mut iteration = 0;
+    let mut ws = Workspace::new();
+    // Each start on the mid sampling; its result scored on the fine one.
+    let mut results: Vec<(Vec<f64>, CostEval)> = Vec::new();
     for x0 in starts {
         if cancelled || cancel.load(Ordering::Relaxed) {
             cancelled = true;
             break;
         }
-        let mut ws = Workspace::new();
-        let e0 = fine.cost(&x0, &mut ws);
+        let e0 = mid.cost(&x0, &mut ws);
         t.evaluations += 1;
-        t.offer_scored(&x0, e0);
+        let base = t.evaluations;
+        let budget = t.local_end.saturating_sub(base);
+        let r = gradient::refine(
+            mid,
+            (x0, e0),
+            lo,
+            hi,
+            [0.02, 1e-5],
+            budget,
+            cancel,
+            &mut |_, _| iteration += 1,
+        );
+        t.evaluations = base + r.evaluations;
+        let e = fine.cost(&r.x, &mut ws);
+        t.evaluations += 1;
+        t.offer_scored(&r.x, e);
+        t.report(Phase::Local, iteration, &(r.x.clone(), e));
+        results.push((r.x, e));
+    }
+    results.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+    // The best seen so far (a warm start scored on the fine sampling can be lower still).
+    if let Some(b) = t.best.clone() {
+        results.insert(0, b);
+    }
+    let mut polished: Vec<Vec<f64>> = Vec::new();
+    for start in results {
+        if polished.len() >= 2 || cancelled || cancel.load(Ordering::Relaxed) {
+            break;
+        }
+        if !start.1.feasible() || polished.iter().any(|p| !far(p, &start.0)) {
+            continue;
+        }
+        polished.push(start.0.clone());
         let base = t.evaluations;
         let budget = t.local_end.saturating_sub(base);
         let r = gradient::refine(
             fine,
-            (x0, e0),
+            start,
             lo,
             hi,
-            0.02,
+            [1e-3, 1e-7],
             budget,
             cancel,
             &mut |best, spent| {

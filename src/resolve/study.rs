@@ -76,6 +76,22 @@ pub fn study_cases(all_unlock_sets: bool) -> Vec<(UnlockSet, SchemeKind)> {
     cases
 }
 
+/// `study_cases`, with the ongoing-spline:K rows (K = 1..=`max_via`) after each machine's
+/// ongoing row: the richer schemes beside the paper's.
+pub fn study_cases_with_splines(
+    all_unlock_sets: bool,
+    max_via: usize,
+) -> Vec<(UnlockSet, SchemeKind)> {
+    let mut cases = Vec::new();
+    for (unlocked, kind) in study_cases(all_unlock_sets) {
+        cases.push((unlocked, kind));
+        if kind == SchemeKind::Ongoing {
+            cases.extend((1..=max_via).map(|via| (unlocked, SchemeKind::OngoingSpline { via })));
+        }
+    }
+    cases
+}
+
 /// Optimise every case (in parallel) with the paper's weighted objective.
 pub fn run_study(
     profile: &Profile,
