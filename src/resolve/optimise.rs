@@ -6,6 +6,7 @@
 
 use super::gradient;
 use super::objective::{CostEval, Problem};
+use super::scheme::SchemeKind;
 use crate::model::Workspace;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -432,6 +433,9 @@ pub fn search(
     finish(t, best, cancelled)
 }
 
+/// The largest random bend of a spline's warm start (m, each knot).
+const BEND_M: f64 = 0.03;
+
 /// The gradient local phase: sequential linear programming on the mid sampling from the warm
 /// starts and the best distinct members of the population (`members`, best first), each start
 /// farther than 1 cm (max norm) from the others; then on the fine sampling from the best two
@@ -465,6 +469,28 @@ fn gradient_phase(
         project(&mut x, lo, hi);
         if starts.iter().all(|s| far(s, &x)) {
             starts.push(x);
+        }
+    }
+    // A contained scheme's optimum, lifted, is often a stationary point of the richer scheme
+    // too (the directions that bend its motion are unused there): a spline also starts from
+    // seeded random bends of its warm starts.
+    if matches!(fine.scheme.kind, SchemeKind::OngoingSpline { .. }) {
+        let mut rng = Rng(opts.seed ^ 0x5DEE_CE66_D1CE_4E5B);
+        let warm: Vec<Vec<f64>> = opts
+            .warm_starts
+            .iter()
+            .filter(|w| w.len() == lo.len())
+            .cloned()
+            .collect();
+        for w in &warm {
+            for _ in 0..opts.local_starts {
+                let mut x: Vec<f64> = w
+                    .iter()
+                    .map(|v| v + BEND_M * (2.0 * rng.uniform() - 1.0))
+                    .collect();
+                project(&mut x, lo, hi);
+                starts.push(x);
+            }
         }
     }
     t.local_end = t.evaluations.saturating_add(opts.local_budget);
