@@ -235,6 +235,7 @@ mod tests {
     /// Exact derivatives: the dual numbers' against central differences of the f64 model, for
     /// every unlock set, at samples along the paper's line with moving prismatic axes.
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn dual_derivatives_of_torques_and_kappa_match_central_differences() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles");
         let p = Profile::load(&dir.join("usp-3prrr.toml")).unwrap();

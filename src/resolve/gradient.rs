@@ -278,6 +278,9 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
     Some((d, pred))
 }
 
+/// A point and its score.
+pub(crate) type Best = (Vec<f64>, CostEval);
+
 /// What one local run found and spent.
 pub(crate) struct Refined {
     pub x: Vec<f64>,
@@ -298,7 +301,7 @@ pub(crate) fn refine(
     [first_step_m, min_step_m]: [f64; 2],
     budget: usize,
     cancel: &AtomicBool,
-    on_iteration: &mut dyn FnMut(&(Vec<f64>, CostEval), usize),
+    on_iteration: &mut dyn FnMut(&Best, usize),
 ) -> Refined {
     let mut ws = Workspace::new();
     let mut trace = Trace::default();

@@ -489,7 +489,19 @@ fn gradient_phase(
                     .map(|v| v + BEND_M * (2.0 * rng.uniform() - 1.0))
                     .collect();
                 project(&mut x, lo, hi);
-                starts.push(x);
+                // A bend can carry the spline past a stroke end between its knots (a chain
+                // at its end often is): halve it until the start is feasible.
+                let mut ws = Workspace::new();
+                for _ in 0..6 {
+                    t.evaluations += 1;
+                    if mid.cost(&x, &mut ws).feasible() {
+                        starts.push(x);
+                        break;
+                    }
+                    for (v, &wv) in x.iter_mut().zip(w) {
+                        *v = wv + 0.5 * (*v - wv);
+                    }
+                }
             }
         }
     }
