@@ -4,7 +4,9 @@
 //! non-smooth where the worst sample changes; direct search handles those kinks without
 //! gradients, and every result is re-evaluated at the fine sampling.
 
+use super::gradient;
 use super::objective::{CostEval, Problem};
+use super::scheme::SchemeKind;
 use crate::model::Workspace;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -58,6 +60,23 @@ pub struct OptimiseOptions {
     /// At most this many evaluations in the local phase (Nelder-Mead and the compass polish);
     /// unbounded by default.
     pub local_budget: usize,
+    /// The local phase's method.
+    pub local: LocalMethod,
+    /// The gradient method starts from this many points at most: the warm starts, then the
+    /// best distinct members of the population.
+    pub local_starts: usize,
+}
+
+/// How the local phase refines the global phase's best points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LocalMethod {
+    /// Nelder-Mead restarts on the mid sampling, then a compass polish on the fine one: no
+    /// derivatives.
+    Direct,
+    /// Sequential linear programming with a trust region on the epigraph form, with exact
+    /// derivatives, on the fine sampling (`gradient.rs`); the energy objective, not a max,
+    /// falls back to `Direct`.
+    Gradient,
 }
 
 impl Default for OptimiseOptions {
@@ -70,6 +89,8 @@ impl Default for OptimiseOptions {
             parallel: true,
             warm_starts: Vec::new(),
             local_budget: usize::MAX,
+            local: LocalMethod::Gradient,
+            local_starts: 4,
         }
     }
 }
@@ -304,9 +325,17 @@ pub fn search(
         }
     }
 
-    // Local phase on the fine sampling, from the best few distinct population members.
     let mut order: Vec<usize> = (0..np).collect();
     order.sort_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
+    if opts.local == LocalMethod::Gradient && gradient::supported(fine) {
+        let members: Vec<Vec<f64>> = order
+            .iter()
+            .filter(|&&i| scores[i].feasible())
+            .map(|&i| pop[i].clone())
+            .collect();
+        return gradient_phase(t, mid, fine, opts, &members, &lo, &hi, cancelled, cancel);
+    }
+    // Local phase on the fine sampling, from the best few distinct population members.
     let mut starts: Vec<Vec<f64>> = Vec::new();
     for &i in &order {
         if starts.len() >= 2 || !scores[i].feasible() {
@@ -401,6 +430,161 @@ pub fn search(
         &best,
     );
     let best = t.best.clone().unwrap_or(best);
+    finish(t, best, cancelled)
+}
+
+/// The largest random bend of a spline's warm start (m, each knot).
+const BEND_M: f64 = 0.03;
+
+/// The gradient local phase: sequential linear programming on the mid sampling from the warm
+/// starts and the best distinct members of the population (`members`, best first), each start
+/// farther than 1 cm (max norm) from the others; then on the fine sampling from the best two
+/// of those results (scored on the fine sampling), to 0.1 um. The lowest result stands.
+#[allow(clippy::too_many_arguments)]
+fn gradient_phase(
+    mut t: Tracker<'_>,
+    mid: &Problem,
+    fine: &Problem,
+    opts: &OptimiseOptions,
+    members: &[Vec<f64>],
+    lo: &[f64],
+    hi: &[f64],
+    mut cancelled: bool,
+    cancel: &AtomicBool,
+) -> OptimiseResult {
+    let far = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+            > 0.01
+    };
+    let mut starts: Vec<Vec<f64>> = Vec::new();
+    let warm = opts.warm_starts.iter().filter(|w| w.len() == lo.len());
+    for x in warm.chain(members) {
+        if starts.len() >= opts.local_starts.max(1) {
+            break;
+        }
+        let mut x = x.clone();
+        project(&mut x, lo, hi);
+        if starts.iter().all(|s| far(s, &x)) {
+            starts.push(x);
+        }
+    }
+    // A contained scheme's optimum, lifted, is often a stationary point of the richer scheme
+    // too (the directions that bend its motion are unused there): a spline also starts from
+    // seeded random bends of its warm starts.
+    if matches!(fine.scheme.kind, SchemeKind::OngoingSpline { .. }) {
+        let mut rng = Rng(opts.seed ^ 0x5DEE_CE66_D1CE_4E5B);
+        let warm: Vec<Vec<f64>> = opts
+            .warm_starts
+            .iter()
+            .filter(|w| w.len() == lo.len())
+            .cloned()
+            .collect();
+        for w in &warm {
+            for _ in 0..opts.local_starts {
+                let mut x: Vec<f64> = w
+                    .iter()
+                    .map(|v| v + BEND_M * (2.0 * rng.uniform() - 1.0))
+                    .collect();
+                project(&mut x, lo, hi);
+                // A bend can carry the spline past a stroke end between its knots (a chain
+                // at its end often is): halve it until the start is feasible.
+                let mut ws = Workspace::new();
+                for _ in 0..6 {
+                    t.evaluations += 1;
+                    if mid.cost(&x, &mut ws).feasible() {
+                        starts.push(x);
+                        break;
+                    }
+                    for (v, &wv) in x.iter_mut().zip(w) {
+                        *v = wv + 0.5 * (*v - wv);
+                    }
+                }
+            }
+        }
+    }
+    t.local_end = t.evaluations.saturating_add(opts.local_budget);
+    let mut iteration = 0;
+    let mut ws = Workspace::new();
+    // Each start on the mid sampling; its result scored on the fine one.
+    let mut results: Vec<(Vec<f64>, CostEval)> = Vec::new();
+    for x0 in starts {
+        if cancelled || cancel.load(Ordering::Relaxed) {
+            cancelled = true;
+            break;
+        }
+        let e0 = mid.cost(&x0, &mut ws);
+        t.evaluations += 1;
+        let base = t.evaluations;
+        let budget = t.local_end.saturating_sub(base);
+        let r = gradient::refine(
+            mid,
+            (x0, e0),
+            lo,
+            hi,
+            [0.02, 1e-5],
+            budget,
+            cancel,
+            &mut |_, _| iteration += 1,
+        );
+        t.evaluations = base + r.evaluations;
+        let e = fine.cost(&r.x, &mut ws);
+        t.evaluations += 1;
+        t.offer_scored(&r.x, e);
+        t.report(Phase::Local, iteration, &(r.x.clone(), e));
+        results.push((r.x, e));
+    }
+    results.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+    // The best seen so far (a warm start scored on the fine sampling can be lower still).
+    if let Some(b) = t.best.clone() {
+        results.insert(0, b);
+    }
+    let mut polished: Vec<Vec<f64>> = Vec::new();
+    for start in results {
+        if polished.len() >= 2 || cancelled || cancel.load(Ordering::Relaxed) {
+            break;
+        }
+        if !start.1.feasible() || polished.iter().any(|p| !far(p, &start.0)) {
+            continue;
+        }
+        polished.push(start.0.clone());
+        let base = t.evaluations;
+        let budget = t.local_end.saturating_sub(base);
+        let r = gradient::refine(
+            fine,
+            start,
+            lo,
+            hi,
+            [1e-3, 1e-7],
+            budget,
+            cancel,
+            &mut |best, spent| {
+                t.evaluations = base + spent;
+                t.offer_scored(&best.0, best.1);
+                iteration += 1;
+                if iteration % 5 == 0 {
+                    t.report(Phase::Local, iteration, best);
+                }
+            },
+        );
+        t.evaluations = base + r.evaluations;
+        t.offer_scored(&r.x, r.eval);
+    }
+    if cancel.load(Ordering::Relaxed) {
+        cancelled = true;
+    }
+    let best = t
+        .best
+        .clone()
+        .unwrap_or_else(|| (Vec::new(), CostEval::infeasible()));
+    let phase = if cancelled {
+        Phase::Cancelled
+    } else {
+        Phase::Done
+    };
+    t.report(phase, iteration, &best);
     finish(t, best, cancelled)
 }
 
