@@ -386,9 +386,9 @@ fn log_command_gives_the_report_as_text_and_json() {
     let h = Recorder::new(&dir, "3PRRR").start(WALL).unwrap();
     record_session(&h);
     let path = h.finish().unwrap();
-    let text = log_command(&path, false).unwrap();
+    let text = log_command(&path, false).unwrap().text;
     assert!(text.contains("executions 1"));
-    let json: Value = serde_json::from_str(&log_command(&path, true).unwrap()).unwrap();
+    let json: Value = serde_json::from_str(&log_command(&path, true).unwrap().text).unwrap();
     assert_eq!(json["complete"], true);
     assert_eq!(json["executions"][0]["plan_id"], "p1");
     assert_eq!(json["executions"][0]["joints"][0]["measured_nm"], 0.315);

@@ -130,15 +130,47 @@ async fn stop_for_closed_stdout(handle: &pkmctl::console::session::SessionHandle
 
 #[derive(Args, Debug)]
 pub struct LogArgs {
-    /// An MCAP log written by pkmctl (complete or cut short).
+    /// An MCAP log written by pkmctl (complete, cut short or damaged).
     pub file: PathBuf,
+    /// The report as JSON; with --topic, the topic's messages as JSON lines.
     #[arg(long)]
     pub json: bool,
+    /// Export one topic's messages as rows (with --csv or --json) instead of the report.
+    #[arg(long, value_name = "TOPIC")]
+    pub topic: Option<String>,
+    /// With --topic: CSV (a log_time_ns column, then the message's fields flattened).
+    #[arg(long, requires = "topic", conflicts_with = "json")]
+    pub csv: bool,
 }
 
+/// `pkmctl log`: 0 for a readable log (complete or cut short by a killed writer); 1 when
+/// damaged data had to be skipped (after printing everything else) or it cannot be read.
 pub fn log(a: LogArgs) -> anyhow::Result<i32> {
-    out!("{}", pkmctl::record::log_command(&a.file, a.json)?)?;
-    Ok(0)
+    use pkmctl::record::export::{ExportFormat, export_topic};
+    let note = if let Some(topic) = &a.topic {
+        let format = if a.csv {
+            ExportFormat::Csv
+        } else {
+            ExportFormat::JsonLines
+        };
+        let mut out = std::io::BufWriter::with_capacity(64 << 10, super::out::Stdout);
+        let exported = match export_topic(&a.file, topic, format, &mut out) {
+            Err(_) if super::out::is_closed() => return Err(super::out::StdoutClosed.into()),
+            r => r?,
+        };
+        pkmctl::record::report::damage_note(&exported.summary)
+    } else {
+        let o = pkmctl::record::log_command(&a.file, a.json)?;
+        out!("{}", o.text)?;
+        o.damage_note
+    };
+    match note {
+        Some(n) => {
+            errln!("pkmctl: {n}");
+            Ok(1)
+        }
+        None => Ok(0),
+    }
 }
 
 #[derive(Args, Debug, Default)]

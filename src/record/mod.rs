@@ -7,6 +7,7 @@
 //! - [`reader`]: [`read_log`] of complete and truncated files.
 //! - [`report`]: the text report, Table 5-style per execution, and [`log_command`].
 
+pub mod export;
 mod file;
 mod flush;
 pub mod messages;
@@ -15,12 +16,16 @@ pub mod reader;
 pub mod recorder;
 pub mod report;
 mod schemas;
+mod walk;
 
 pub use messages::*;
-pub use reader::{LogSummary, LoggedMessage, ReadError, TopicSummary, read_log, read_log_bytes};
+pub use reader::{
+    AttachmentInfo, Damage, LogSummary, LoggedMessage, ReadError, TopicSummary, read_log,
+    read_log_bytes, read_log_with,
+};
 pub use recorder::{
     ChunkCompression, FlushPolicy, ManualClock, MonotonicClock, RecordError, Recorder,
     RecorderHandle, RecorderOptions, RecorderState, RecorderStatus, SystemClock, WriteError,
     install_panic_flush,
 };
-pub use report::{ExecutionReport, JointPeak, log_command, report};
+pub use report::{ExecutionReport, ExecutionTally, JointPeak, LogOutput, log_command, report};

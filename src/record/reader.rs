@@ -1,16 +1,20 @@
-//! Reading a pkmctl log back, complete or truncated.
+//! Reading a pkmctl log back, complete, truncated or damaged.
 //!
-//! The file is walked record by record. A chunk counts only once it is complete and its
-//! records all parse (its CRC is checked): a writer killed mid-chunk leaves a chunk whose
-//! length is still the placeholder, which is where reading stops. Everything before it,
-//! that is everything up to the writer's last flush, is returned.
+//! The file is walked record by record from a buffered reader ([`super::walk`]): one chunk
+//! is in memory at a time. A chunk counts only once it is complete and its CRC checks; a
+//! damaged chunk is skipped, listed in [`LogSummary::damage`] with the messages it held, and
+//! reading goes on with the next. A writer killed mid-chunk leaves a chunk whose length is
+//! still the placeholder, which is where reading stops: everything up to the writer's last
+//! flush is returned.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mcap::records::{Record, op};
+use mcap::records::Record;
 
 use super::messages::{FaultMsg, LogMessage, Topic};
+pub use super::walk::Damage;
+use super::walk::{ReadSeek, WalkError, Walked, walk};
 
 /// Why a log cannot be read at all.
 #[derive(Debug, thiserror::Error)]
@@ -68,6 +72,26 @@ pub struct LogSummary {
     /// Messages that did not decode, and the first such error.
     pub decode_errors: u64,
     pub first_decode_error: Option<String>,
+    /// Damaged stretches skipped, in file order.
+    pub damage: Vec<Damage>,
+    /// Chunks read (intact or not), and the count the summary gives for a complete file.
+    pub chunks: u64,
+    pub chunks_expected: Option<u64>,
+    /// Messages the summary's statistics count (a complete file), to tell what was lost.
+    pub messages_expected: Option<u64>,
+    /// The metadata records, in file order: (name, key/value pairs).
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// The attachments (their contents are not kept).
+    pub attachments: Vec<AttachmentInfo>,
+}
+
+/// One attachment of a log.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct AttachmentInfo {
+    pub name: String,
+    pub media_type: String,
+    pub size_bytes: u64,
+    pub log_time_ns: u64,
 }
 
 impl LogSummary {
@@ -79,6 +103,29 @@ impl LogSummary {
         }
     }
 
+    /// Messages lost to damage: against the summary's count when there is one, else the sum
+    /// of what the message indexes of damaged chunks say (None: nothing known to be lost).
+    pub fn messages_lost(&self) -> Option<u64> {
+        if let Some(expected) = self.messages_expected {
+            return Some(expected.saturating_sub(self.message_count));
+        }
+        let known: Vec<u64> = self.damage.iter().filter_map(|d| d.messages_lost).collect();
+        (!known.is_empty()).then(|| known.iter().sum())
+    }
+
+    /// Whether reading had to skip damaged data (not merely a cut-short end).
+    pub fn is_damaged(&self) -> bool {
+        !self.damage.is_empty()
+    }
+
+    /// The value of a metadata key (`pkmctl` record first, then any record).
+    pub fn metadata_value(&self, key: &str) -> Option<&str> {
+        self.metadata
+            .iter()
+            .find_map(|(_, m)| m.get(key))
+            .map(String::as_str)
+    }
+
     /// Messages of one topic, decoded.
     pub fn on(&self, topic: Topic) -> impl Iterator<Item = (&LoggedMessage, &LogMessage)> {
         self.messages
@@ -86,15 +133,6 @@ impl LogSummary {
             .filter(move |m| m.topic == topic.name())
             .filter_map(|m| m.message.as_ref().map(|d| (m, d)))
     }
-}
-
-/// Reads a log file; see [`read_log_bytes`].
-pub fn read_log(path: &Path) -> Result<LogSummary, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    read_log_bytes(path, &bytes)
 }
 
 #[derive(Default)]
@@ -109,17 +147,25 @@ struct Channel {
     message_encoding: String,
 }
 
-/// Records from one chunk or from the top level, applied only when complete.
+/// What the records read so far say.
 #[derive(Default)]
 struct State {
     library: String,
     schemas: BTreeMap<u16, Schema>,
     channels: BTreeMap<u16, Channel>,
-    raw: Vec<(mcap::records::MessageHeader, Vec<u8>)>,
+    counts: BTreeMap<u16, u64>,
+    message_count: u64,
+    start: Option<u64>,
+    end: Option<u64>,
+    faults: Vec<FaultMsg>,
+    decode_errors: u64,
+    first_decode_error: Option<String>,
+    metadata: Vec<(String, BTreeMap<String, String>)>,
+    attachments: Vec<AttachmentInfo>,
 }
 
 impl State {
-    fn apply(&mut self, record: Record<'_>) {
+    fn apply(&mut self, record: Record<'_>, visit: &mut impl FnMut(LoggedMessage, &[u8])) {
         match record {
             Record::Header(h) => self.library = h.library,
             Record::Schema { header, .. } => {
@@ -141,189 +187,152 @@ impl State {
                     },
                 );
             }
-            Record::Message { header, data } => self.raw.push((header, data.into_owned())),
+            Record::Message { header, data } => {
+                let m = self.message(&header, &data);
+                visit(m, &data);
+            }
+            Record::Metadata(m) => self.metadata.push((m.name, m.metadata)),
+            Record::Attachment { header, data, .. } => self.attachments.push(AttachmentInfo {
+                name: header.name,
+                media_type: header.media_type,
+                size_bytes: data.len() as u64,
+                log_time_ns: header.log_time,
+            }),
             _ => {}
         }
     }
-}
 
-/// Largest record we are willing to buffer: a guard against a corrupt length field.
-/// Our chunks close at 1 MiB; a single plan message is far smaller than this.
-const RECORD_LENGTH_LIMIT: usize = 64 << 20;
-
-/// The records of one complete chunk record (`opcode`, length and body), or why it is
-/// unusable. The chunk is decompressed and its CRC checked before any record of it is
-/// parsed, so a damaged chunk yields nothing rather than garbage (or a huge allocation).
-fn chunk_records(record: &[u8]) -> Result<Vec<Record<'static>>, String> {
-    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_skip_start_magic(true)
-            .with_skip_end_magic(true)
-            .with_validate_chunk_crcs(true)
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(RECORD_LENGTH_LIMIT),
-    );
-    let mut input = record;
-    let mut out = Vec::new();
-    while let Some(event) = reader.next_event() {
-        match event.map_err(|e| format!("bad chunk: {e}"))? {
-            LinearReadEvent::ReadRequest(need) => {
-                let n = need.min(input.len());
-                reader.insert(n).copy_from_slice(&input[..n]);
-                reader.notify_read(n);
-                input = &input[n..];
-            }
-            LinearReadEvent::Record { data, opcode } => {
-                let r = mcap::parse_record(opcode, data).map_err(|e| format!("bad chunk: {e}"))?;
-                out.push(r.into_owned());
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// Reads a log from memory. Never fails on damaged content: reading stops at the first
-/// incomplete or corrupt record and [`LogSummary::truncated`] says why. Only a file that
-/// is not MCAP at all is an error.
-pub fn read_log_bytes(path: &Path, bytes: &[u8]) -> Result<LogSummary, ReadError> {
-    if bytes.len() < mcap::MAGIC.len() || &bytes[..mcap::MAGIC.len()] != mcap::MAGIC {
-        return Err(ReadError::NotMcap {
-            path: path.to_path_buf(),
-        });
-    }
-    let mut state = State::default();
-    let mut pos = mcap::MAGIC.len();
-    let mut truncated = None;
-    let mut in_summary = false;
-    let mut complete = false;
-    loop {
-        let rest = &bytes[pos..];
-        if rest.is_empty() {
-            truncated = Some(if in_summary {
-                "ends in the summary section (no footer)".to_string()
-            } else {
-                "ends without a footer".to_string()
-            });
-            break;
-        }
-        if rest.len() < 9 {
-            truncated = Some(format!("partial record header at byte {pos}"));
-            break;
-        }
-        let opcode = rest[0];
-        let mut len_bytes = [0u8; 8];
-        len_bytes.copy_from_slice(&rest[1..9]);
-        let len = u64::from_le_bytes(len_bytes);
-        if opcode == 0 || len > (rest.len() - 9) as u64 {
-            truncated = Some(format!(
-                "incomplete record (opcode 0x{opcode:02x}, {len} bytes) at byte {pos}"
-            ));
-            break;
-        }
-        let body = &rest[9..9 + len as usize];
-        let record_at = pos;
-        pos += 9 + len as usize;
-        if in_summary && opcode != op::FOOTER {
-            continue;
-        }
-        match opcode {
-            op::CHUNK => match chunk_records(&rest[..9 + len as usize]) {
-                Ok(records) => records.into_iter().for_each(|r| state.apply(r)),
-                Err(e) => {
-                    truncated = Some(format!("{e} at byte {record_at}"));
-                    break;
-                }
-            },
-            op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE => {
-                match mcap::parse_record(opcode, body) {
-                    Ok(r) => state.apply(r),
-                    Err(e) => {
-                        truncated = Some(format!("bad record at byte {record_at}: {e}"));
-                        break;
-                    }
-                }
-            }
-            op::DATA_END => in_summary = true,
-            op::FOOTER => {
-                complete = &bytes[pos..] == mcap::MAGIC;
-                if !complete {
-                    truncated = Some("footer not followed by the closing magic".into());
-                }
-                break;
-            }
-            _ => {}
-        }
-    }
-    Ok(summarise(path, state, complete, truncated))
-}
-
-fn summarise(path: &Path, state: State, complete: bool, truncated: Option<String>) -> LogSummary {
-    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
-    let mut messages = Vec::with_capacity(state.raw.len());
-    let mut faults = Vec::new();
-    let mut decode_errors = 0;
-    let mut first_decode_error = None;
-    let (mut start, mut end) = (None::<u64>, None::<u64>);
-    for (header, data) in state.raw {
-        *counts.entry(header.channel_id).or_default() += 1;
-        start = Some(start.map_or(header.log_time, |s| s.min(header.log_time)));
-        end = Some(end.map_or(header.log_time, |e| e.max(header.log_time)));
-        let channel = state.channels.get(&header.channel_id);
-        let topic = channel.map_or_else(
+    fn message(&mut self, header: &mcap::records::MessageHeader, data: &[u8]) -> LoggedMessage {
+        *self.counts.entry(header.channel_id).or_default() += 1;
+        self.message_count += 1;
+        self.start = Some(
+            self.start
+                .map_or(header.log_time, |s| s.min(header.log_time)),
+        );
+        self.end = Some(self.end.map_or(header.log_time, |e| e.max(header.log_time)));
+        let topic = self.channels.get(&header.channel_id).map_or_else(
             || format!("<channel {}>", header.channel_id),
             |c| c.topic.clone(),
         );
         let message = match Topic::from_name(&topic) {
-            Some(t) => match LogMessage::decode(t, &data) {
+            Some(t) => match LogMessage::decode(t, data) {
                 Ok(m) => Some(m),
                 Err(e) => {
-                    decode_errors += 1;
-                    first_decode_error.get_or_insert_with(|| format!("{topic}: {e}"));
+                    self.decode_errors += 1;
+                    self.first_decode_error
+                        .get_or_insert_with(|| format!("{topic}: {e}"));
                     None
                 }
             },
             None => None,
         };
         if let Some(LogMessage::Fault(f)) = &message {
-            faults.push(f.clone());
+            self.faults.push(f.clone());
         }
-        messages.push(LoggedMessage {
+        LoggedMessage {
             log_time_ns: header.log_time,
             publish_time_ns: header.publish_time,
             sequence: header.sequence,
             topic,
             message,
-        });
+        }
     }
-    let topics = state
-        .channels
-        .iter()
-        .map(|(id, c)| {
-            let schema = state.schemas.get(&c.schema_id);
-            TopicSummary {
-                topic: c.topic.clone(),
-                schema_name: schema.map(|s| s.name.clone()).unwrap_or_default(),
-                schema_encoding: schema.map(|s| s.encoding.clone()).unwrap_or_default(),
-                message_encoding: c.message_encoding.clone(),
-                count: counts.get(id).copied().unwrap_or(0),
-            }
-        })
-        .collect();
-    LogSummary {
+
+    fn summarise(self, path: &Path, walked: Walked) -> LogSummary {
+        let topics = self
+            .channels
+            .iter()
+            .map(|(id, c)| {
+                let schema = self.schemas.get(&c.schema_id);
+                TopicSummary {
+                    topic: c.topic.clone(),
+                    schema_name: schema.map(|s| s.name.clone()).unwrap_or_default(),
+                    schema_encoding: schema.map(|s| s.encoding.clone()).unwrap_or_default(),
+                    message_encoding: c.message_encoding.clone(),
+                    count: self.counts.get(id).copied().unwrap_or(0),
+                }
+            })
+            .collect();
+        let stats = walked.summary.as_ref().and_then(|s| s.statistics.as_ref());
+        LogSummary {
+            path: path.to_path_buf(),
+            library: self.library,
+            complete: walked.complete,
+            truncated: if walked.complete {
+                None
+            } else {
+                walked.truncated
+            },
+            topics,
+            message_count: self.message_count,
+            start_ns: self.start,
+            end_ns: self.end,
+            faults: self.faults,
+            messages: Vec::new(),
+            decode_errors: self.decode_errors,
+            first_decode_error: self.first_decode_error,
+            damage: walked.damage,
+            chunks: walked.chunks,
+            chunks_expected: stats.map(|s| u64::from(s.chunk_count)),
+            messages_expected: stats.map(|s| s.message_count),
+            metadata: self.metadata,
+            attachments: self.attachments,
+        }
+    }
+}
+
+/// Reads a log file (all its messages in memory); see [`read_log_with`].
+pub fn read_log(path: &Path) -> Result<LogSummary, ReadError> {
+    let mut messages = Vec::new();
+    let mut summary = read_log_with(path, |m, _| messages.push(m))?;
+    summary.messages = messages;
+    Ok(summary)
+}
+
+/// Reads a log file chunk by chunk, handing each message to `visit` with its body, and
+/// returns the summary without the messages ([`LogSummary::messages`] is empty): memory does
+/// not grow with the file. Damaged chunks are skipped and listed in [`LogSummary::damage`].
+pub fn read_log_with(
+    path: &Path,
+    visit: impl FnMut(LoggedMessage, &[u8]),
+) -> Result<LogSummary, ReadError> {
+    let io = |source| ReadError::Io {
         path: path.to_path_buf(),
-        library: state.library,
-        complete,
-        truncated: if complete { None } else { truncated },
-        topics,
-        message_count: messages.len() as u64,
-        start_ns: start,
-        end_ns: end,
-        faults,
-        messages,
-        decode_errors,
-        first_decode_error,
-    }
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut input = std::io::BufReader::with_capacity(256 << 10, file);
+    read_from(path, &mut input, visit)
+}
+
+/// Reads a log from memory; see [`read_log_with`]. Never fails on damaged content: damaged
+/// chunks are skipped, reading stops at an incomplete record and [`LogSummary::truncated`]
+/// says why. Only a file that is not MCAP at all is an error.
+pub fn read_log_bytes(path: &Path, bytes: &[u8]) -> Result<LogSummary, ReadError> {
+    let mut messages = Vec::new();
+    let mut summary = read_from(path, &mut std::io::Cursor::new(bytes), |m, _| {
+        messages.push(m)
+    })?;
+    summary.messages = messages;
+    Ok(summary)
+}
+
+fn read_from(
+    path: &Path,
+    input: &mut dyn ReadSeek,
+    mut visit: impl FnMut(LoggedMessage, &[u8]),
+) -> Result<LogSummary, ReadError> {
+    let mut state = State::default();
+    let walked = walk(input, &mut |r| state.apply(r, &mut visit)).map_err(|e| match e {
+        WalkError::NotMcap => ReadError::NotMcap {
+            path: path.to_path_buf(),
+        },
+        WalkError::Io(source) => ReadError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+    })?;
+    Ok(state.summarise(path, walked))
 }
 
 #[cfg(test)]
@@ -341,11 +350,13 @@ mod tests {
     #[test]
     fn garbage_after_the_magic_is_reported_not_panicked_on() {
         let mut bytes = mcap::MAGIC.to_vec();
-        bytes.extend_from_slice(&[op::CHUNK, 40, 0, 0, 0, 0, 0, 0, 0]);
+        bytes.extend_from_slice(&[mcap::records::op::CHUNK, 40, 0, 0, 0, 0, 0, 0, 0]);
         bytes.extend_from_slice(&[0xff; 40]);
         let s = read_log_bytes(Path::new("x.mcap"), &bytes).unwrap();
         assert!(!s.complete);
-        assert!(s.truncated.unwrap().contains("bad chunk"));
+        assert_eq!(s.damage.len(), 1, "{:?}", s.damage);
+        assert!(s.damage[0].reason.contains("bad chunk"), "{:?}", s.damage);
+        assert_eq!(s.damage[0].chunk, Some(1));
         assert_eq!(s.message_count, 0);
         // Every prefix reads without panicking.
         for n in 8..bytes.len() {

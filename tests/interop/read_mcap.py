@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Read a pkmctl MCAP log with the reference Python `mcap` package and print JSON.
 
-usage: read_mcap.py FILE [--log-times]
+usage: read_mcap.py FILE [--log-times] [--chunks]
 
 Reads the file linearly with mcap's StreamReader (which also works on a file whose
 writer was killed: reading stops at the first incomplete record) and, when the file has
@@ -17,6 +17,10 @@ Prints one JSON object:
   summary          for a complete file: counts from the summary section and from the
                    indexed reader (null otherwise)
   log_times        with --log-times: {topic: [log_time_ns, ...]}
+  chunks           with --chunks, for a complete file: [{offset, length}, ...] of the
+                   summary's chunk indexes, in file order
+  metadata         for a complete file: {name: {key: value}} of the metadata records
+  attachments      for a complete file: {name: {media_type, size}}
 """
 
 import json
@@ -78,10 +82,18 @@ def linear(path, want_times):
     return out
 
 
-def indexed(path):
+def indexed(path, want_chunks):
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
+        chunks = sorted(
+            (c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes
+        )
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        attachments = {
+            a.name: {"media_type": a.media_type, "size": len(a.data)}
+            for a in reader.iter_attachments()
+        }
         stats = summary.statistics
         by_channel = {
             summary.channels[cid].topic: n
@@ -95,6 +107,11 @@ def indexed(path):
             "chunk_count": stats.chunk_count,
             "channel_message_counts": by_channel,
             "indexed_counts": counted,
+            "chunks": [{"offset": o, "length": n} for o, n in chunks]
+            if want_chunks
+            else None,
+            "metadata": metadata,
+            "attachments": attachments,
         }
 
 
@@ -105,7 +122,7 @@ def main():
         sys.exit(2)
     path = args[0]
     out = linear(path, "--log-times" in args)
-    out["summary"] = indexed(path) if out["complete"] else None
+    out["summary"] = indexed(path, "--chunks" in args) if out["complete"] else None
     print(json.dumps(out, sort_keys=True))
 
 
