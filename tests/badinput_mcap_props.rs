@@ -60,16 +60,8 @@ fn write_log(compression: ChunkCompression, tag: &str) -> Log {
         )
         .unwrap();
         if i % 10 == 9 {
-            h.log(
-                t,
-                FaultMsg {
-                    timestamp: Time::from_ns(t),
-                    source: "delta2".into(),
-                    code: 0x8611,
-                    text: "following error".into(),
-                },
-            )
-            .unwrap();
+            h.log(t, FaultMsg::plain(t, "delta2", 0x8611, "following error"))
+                .unwrap();
             h.flush_sync().unwrap();
         }
     }

@@ -175,9 +175,11 @@ fn record_session(h: &RecorderHandle) {
                 timestamp: ts(t),
                 plan_id: "p1".into(),
                 t_s: x,
+                t_plan_s: x,
                 name: names.clone(),
                 position: vec![x; 4],
                 velocity: vec![1.0; 4],
+                acceleration: vec![0.0; 4],
             },
         )
         .unwrap();
@@ -197,16 +199,8 @@ fn record_session(h: &RecorderHandle) {
         .unwrap();
     }
     let tf = at(1);
-    h.log(
-        tf,
-        FaultMsg {
-            timestamp: ts(tf),
-            source: "node 2".into(),
-            code: 0x8611,
-            text: "following error".into(),
-        },
-    )
-    .unwrap();
+    h.log(tf, FaultMsg::plain(tf, "node 2", 0x8611, "following error"))
+        .unwrap();
     let end = at(1);
     h.log(
         end,

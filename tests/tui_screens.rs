@@ -381,6 +381,9 @@ fn execution_view_shows_following_errors_and_faults() {
         current_a: [0.1; 6],
         torque_nm: [0.05, -0.05, 0.1, 0.0, 0.0, 0.0],
         setpoint: [1.001, 2.0, -1.0, 0.0101, 0.02, 0.03],
+        setpoint_velocity: [0.0; 6],
+        setpoint_acceleration: [0.0; 6],
+        t_plan_s: None,
         drive_state: [
             Some(Drive::OperationEnabled),
             Some(Drive::OperationEnabled),

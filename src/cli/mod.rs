@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 #[derive(Parser, Debug)]
 #[command(
     name = "pkmctl",
-    version,
+    version = pkmctl::record::VERSION,
     about = "Operator console for kinematically redundant planar parallel manipulators (3PRRR)"
 )]
 pub struct Cli {

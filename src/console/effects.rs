@@ -134,6 +134,11 @@ pub struct JointView {
     pub current_a: [f64; 6],
     pub torque_nm: [f64; 6],
     pub setpoint: [f64; 6],
+    /// Commanded velocity and acceleration per axis (of the records streamed), and the
+    /// plan's time, during motion.
+    pub setpoint_velocity: [f64; 6],
+    pub setpoint_acceleration: [f64; 6],
+    pub t_plan_s: Option<f64>,
     /// CiA 402 state of each drive from its last statusword (None before the first).
     pub drive_state: [Option<DriveState>; 6],
 }

@@ -69,8 +69,37 @@ pub fn setpoints_msg(j: &JointView, plan_id: &str, now_ns: u64) -> SetpointsMsg 
         t_s: j.t_s,
         name: AXIS_NAMES.iter().map(|s| s.to_string()).collect(),
         position: j.setpoint.to_vec(),
-        velocity: vec![],
+        velocity: j.setpoint_velocity.to_vec(),
+        acceleration: j.setpoint_acceleration.to_vec(),
+        t_plan_s: j.t_plan_s.unwrap_or(0.0),
     }
+}
+
+/// The predicted trajectory of `plan` as one message per sample, each stamped when it is
+/// due if execution starts at `start_ns`: (log time, message).
+pub fn plan_samples(
+    plan: &Plan,
+    plan_id: &str,
+    start_ns: u64,
+) -> impl Iterator<Item = (u64, PlanSampleMsg)> {
+    let t = &plan.trace;
+    let names: Vec<String> = AXIS_NAMES.iter().map(|s| s.to_string()).collect();
+    (0..t.t_s.len()).map(move |k| {
+        let at = start_ns.saturating_add((t.t_s[k].max(0.0) * 1e9) as u64);
+        let mut position = t.theta_rad[k].to_vec();
+        position.extend_from_slice(&t.delta_m[k]);
+        let msg = PlanSampleMsg {
+            timestamp: Time::from_ns(at),
+            plan_id: plan_id.to_string(),
+            t_plan_s: t.t_s[k],
+            name: names.clone(),
+            position,
+            effort_name: plan.joint_names.clone(),
+            effort: (0..t.n_theta).map(|j| t.tau_nm[k][j]).collect(),
+            kappa: t.kappa[k],
+        };
+        (at, msg)
+    })
 }
 
 pub fn progress_msg(p: &Progress, now_ns: u64) -> OptimiserProgressMsg {
@@ -128,8 +157,15 @@ pub(super) struct SessionLog {
     plan_seq: u64,
     plan_id: String,
     exec_start_ns: u64,
+    /// The reason of the rig fault just recorded with its details (its `Event::Fault` follows).
+    rig_fault: Option<String>,
+    /// The wall clock (ns) at rig time 0, for frames logged at their own stamps.
+    rig_epoch_ns: Option<u64>,
     next_flush: tokio::time::Instant,
     lines: Vec<String>,
+    /// Bus URI and profile file, for the log's metadata and attachments.
+    bus_uri: String,
+    profile_path: Option<PathBuf>,
 }
 
 /// Lines the faces keep.
@@ -151,8 +187,82 @@ impl SessionLog {
             plan_seq: 0,
             plan_id: String::new(),
             exec_start_ns: 0,
+            rig_fault: None,
+            rig_epoch_ns: None,
             next_flush: tokio::time::Instant::now(),
             lines: Vec::new(),
+            bus_uri: String::new(),
+            profile_path: None,
+        }
+    }
+
+    /// What the log's first records say of the session: the bus and the profile file.
+    pub fn with_provenance(mut self, bus_uri: &str, profile_path: &std::path::Path) -> SessionLog {
+        self.bus_uri = bus_uri.to_string();
+        self.profile_path = Some(profile_path.to_path_buf());
+        self
+    }
+
+    /// The `pkmctl` metadata record (build, command line, bus, machine, profile) and the
+    /// profile file as an attachment: a log says what made it.
+    fn write_provenance(&self, r: &RecorderHandle, machine: &str) {
+        let mut m = std::collections::BTreeMap::new();
+        m.insert("version".to_string(), VERSION.to_string());
+        m.insert("git_commit".to_string(), GIT_COMMIT.to_string());
+        let args: Vec<String> = std::env::args().collect();
+        m.insert("command_line".to_string(), args.join(" "));
+        m.insert("bus_uri".to_string(), self.bus_uri.clone());
+        m.insert("machine".to_string(), machine.to_string());
+        if let Some(p) = &self.profile_path {
+            m.insert("profile".to_string(), p.display().to_string());
+        }
+        if let Ok(h) = std::env::var("HOSTNAME")
+            .or_else(|_| std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()))
+        {
+            m.insert("host".to_string(), h);
+        }
+        let _ = r.metadata("pkmctl", m);
+        if let Some(p) = &self.profile_path
+            && let Ok(bytes) = std::fs::read(p)
+        {
+            let name = p.file_name().map_or_else(
+                || "profile.toml".into(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            let _ = r.attach(
+                wall_ns(),
+                &format!("profile/{name}"),
+                "application/toml",
+                bytes,
+            );
+        }
+    }
+
+    /// A plan's metadata record (what re-planning it needs) and the plan as JSON.
+    fn write_plan_provenance(&self, plan: &Plan, msg: &PlanMsg) {
+        let Some(r) = &self.recorder else {
+            return;
+        };
+        let mut m = std::collections::BTreeMap::new();
+        m.insert("machine".to_string(), msg.machine.clone());
+        m.insert("task".to_string(), plan.task.clone());
+        m.insert("unlocked".to_string(), format!("{:?}", msg.unlocked));
+        m.insert("scheme".to_string(), msg.scheme.clone());
+        m.insert("objective".to_string(), msg.objective.clone());
+        m.insert("w_torque".to_string(), plan.weights.w_torque.to_string());
+        m.insert("w_kappa".to_string(), plan.weights.w_kappa.to_string());
+        m.insert("decision_variables".to_string(), format!("{:?}", plan.x));
+        m.insert("variable_names".to_string(), plan.var_names.join(","));
+        m.insert("cost".to_string(), plan.cost.cost.to_string());
+        m.insert("evaluations".to_string(), plan.evaluations.to_string());
+        let _ = r.metadata(&msg.plan_id, m);
+        if let Ok(json) = serde_json::to_vec_pretty(msg) {
+            let _ = r.attach(
+                msg.timestamp.as_ns(),
+                &format!("{}.json", msg.plan_id),
+                "application/json",
+                json,
+            );
         }
     }
 
@@ -172,6 +282,7 @@ impl SessionLog {
         match started {
             Ok(h) => {
                 install_panic_flush(&h);
+                self.write_provenance(&h, machine);
                 self.line(
                     LogLevel::Info,
                     format!("recording to {}", h.path().display()),
@@ -241,13 +352,22 @@ impl SessionLog {
 
     /// A fault, flushed at once.
     pub fn fault(&self, source: &str, code: u32, text: &str) {
+        self.record(FaultMsg::plain(wall_ns(), source, code, text));
+        self.flush();
+    }
+
+    /// A fault of the rig with its EMCY code and register, drive and axis, flushed at once.
+    pub fn rig_fault(&mut self, f: &crate::rig::RigFault) {
         self.record(FaultMsg {
-            timestamp: Time::from_ns(wall_ns()),
-            source: source.to_string(),
-            code,
-            text: text.to_string(),
+            source: f.axis.clone(),
+            code: f.code.map_or(0, u32::from),
+            error_register: f.error_register,
+            drive: f.node,
+            axis: f.axis.clone(),
+            ..FaultMsg::plain(wall_ns(), "", 0, &f.reason)
         });
         self.flush();
+        self.rig_fault = Some(f.reason.clone());
     }
 
     /// A state change, flushed at once.
@@ -261,8 +381,15 @@ impl SessionLog {
         self.flush();
     }
 
-    pub fn execution_started(&mut self) {
+    /// An execution of `plan` starts: its marker, and its predicted trajectory stamped on the
+    /// plan's time axis from now.
+    pub fn execution_started(&mut self, plan: &Plan) {
         self.exec_start_ns = wall_ns();
+        if let Some(r) = &self.recorder {
+            for (at, m) in plan_samples(plan, &self.plan_id, self.exec_start_ns) {
+                let _ = r.log(at, m);
+            }
+        }
         self.record(execution_msg(
             &self.plan_id,
             ExecutionEvent::Start,
@@ -281,7 +408,9 @@ impl SessionLog {
             Event::Planned(Ok(plan)) => {
                 self.plan_seq += 1;
                 self.plan_id = format!("plan-{}", self.plan_seq);
-                self.record(plan_msg(plan, &self.plan_id, wall_ns()));
+                let msg = plan_msg(plan, &self.plan_id, wall_ns());
+                self.write_plan_provenance(plan, &msg);
+                self.record(msg);
             }
             Event::Joints(j) => {
                 self.record(joint_state_msg(j, wall_ns()));
@@ -289,7 +418,12 @@ impl SessionLog {
                     self.record(setpoints_msg(j, &self.plan_id, wall_ns()));
                 }
             }
-            Event::Fault(reason) => self.fault("rig", 0, reason),
+            // Recorded with its details by `rig_fault` just before, unless it is another.
+            Event::Fault(reason) => {
+                if self.rig_fault.take().as_ref() != Some(reason) {
+                    self.fault("rig", 0, reason)
+                }
+            }
             Event::Connected(Err(e)) => self.fault("connect", 0, &e.to_string()),
             Event::Executed(r) => {
                 let outcome = if r.is_ok() { "completed" } else { "faulted" };
@@ -305,8 +439,14 @@ impl SessionLog {
         }
     }
 
-    /// A CAN frame the rig sent (`tx`) or received.
-    pub fn frame(&self, tx: bool, frame: &crate::rig::Frame) {
+    /// Rig time 0 on the wall clock (ns), for [`frame`](Self::frame).
+    pub fn set_rig_epoch(&mut self, wall_ns: u64) {
+        self.rig_epoch_ns = Some(wall_ns);
+    }
+
+    /// A CAN frame the rig sent (`tx`) or received at rig time `at_s`, logged at that time
+    /// (the frames of the connect reach the session after it, in one go).
+    pub fn frame(&self, tx: bool, frame: &crate::rig::Frame, at_s: f64) {
         use crate::rig::FrameKind;
         if self.recorder.is_none() {
             return;
@@ -316,8 +456,11 @@ impl SessionLog {
             FrameKind::Remote => (CanFrameKind::Remote, None),
             FrameKind::Error(e) => (CanFrameKind::Error, Some(e.to_string())),
         };
+        let at = self
+            .rig_epoch_ns
+            .map_or_else(wall_ns, |e| e.saturating_add((at_s.max(0.0) * 1e9) as u64));
         let mut msg = CanFrameMsg::new(
-            wall_ns(),
+            at,
             u32::from(frame.id()),
             frame.len() as u8,
             frame.payload(),
@@ -327,7 +470,9 @@ impl SessionLog {
         if let Some(e) = err {
             msg.error = e;
         }
-        self.record(msg);
+        if let Some(r) = &self.recorder {
+            let _ = r.log(at, msg);
+        }
     }
 
     /// Flush when due; if the recorder has failed, drop it and say why (once).
@@ -375,5 +520,47 @@ impl SessionLog {
             let _ = r.finish();
             self.finished = Some(r.path().to_path_buf());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rig_fault_is_logged_once_with_its_emcy_code_register_drive_and_axis() {
+        let dir = std::env::temp_dir().join(format!("pkmctl-rec-fault-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut log = SessionLog::new(Some(dir.clone()), None);
+        log.ensure("3PRRR");
+        let f = crate::rig::RigFault {
+            node: 4,
+            axis: "delta1".into(),
+            reason: "delta1 (node 4): EMCY 0x8611 following error".into(),
+            code: Some(0x8611),
+            error_register: Some(0x21),
+        };
+        log.rig_fault(&f);
+        // The console's event for the same fault adds nothing; another fault is logged.
+        log.event(&super::super::Event::Fault(f.reason.clone()), true);
+        log.event(&super::super::Event::Fault("stop: gone".into()), false);
+        let path = log.status().0.unwrap();
+        log.finish();
+        let s = read_log(&path).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(s.faults.len(), 2, "{:?}", s.faults);
+        let emcy = &s.faults[0];
+        assert_eq!(
+            (
+                emcy.code,
+                emcy.error_register,
+                emcy.drive,
+                emcy.axis.as_str()
+            ),
+            (0x8611, Some(0x21), 4, "delta1")
+        );
+        assert_eq!(emcy.text, f.reason);
+        assert_eq!((s.faults[1].code, s.faults[1].drive), (0, 0));
+        assert_eq!(s.faults[1].text, "stop: gone");
     }
 }

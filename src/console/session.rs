@@ -102,7 +102,8 @@ pub fn spawn(
         opener,
         rig: None,
         keep_alive: None,
-        log: SessionLog::new(opts.log_dir.clone(), hooks.recorder.clone()),
+        log: SessionLog::new(opts.log_dir.clone(), hooks.recorder.clone())
+            .with_provenance(&opts.bus_uri, &opts.profile_path),
         planner: hooks.planner,
         jog_deadline: None,
         platform_jog: false,
@@ -268,6 +269,11 @@ impl Driver {
                 self.generation += 1;
                 let generation = self.generation;
                 let mut events = rig.subscribe();
+                // Frames are logged at their own stamps: rig time 0 on the wall clock.
+                let since = tokio::time::Instant::now().saturating_duration_since(rig.epoch());
+                self.log.set_rig_epoch(
+                    super::recording::wall_ns().saturating_sub(since.as_nanos() as u64),
+                );
                 let tx = self.link_tx.clone();
                 tokio::spawn(async move {
                     loop {
@@ -289,6 +295,10 @@ impl Driver {
                 self.feed(Event::Connected(Ok(held)));
             }
             Link::Connected(Err(e)) => self.feed(Event::Connected(Err(e))),
+            // The frames of a rig being let go (the disconnect's) are logged all the same.
+            Link::RigEvent(_, RigEvent::Frame { tx, frame, at_s }) => {
+                self.log.frame(tx, &frame, at_s)
+            }
             Link::RigEvent(generation, _) if generation != self.generation => {}
             Link::RigEvent(_, ev) => match ev {
                 RigEvent::Sample(j) => self.feed(Event::Joints(JointView {
@@ -298,6 +308,9 @@ impl Driver {
                     current_a: j.current_a,
                     torque_nm: j.torque_nm,
                     setpoint: j.setpoint,
+                    setpoint_velocity: j.setpoint_velocity,
+                    setpoint_acceleration: j.setpoint_acceleration,
+                    t_plan_s: j.t_plan_s,
                     drive_state: self.rig.as_ref().map_or([None; 6], |r| {
                         r.watch_status()
                             .borrow()
@@ -306,8 +319,12 @@ impl Driver {
                             .map(|a| a.drive_state)
                     }),
                 })),
-                RigEvent::Fault(f) => self.feed(Event::Fault(f.reason.clone())),
-                RigEvent::Frame { tx, frame, at_s: _ } => self.log.frame(tx, &frame),
+                RigEvent::Fault(f) => {
+                    // The log gets the code, register, drive and axis; the console the reason.
+                    self.log.rig_fault(&f);
+                    self.feed(Event::Fault(f.reason.clone()))
+                }
+                RigEvent::Frame { .. } => {}
                 RigEvent::State(RigState::Disconnected) => {
                     if self.rig.take().is_some() {
                         self.keep_alive = None;
@@ -514,7 +531,7 @@ impl Driver {
                     Event::MovedToStart(rig.execute(&transfer).await.map(|_| ()))
                 }),
                 Effect::Execute(plan) => {
-                    self.log.execution_started();
+                    self.log.execution_started(plan.plan());
                     let m = Manipulator::new(&self.opts.profile, plan.unlocked());
                     self.with_rig(move |rig| async move {
                         let r = rig.execute(&plan).await;

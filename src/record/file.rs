@@ -165,6 +165,43 @@ impl Session {
         }
     }
 
+    /// A metadata record (key/value pairs under `name`), outside any chunk.
+    pub(super) fn metadata(
+        &mut self,
+        name: &str,
+        pairs: &BTreeMap<String, String>,
+    ) -> Result<(), WriteError> {
+        let Some(w) = self.writer.as_mut() else {
+            return Err(self.fail("already finished"));
+        };
+        let m = mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: pairs.clone(),
+        };
+        w.write_metadata(&m).map_err(|e| self.fail_mcap(e))
+    }
+
+    /// An attachment (a file's bytes, with a name and media type), outside any chunk.
+    pub(super) fn attach(
+        &mut self,
+        log_time: u64,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+    ) -> Result<(), WriteError> {
+        let Some(w) = self.writer.as_mut() else {
+            return Err(self.fail("already finished"));
+        };
+        let a = mcap::Attachment {
+            log_time,
+            create_time: log_time,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        w.attach(&a).map_err(|e| self.fail_mcap(e))
+    }
+
     pub(super) fn flush(&mut self) -> Result<(), WriteError> {
         let Some(w) = self.writer.as_mut() else {
             return Ok(());

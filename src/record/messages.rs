@@ -78,17 +78,44 @@ pub struct PlanMsg {
     pub kappa: Vec<f64>,
 }
 
-/// `/setpoints`: commanded position and velocity per axis at plan time `t_s`.
+/// `/setpoints`: commanded position, velocity and acceleration per axis, as the records
+/// streamed to the drives command them, at rig time `t_s` and plan time `t_plan_s`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SetpointsMsg {
     pub timestamp: Time,
     pub plan_id: String,
+    /// Rig clock: s since the connect began (the session's time, not the plan's).
     pub t_s: f64,
+    /// The plan's own time: s since the motion started (0 before it has).
+    #[serde(default)]
+    pub t_plan_s: f64,
     pub name: Vec<String>,
     /// rad for revolute axes, m for prismatic axes.
     pub position: Vec<f64>,
     /// rad/s or m/s.
     pub velocity: Vec<f64>,
+    /// rad/s^2 or m/s^2.
+    #[serde(default)]
+    pub acceleration: Vec<f64>,
+}
+
+/// `/plan/trajectory`: one sample of the predicted trajectory of a plan being executed,
+/// logged at the time it is due (execution start + `t_plan_s`), so predicted and measured
+/// share one time axis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanSampleMsg {
+    pub timestamp: Time,
+    pub plan_id: String,
+    pub t_plan_s: f64,
+    /// Joint positions in the order of `/joint_state` (theta1..3 in rad, delta1..3 in m).
+    pub name: Vec<String>,
+    pub position: Vec<f64>,
+    /// Predicted generalised force per actuated joint, named by `effort_name` (N.m; N for
+    /// a prismatic joint).
+    pub effort_name: Vec<String>,
+    pub effort: Vec<f64>,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub kappa: f64,
 }
 
 /// `/joint_state`: measured per axis, shaped like `sensor_msgs/JointState` plus `current`.
@@ -229,6 +256,30 @@ pub struct FaultMsg {
     /// Device error code (e.g. the EMCY error code), 0 if none.
     pub code: u32,
     pub text: String,
+    /// The EMCY's error register (0x1001), if the fault came with one.
+    #[serde(default)]
+    pub error_register: Option<u8>,
+    /// The drive's node id, 0 if the fault is not a drive's.
+    #[serde(default)]
+    pub drive: u8,
+    /// The axis (`theta1` ... `delta3`), or `bus` / `console`; empty if none.
+    #[serde(default)]
+    pub axis: String,
+}
+
+impl FaultMsg {
+    /// A fault that is not a drive's (no code, register, drive or axis).
+    pub fn plain(time_ns: u64, source: &str, code: u32, text: &str) -> FaultMsg {
+        FaultMsg {
+            timestamp: Time::from_ns(time_ns),
+            source: source.to_string(),
+            code,
+            text: text.to_string(),
+            error_register: None,
+            drive: 0,
+            axis: String::new(),
+        }
+    }
 }
 
 /// `/optimiser/progress`: the best point so far of a running optimisation.
@@ -274,6 +325,7 @@ pub struct ExecutionMsg {
 #[serde(tag = "type", content = "message", rename_all = "snake_case")]
 pub enum LogMessage {
     Plan(PlanMsg),
+    PlanSample(PlanSampleMsg),
     Setpoints(SetpointsMsg),
     JointState(JointStateMsg),
     CanFrame(CanFrameMsg),
@@ -295,6 +347,7 @@ macro_rules! from_msg {
 }
 from_msg!(
     PlanMsg => Plan,
+    PlanSampleMsg => PlanSample,
     SetpointsMsg => Setpoints,
     JointStateMsg => JointState,
     CanFrameMsg => CanFrame,
@@ -309,6 +362,7 @@ from_msg!(
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     Plan,
+    PlanTrajectory,
     Setpoints,
     JointState,
     CanFrames,
@@ -320,8 +374,9 @@ pub enum Topic {
 }
 
 impl Topic {
-    pub const ALL: [Topic; 9] = [
+    pub const ALL: [Topic; 10] = [
         Topic::Plan,
+        Topic::PlanTrajectory,
         Topic::Setpoints,
         Topic::JointState,
         Topic::CanFrames,
@@ -336,6 +391,7 @@ impl Topic {
     pub fn name(self) -> &'static str {
         match self {
             Topic::Plan => "/plan",
+            Topic::PlanTrajectory => "/plan/trajectory",
             Topic::Setpoints => "/setpoints",
             Topic::JointState => "/joint_state",
             Topic::CanFrames => "/can/frames",
@@ -355,6 +411,7 @@ impl Topic {
     pub fn schema_name(self) -> &'static str {
         match self {
             Topic::Plan => "pkmctl.Plan",
+            Topic::PlanTrajectory => "pkmctl.PlanSample",
             Topic::Setpoints => "pkmctl.Setpoints",
             Topic::JointState => "pkmctl.JointState",
             Topic::CanFrames => "pkmctl.CanFrame",
@@ -370,6 +427,7 @@ impl Topic {
     pub fn schema(self) -> &'static str {
         match self {
             Topic::Plan => PLAN_SCHEMA,
+            Topic::PlanTrajectory => PLAN_SAMPLE_SCHEMA,
             Topic::Setpoints => SETPOINTS_SCHEMA,
             Topic::JointState => JOINT_STATE_SCHEMA,
             Topic::CanFrames => CAN_FRAME_SCHEMA,
@@ -386,6 +444,7 @@ impl LogMessage {
     pub fn topic(&self) -> Topic {
         match self {
             LogMessage::Plan(_) => Topic::Plan,
+            LogMessage::PlanSample(_) => Topic::PlanTrajectory,
             LogMessage::Setpoints(_) => Topic::Setpoints,
             LogMessage::JointState(_) => Topic::JointState,
             LogMessage::CanFrame(_) => Topic::CanFrames,
@@ -401,6 +460,7 @@ impl LogMessage {
     pub fn to_json(&self) -> serde_json::Result<Vec<u8>> {
         match self {
             LogMessage::Plan(m) => serde_json::to_vec(m),
+            LogMessage::PlanSample(m) => serde_json::to_vec(m),
             LogMessage::Setpoints(m) => serde_json::to_vec(m),
             LogMessage::JointState(m) => serde_json::to_vec(m),
             LogMessage::CanFrame(m) => serde_json::to_vec(m),
@@ -416,6 +476,7 @@ impl LogMessage {
     pub fn decode(topic: Topic, data: &[u8]) -> serde_json::Result<LogMessage> {
         Ok(match topic {
             Topic::Plan => LogMessage::Plan(serde_json::from_slice(data)?),
+            Topic::PlanTrajectory => LogMessage::PlanSample(serde_json::from_slice(data)?),
             Topic::Setpoints => LogMessage::Setpoints(serde_json::from_slice(data)?),
             Topic::JointState => LogMessage::JointState(serde_json::from_slice(data)?),
             Topic::CanFrames => LogMessage::CanFrame(serde_json::from_slice(data)?),
@@ -468,9 +529,22 @@ mod tests {
                 timestamp: t,
                 plan_id: "p1".into(),
                 t_s: 0.5,
+                t_plan_s: 0.25,
                 name: vec!["theta1".into()],
                 position: vec![0.1],
                 velocity: vec![0.2],
+                acceleration: vec![-0.3],
+            }
+            .into(),
+            Topic::PlanTrajectory => PlanSampleMsg {
+                timestamp: t,
+                plan_id: "p1".into(),
+                t_plan_s: 0.25,
+                name: vec!["theta1".into(), "delta1".into()],
+                position: vec![0.1, 0.01],
+                effort_name: vec!["theta1".into()],
+                effort: vec![0.12],
+                kappa: 2.1,
             }
             .into(),
             Topic::JointState => JointStateMsg {
@@ -500,10 +574,10 @@ mod tests {
             .into(),
             Topic::ConsoleLog => LogMsg::new(1, LogLevel::Info, "console", "hello").into(),
             Topic::Faults => FaultMsg {
-                timestamp: t,
-                source: "node 2".into(),
-                code: 0x8611,
-                text: "following error".into(),
+                error_register: Some(0x21),
+                drive: 2,
+                axis: "theta2".into(),
+                ..FaultMsg::plain(t.as_ns(), "node 2", 0x8611, "following error")
             }
             .into(),
             Topic::OptimiserProgress => OptimiserProgressMsg {

@@ -19,6 +19,16 @@ mod schemas;
 mod walk;
 
 pub use messages::*;
+
+/// The git commit pkmctl was built from (`unknown` without git; `-dirty` with local changes).
+pub const GIT_COMMIT: &str = env!("PKMCTL_GIT_COMMIT");
+/// `0.1.0 (commit 1234abcd5678)`: `--version` and the logs' metadata.
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("PKMCTL_GIT_COMMIT"),
+    ")"
+);
 pub use reader::{
     AttachmentInfo, Damage, LogSummary, LoggedMessage, ReadError, TopicSummary, read_log,
     read_log_bytes, read_log_with,

@@ -139,6 +139,16 @@ enum Command {
         publish_time: u64,
         message: Box<LogMessage>,
     },
+    Metadata {
+        name: String,
+        pairs: std::collections::BTreeMap<String, String>,
+    },
+    Attachment {
+        log_time: u64,
+        name: String,
+        media_type: String,
+        data: Vec<u8>,
+    },
     Flush(Option<mpsc::Sender<Result<(), WriteError>>>),
     Finish(mpsc::Sender<Result<PathBuf, WriteError>>),
 }
@@ -348,6 +358,33 @@ fn run(
                     shared.dropped.fetch_add(1, Ordering::Relaxed);
                 }
             }
+            Some(Command::Metadata { name, pairs }) => {
+                if let (true, Some(s)) = (active, session.as_mut()) {
+                    match s.metadata(&name, &pairs) {
+                        Ok(()) => policy.on_write(),
+                        Err(e) => {
+                            s.abandon();
+                            set_failed(e, &mut failed);
+                        }
+                    }
+                }
+            }
+            Some(Command::Attachment {
+                log_time,
+                name,
+                media_type,
+                data,
+            }) => {
+                if let (true, Some(s)) = (active, session.as_mut()) {
+                    match s.attach(log_time, &name, &media_type, &data) {
+                        Ok(()) => policy.on_write(),
+                        Err(e) => {
+                            s.abandon();
+                            set_failed(e, &mut failed);
+                        }
+                    }
+                }
+            }
             Some(Command::Flush(ack)) => {
                 let result = match (&failed, session.as_mut()) {
                     (Some(e), _) => Err(e.clone()),
@@ -494,6 +531,35 @@ impl RecorderHandle {
             self.inner.shared.dropped.fetch_add(1, Ordering::Relaxed);
         }
         r
+    }
+
+    /// Records a metadata record `name` with `pairs` (written between chunks; durable at the
+    /// next flush). Never blocks.
+    pub fn metadata(
+        &self,
+        name: &str,
+        pairs: std::collections::BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        self.try_send(Command::Metadata {
+            name: name.to_string(),
+            pairs,
+        })
+    }
+
+    /// Attaches a file's bytes under `name` (e.g. `profile.toml`, `plan.json`). Never blocks.
+    pub fn attach(
+        &self,
+        log_time_ns: u64,
+        name: &str,
+        media_type: &str,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError> {
+        self.try_send(Command::Attachment {
+            log_time: log_time_ns,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data,
+        })
     }
 
     /// Asks the thread to close the current chunk (everything sent before is then

@@ -78,18 +78,39 @@ pub const PLAN_SCHEMA: &str = concat!(
 );
 
 pub const SETPOINTS_SCHEMA: &str = concat!(
-    r#"{"title":"pkmctl.Setpoints","description":"Commanded position and velocity per axis","type":"object","properties":{"#,
+    r#"{"title":"pkmctl.Setpoints","description":"Commanded position, velocity and acceleration per axis, from the records streamed to the drives","type":"object","properties":{"#,
     r#""timestamp":"#,
     time_schema!("When the setpoint was commanded"),
     r#","plan_id":{"type":"string","description":"Plan being executed"}"#,
-    r#","t_s":{"type":"number","description":"Plan time (s)"}"#,
+    r#","t_s":{"type":"number","description":"Rig clock: s since the connect began"}"#,
+    r#","t_plan_s":{"type":"number","description":"Plan time: s since the motion started"}"#,
     r#","name":"#,
     strings!("Axis names"),
     r#","position":"#,
     numbers!("Commanded position (rad or m)"),
     r#","velocity":"#,
     numbers!("Commanded velocity (rad/s or m/s)"),
-    r#"},"required":["timestamp","plan_id","t_s","name","position","velocity"]}"#
+    r#","acceleration":"#,
+    numbers!("Commanded acceleration (rad/s^2 or m/s^2)"),
+    r#"},"required":["timestamp","plan_id","t_s","t_plan_s","name","position","velocity","acceleration"]}"#
+);
+
+pub const PLAN_SAMPLE_SCHEMA: &str = concat!(
+    r#"{"title":"pkmctl.PlanSample","description":"One sample of the predicted trajectory of the plan being executed, stamped when it is due","type":"object","properties":{"#,
+    r#""timestamp":"#,
+    time_schema!("Execution start + t_plan_s"),
+    r#","plan_id":{"type":"string","description":"Plan being executed"}"#,
+    r#","t_plan_s":{"type":"number","description":"Plan time (s)"}"#,
+    r#","name":"#,
+    strings!("Joint names, as in /joint_state"),
+    r#","position":"#,
+    numbers!("Predicted joint position (rad or m)"),
+    r#","effort_name":"#,
+    strings!("Actuated joints, names of effort"),
+    r#","effort":"#,
+    numbers!("Predicted generalised force (N.m; N for prismatic joints)"),
+    r#","kappa":{"type":["number","null"],"description":"Condition number of the homogenised Jacobian"}"#,
+    r#"},"required":["timestamp","plan_id","t_plan_s","name","position","effort_name","effort","kappa"]}"#
 );
 
 pub const JOINT_STATE_SCHEMA: &str = concat!(
@@ -150,9 +171,12 @@ pub const FAULT_SCHEMA: &str = concat!(
     r#""timestamp":"#,
     time_schema!("When the fault was detected"),
     r#","source":{"type":"string","description":"Drive node or axis name, or the cause"}"#,
-    r#","code":{"type":"integer","minimum":0,"description":"Device error code, 0 if none"}"#,
+    r#","code":{"type":"integer","minimum":0,"description":"Device error code (the EMCY code), 0 if none"}"#,
     r#","text":{"type":"string","description":"Description"}"#,
-    r#"},"required":["timestamp","source","code","text"]}"#
+    r#","error_register":{"type":["integer","null"],"minimum":0,"maximum":255,"description":"EMCY error register (0x1001), null if none"}"#,
+    r#","drive":{"type":"integer","minimum":0,"maximum":127,"description":"Node id of the drive, 0 if none"}"#,
+    r#","axis":{"type":"string","description":"Axis name, or bus/console; empty if none"}"#,
+    r#"},"required":["timestamp","source","code","text","error_register","drive","axis"]}"#
 );
 
 pub const OPTIMISER_PROGRESS_SCHEMA: &str = concat!(

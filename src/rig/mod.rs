@@ -109,6 +109,12 @@ pub struct JointSample {
     pub torque_nm: [f64; 6],
     /// Where the rig wants each axis at `t_s` (the hold position outside motion).
     pub setpoint: [f64; 6],
+    /// The commanded velocity (rad/s or m/s) and acceleration (rad/s^2 or m/s^2): the
+    /// derivatives of the records streamed to the drive (0 outside motion).
+    pub setpoint_velocity: [f64; 6],
+    pub setpoint_acceleration: [f64; 6],
+    /// Time on the plan's axis (s since the motion started), during motion.
+    pub t_plan_s: Option<f64>,
 }
 
 /// Why the rig stopped every axis. `reason` names the drive:
@@ -122,6 +128,8 @@ pub struct RigFault {
     pub reason: String,
     /// EMCY error code, where there was one.
     pub code: Option<u16>,
+    /// The EMCY's error register (0x1001), where there was one.
+    pub error_register: Option<u8>,
 }
 
 impl std::fmt::Display for RigFault {
@@ -294,6 +302,11 @@ pub struct Rig {
     /// The stop thread, where the transport has a direct write path.
     stop: Option<stop::StopPath>,
     stop_frames: Arc<stop::StopFrames>,
+    /// The receiver made with the channel, holding every event since the connect began (its
+    /// NMT and configuration frames): the first [`subscribe`](Rig::subscribe) gets it.
+    first_events: Arc<std::sync::Mutex<Option<broadcast::Receiver<RigEvent>>>>,
+    /// Rig time 0 (what `t_s` and `at_s` of its events count from).
+    epoch: tokio::time::Instant,
 }
 
 /// What the rig knows from the profile: axes, units, bus settings.
@@ -375,7 +388,7 @@ pub async fn connect(
     let config = Arc::new(RigConfig::new(profile, unlocked)?);
     let (cmd_tx, cmd_rx) = mpsc::channel(64);
     let (estop_tx, estop_rx) = mpsc::unbounded_channel();
-    let (events, _) = broadcast::channel(EVENT_CAPACITY);
+    let (events, first_events) = broadcast::channel(EVENT_CAPACITY);
     let (status_tx, status_rx) = watch::channel(core::initial_status(&config));
     let (ready_tx, ready_rx) = oneshot::channel();
     let stop_frames = Arc::new(stop::StopFrames::default());
@@ -403,6 +416,7 @@ pub async fn connect(
         },
         stop_frames.clone(),
     );
+    let epoch = core.epoch();
     tokio::spawn(core.run(ready_tx));
     ready_rx.await.map_err(|_| RigError::Gone)??;
     Ok(Rig {
@@ -413,12 +427,26 @@ pub async fn connect(
         config,
         stop,
         stop_frames,
+        first_events: Arc::new(std::sync::Mutex::new(Some(first_events))),
+        epoch,
     })
 }
 
 impl Rig {
+    /// The instant of rig time 0, from which the rig's event times count.
+    pub fn epoch(&self) -> tokio::time::Instant {
+        self.epoch
+    }
+
+    /// The rig's events. The first subscriber also gets those since the connect began (up
+    /// to [`EVENT_CAPACITY`]), so a log holds the connect's frames; later ones start now.
     pub fn subscribe(&self) -> broadcast::Receiver<RigEvent> {
-        self.events.subscribe()
+        let first = self
+            .first_events
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        first.unwrap_or_else(|| self.events.subscribe())
     }
 
     /// The latest snapshot (never waits).

@@ -83,6 +83,41 @@ impl DriveTrajectory {
             .collect()
     }
 
+    /// Position (qc), velocity (qc/ms) and acceleration (qc/ms^2) of the PVT spline at
+    /// `t_ms`: what the drive is commanded to, from the records streamed to it.
+    pub fn state_at(&self, t_ms: f64, qc_per_rev: f64) -> (f64, f64, f64) {
+        let pts = &self.points;
+        let to_qc_per_ms = qc_per_rev / 60_000.0;
+        let last = pts[pts.len() - 1];
+        if t_ms >= f64::from(last.t_ms) {
+            let v = f64::from(last.velocity_rpm) * to_qc_per_ms;
+            return (f64::from(last.position_qc), v, 0.0);
+        }
+        if t_ms <= 0.0 {
+            let v = f64::from(pts[0].velocity_rpm) * to_qc_per_ms;
+            return (f64::from(pts[0].position_qc), v, 0.0);
+        }
+        let k = pts.partition_point(|p| f64::from(p.t_ms) <= t_ms) - 1;
+        let (a, b) = (pts[k], pts[k + 1]);
+        let h = f64::from(b.t_ms - a.t_ms);
+        let s = (t_ms - f64::from(a.t_ms)) / h;
+        let (p0, p1) = (f64::from(a.position_qc), f64::from(b.position_qc));
+        let (v0, v1) = (
+            f64::from(a.velocity_rpm) * to_qc_per_ms * h,
+            f64::from(b.velocity_rpm) * to_qc_per_ms * h,
+        );
+        let s2 = s * s;
+        let dp_ds = (6.0 * s2 - 6.0 * s) * (p0 - p1)
+            + (3.0 * s2 - 4.0 * s + 1.0) * v0
+            + (3.0 * s2 - 2.0 * s) * v1;
+        let d2p_ds2 = (12.0 * s - 6.0) * (p0 - p1) + (6.0 * s - 4.0) * v0 + (6.0 * s - 2.0) * v1;
+        (
+            self.position_at(t_ms, qc_per_rev),
+            dp_ds / h,
+            d2p_ds2 / (h * h),
+        )
+    }
+
     /// Cubic Hermite interpolation (the PVT spline of IPM) at `t_ms`, in qc.
     /// `qc_per_rev` converts the rpm velocities to qc/ms.
     pub fn position_at(&self, t_ms: f64, qc_per_rev: f64) -> f64 {
@@ -658,6 +693,26 @@ mod tests {
         for (c, v) in chosen.iter().zip(&x) {
             assert!((f64::from(*c) - v).abs() <= 1.5, "{c} for {v}");
         }
+    }
+
+    #[test]
+    fn spline_velocity_and_acceleration_are_the_derivatives_of_its_position() {
+        let t =
+            DriveTrajectory::new(vec![pt(0, 0, 0), pt(40, 300, 120), pt(100, 1000, 0)]).unwrap();
+        let qpr = 2000.0;
+        for ms in [1.0, 13.5, 39.0, 41.0, 70.0, 99.0] {
+            let (p, v, a) = t.state_at(ms, qpr);
+            let d = 1e-3;
+            let num_v = (t.position_at(ms + d, qpr) - t.position_at(ms - d, qpr)) / (2.0 * d);
+            let (_, v_plus, _) = t.state_at(ms + d, qpr);
+            let (_, v_minus, _) = t.state_at(ms - d, qpr);
+            assert_eq!(p, t.position_at(ms, qpr));
+            assert!((v - num_v).abs() < 1e-6, "{ms} ms: {v} vs {num_v}");
+            assert!((a - (v_plus - v_minus) / (2.0 * d)).abs() < 1e-6, "{ms} ms");
+        }
+        // At the knots the velocity is the record's: 120 rpm = 4 qc/ms at 2000 qc/rev.
+        assert!((t.state_at(40.0, qpr).1 - 4.0).abs() < 1e-9);
+        assert_eq!(t.state_at(100.0, qpr), (1000.0, 0.0, 0.0));
     }
 
     #[test]

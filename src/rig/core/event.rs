@@ -92,6 +92,7 @@ impl Core {
                         limit.as_millis()
                     ),
                     code: None,
+                    error_register: None,
                 });
             }
         } else if let Some(s) = self.stall.take() {
@@ -216,6 +217,7 @@ impl Core {
                     axis: "console".into(),
                     reason: format!("e-stop: {reason}"),
                     code: None,
+                    error_register: None,
                 };
                 self.estop_from_handle = true;
                 return Err(self.trip(f, true).await);

@@ -99,6 +99,8 @@ impl Core {
         self.sample_pending = false;
         let t = self.last_sync;
         let mut setpoint = [0.0; 6];
+        let mut setpoint_velocity = [0.0; 6];
+        let mut setpoint_acceleration = [0.0; 6];
         let elapsed_ms = self
             .motion
             .as_ref()
@@ -113,7 +115,11 @@ impl Core {
             *sp = match (traj, elapsed_ms) {
                 (Some(tr), Some(ms)) => {
                     let u = self.cfg.axes[i].units;
-                    u.from_qc(tr.position_at(ms, u.qc_per_motor_rev))
+                    let (p, v, acc) = tr.state_at(ms, u.qc_per_motor_rev);
+                    // qc/ms and qc/ms^2 to joint units per s and per s^2.
+                    setpoint_velocity[i] = u.from_qc(v * 1e3);
+                    setpoint_acceleration[i] = u.from_qc(acc * 1e6);
+                    u.from_qc(p)
                 }
                 _ => a.hold.unwrap_or(a.position),
             };
@@ -125,6 +131,9 @@ impl Core {
             current_a: [0.0; 6],
             torque_nm: [0.0; 6],
             setpoint,
+            setpoint_velocity,
+            setpoint_acceleration,
+            t_plan_s: elapsed_ms.map(|ms| ms / 1000.0),
         };
         for (i, a) in self.axes.iter_mut().enumerate() {
             a.setpoint = setpoint[i];

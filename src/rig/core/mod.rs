@@ -307,6 +307,11 @@ impl Core {
         self.clock.elapsed()
     }
 
+    /// The instant of rig time 0.
+    pub(crate) fn epoch(&self) -> Instant {
+        self.clock
+    }
+
     fn axis(&self, i: usize) -> &AxisConfig {
         &self.cfg.axes[i]
     }
@@ -374,6 +379,7 @@ impl Core {
             axis: a.name.clone(),
             reason: format!("{}: {reason}", a.label()),
             code,
+            error_register: None,
         }
     }
 
@@ -383,6 +389,7 @@ impl Core {
             axis: "bus".into(),
             reason: format!("bus {}: {reason}", self.uri),
             code: None,
+            error_register: None,
         }
     }
 

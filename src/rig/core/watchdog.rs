@@ -140,7 +140,7 @@ impl Core {
             self.log(format!("{}: EMCY error reset", self.axis(i).label()));
             return;
         }
-        let fault = self.axis_fault(
+        let mut fault = self.axis_fault(
             i,
             format!(
                 "EMCY 0x{:04X} {}",
@@ -149,6 +149,7 @@ impl Core {
             ),
             Some(e.code),
         );
+        fault.error_register = Some(e.register);
         self.raise(fault);
     }
 

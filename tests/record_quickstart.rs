@@ -1,4 +1,6 @@
-//! A session log with damage: a flipped byte in a chunk, a damaged record length, a lost
+//! A quickstart log: what it holds (setpoints with velocities and plan time, the predicted
+//! trajectory on the plan's time axis, the connect's frames, metadata and attachments), and
+//! the same log with damage: a flipped byte in a chunk, a damaged record length, a lost
 //! summary. `pkmctl log` skips what it cannot read, says where and how much, goes on with the
 //! rest and exits non-zero; the Python `mcap` package, on the undamaged file, is the
 //! independent count of what there was. Also: a file that is not MCAP is refused from its
@@ -274,5 +276,190 @@ fn one_topic_exports_as_csv_and_json_lines_with_every_message() {
     assert!(
         err.contains("no topic /nope") && err.contains("/joint_state"),
         "{err}"
+    );
+}
+
+fn on<'a>(s: &'a LogSummary, topic: Topic) -> Vec<(&'a LoggedMessage, &'a LogMessage)> {
+    s.on(topic).collect()
+}
+
+#[test]
+fn setpoints_carry_velocity_acceleration_and_plan_time() {
+    let s = read_log(&session_log().path).unwrap();
+    let setpoints: Vec<&SetpointsMsg> = on(&s, Topic::Setpoints)
+        .into_iter()
+        .filter_map(|(_, m)| match m {
+            LogMessage::Setpoints(p) => Some(p),
+            _ => None,
+        })
+        .collect();
+    assert!(setpoints.len() > 20, "{} setpoints", setpoints.len());
+    for p in &setpoints {
+        assert_eq!(p.velocity.len(), 6);
+        assert_eq!(p.acceleration.len(), 6);
+        assert!(p.t_plan_s >= 0.0 && p.t_plan_s < p.t_s, "{p:?}");
+    }
+    let moving = setpoints
+        .iter()
+        .filter(|p| p.velocity.iter().any(|v| v.abs() > 1e-3))
+        .count();
+    assert!(
+        moving * 2 > setpoints.len(),
+        "{moving} of {}",
+        setpoints.len()
+    );
+    assert!(
+        setpoints
+            .iter()
+            .any(|p| p.acceleration.iter().any(|a| a.abs() > 1e-3))
+    );
+    // Plan time runs with the rig clock during one execution.
+    let w = &setpoints[setpoints.len() / 2..setpoints.len() / 2 + 2];
+    let (dt_plan, dt_rig) = (w[1].t_plan_s - w[0].t_plan_s, w[1].t_s - w[0].t_s);
+    assert!(
+        dt_plan > 0.0 && (dt_plan - dt_rig).abs() < 1e-6,
+        "{dt_plan} {dt_rig}"
+    );
+    // The velocity is the slope of the commanded position (here: over one sample).
+    let i = (0..6)
+        .max_by(|&a, &b| w[0].velocity[a].abs().total_cmp(&w[0].velocity[b].abs()))
+        .unwrap();
+    let slope = (w[1].position[i] - w[0].position[i]) / dt_plan;
+    let mean_v = 0.5 * (w[0].velocity[i] + w[1].velocity[i]);
+    assert!(
+        (slope - mean_v).abs() < 0.1 * mean_v.abs() + 1e-3,
+        "axis {i}: slope {slope} velocity {mean_v}"
+    );
+}
+
+#[test]
+fn the_predicted_trajectory_is_logged_on_the_plans_time_axis() {
+    let s = read_log(&session_log().path).unwrap();
+    let plan = on(&s, Topic::Plan)
+        .into_iter()
+        .find_map(|(_, m)| match m {
+            LogMessage::Plan(p) => Some(p.clone()),
+            _ => None,
+        })
+        .unwrap();
+    let start = on(&s, Topic::Execution)
+        .into_iter()
+        .find_map(|(m, e)| match e {
+            LogMessage::Execution(e) if e.event == ExecutionEvent::Start => Some(m.log_time_ns),
+            _ => None,
+        })
+        .expect("an execution");
+    let samples: Vec<(&LoggedMessage, &PlanSampleMsg)> = on(&s, Topic::PlanTrajectory)
+        .into_iter()
+        .filter_map(|(m, p)| match p {
+            LogMessage::PlanSample(p) => Some((m, p)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(samples.len(), plan.t_s.len());
+    for (k, (m, p)) in samples.iter().enumerate() {
+        assert_eq!(p.plan_id, plan.plan_id);
+        assert_eq!(p.t_plan_s, plan.t_s[k]);
+        let due = start as f64 + p.t_plan_s * 1e9;
+        assert!((m.log_time_ns as f64 - due).abs() < 2.0, "sample {k}");
+        assert_eq!(p.position[0], plan.theta_rad[0][k]);
+        assert_eq!(p.position[3], plan.delta_m[0][k]);
+        assert_eq!(p.effort_name, plan.joint_names);
+        assert_eq!(p.effort[1], plan.tau_nm[1][k]);
+        assert_eq!(p.kappa, plan.kappa[k]);
+    }
+}
+
+#[test]
+fn can_frames_start_with_the_connect() {
+    let s = read_log(&session_log().path).unwrap();
+    let connected = on(&s, Topic::ConsoleState)
+        .into_iter()
+        .find_map(|(m, t)| match t {
+            LogMessage::ConsoleState(t) if t.to == "connected" => Some(m.log_time_ns),
+            _ => None,
+        })
+        .expect("a connected transition");
+    let before: Vec<&CanFrameMsg> = on(&s, Topic::CanFrames)
+        .into_iter()
+        .filter(|(m, _)| m.log_time_ns < connected)
+        .filter_map(|(_, f)| match f {
+            LogMessage::CanFrame(f) => Some(f),
+            _ => None,
+        })
+        .collect();
+    // The NMT command that starts the connect, and the configuration SDOs to every drive.
+    assert!(
+        before
+            .iter()
+            .any(|f| f.id == 0 && f.direction == Direction::Tx),
+        "no NMT frame before connected"
+    );
+    for node in 1..=6u32 {
+        assert!(
+            before
+                .iter()
+                .any(|f| f.id == 0x600 + node && f.direction == Direction::Tx),
+            "no SDO to node {node} before connected"
+        );
+    }
+}
+
+#[test]
+fn provenance_metadata_and_attachments_are_enough_to_replan() {
+    let log = session_log();
+    let s = read_log(&log.path).unwrap();
+    let (_, m) = s
+        .metadata
+        .iter()
+        .find(|(n, _)| n == "pkmctl")
+        .expect("pkmctl metadata");
+    assert_eq!(m["version"], pkmctl::record::VERSION);
+    assert_eq!(m["git_commit"], pkmctl::record::GIT_COMMIT);
+    assert!(m["command_line"].contains("quickstart.pkm"), "{m:?}");
+    assert_eq!(m["bus_uri"], "sim");
+    assert_eq!(m["machine"], "3PRRR");
+    let (_, p) = s
+        .metadata
+        .iter()
+        .find(|(n, _)| n == "plan-1")
+        .expect("plan metadata");
+    assert_eq!(p["scheme"], "ongoing");
+    assert_eq!(p["machine"], "3PRRR");
+    for key in [
+        "task",
+        "objective",
+        "decision_variables",
+        "w_torque",
+        "w_kappa",
+        "unlocked",
+    ] {
+        assert!(p.contains_key(key), "{key} missing: {p:?}");
+    }
+    let names: Vec<&str> = s.attachments.iter().map(|a| a.name.as_str()).collect();
+    assert!(names.contains(&"profile/usp-3prrr.toml"), "{names:?}");
+    assert!(names.contains(&"plan-1.json"), "{names:?}");
+    // Python's mcap reads the same metadata and attachments, the profile byte for byte.
+    let py = &log.python["summary"];
+    assert_eq!(py["metadata"]["pkmctl"]["bus_uri"], "sim");
+    assert_eq!(py["metadata"]["plan-1"]["scheme"], "ongoing");
+    let profile = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/profiles/usp-3prrr.toml"
+    ))
+    .unwrap();
+    assert_eq!(
+        py["attachments"]["profile/usp-3prrr.toml"]["size"],
+        profile.len()
+    );
+    assert_eq!(
+        py["attachments"]["plan-1.json"]["media_type"],
+        "application/json"
+    );
+    // The report lists them.
+    let (_, out, _) = pkmctl_log(&[], &log.path);
+    assert!(
+        out.contains("metadata  pkmctl") && out.contains("plan-1.json"),
+        "{out}"
     );
 }

@@ -1,0 +1,32 @@
+//! The git commit pkmctl is built from, for `--version` and the logs' metadata:
+//! `PKMCTL_GIT_COMMIT` (`unknown` when built outside a git checkout or without git).
+
+use std::process::Command;
+
+fn git(args: &[&str]) -> Option<String> {
+    let out = Command::new("git").args(args).output().ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    let s = String::from_utf8(out.stdout).ok()?.trim().to_string();
+    (!s.is_empty()).then_some(s)
+}
+
+fn main() {
+    let commit = git(&["rev-parse", "--short=12", "HEAD"]).map_or_else(
+        || "unknown".to_string(),
+        |c| {
+            // A build with uncommitted changes says so.
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some();
+            if dirty { format!("{c}-dirty") } else { c }
+        },
+    );
+    println!("cargo:rustc-env=PKMCTL_GIT_COMMIT={commit}");
+    // Rebuilt when HEAD moves (a commit, a checkout); the worktree's own git dir.
+    if let Some(dir) = git(&["rev-parse", "--git-dir"]) {
+        println!("cargo:rerun-if-changed={dir}/HEAD");
+        println!("cargo:rerun-if-changed={dir}/logs/HEAD");
+        println!("cargo:rerun-if-changed={dir}/index");
+    }
+    println!("cargo:rerun-if-changed=build.rs");
+}
