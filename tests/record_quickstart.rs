@@ -40,18 +40,27 @@ struct SessionLog {
 fn session_log() -> &'static SessionLog {
     static LOG: OnceLock<SessionLog> = OnceLock::new();
     LOG.get_or_init(|| {
-        let dir = temp_dir("session");
-        let out = Command::new(env!("CARGO_BIN_EXE_pkmctl"))
-            .args(["run", "--log-dir"])
-            .arg(dir.join("logs"))
-            .arg(QUICKSTART)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        // The simulated rig runs in real time: on a machine starved of CPU a drive can lag
+        // into a following-error fault. Such a run is retried (twice at most), never passed.
+        let mut attempt = 0;
+        let dir = loop {
+            attempt += 1;
+            let dir = temp_dir(&format!("session{attempt}"));
+            let out = Command::new(env!("CARGO_BIN_EXE_pkmctl"))
+                .args(["run", "--log-dir"])
+                .arg(dir.join("logs"))
+                .arg(QUICKSTART)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            if out.status.success() {
+                break dir;
+            }
+            assert!(
+                attempt < 3 && err.contains("following error"),
+                "attempt {attempt}: {err}"
+            );
+        };
         let path = std::fs::read_dir(dir.join("logs"))
             .unwrap()
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -218,10 +227,21 @@ fn a_damaged_record_length_is_passed_by_the_index_or_by_scanning() {
     assert_eq!(t.damage.len(), 1, "{:?}", t.damage);
     assert_eq!(t.damage[0].offset, offset);
     assert_eq!(t.chunks, chunks.len() as u64 - 1, "every later chunk found");
-    // The bytes skipped run to the next chunk (the message indexes between are skipped too).
-    let next = chunks[3].0;
+    // The bytes skipped run to the next record after the chunk's message indexes (a chunk, or
+    // the metadata and attachment of a plan).
+    let mut next = offset + length;
+    while log.bytes[next as usize] == 0x07 {
+        let len = u64::from_le_bytes(
+            log.bytes[next as usize + 1..next as usize + 9]
+                .try_into()
+                .unwrap(),
+        );
+        next += 9 + len;
+    }
     assert_eq!(t.damage[0].offset + t.damage[0].skipped_bytes, next);
     assert_eq!(t.message_count, s.message_count);
+    assert_eq!(t.metadata, s.metadata);
+    assert_eq!(t.attachments, s.attachments);
 }
 
 #[test]
@@ -344,8 +364,8 @@ fn the_predicted_trajectory_is_logged_on_the_plans_time_axis() {
         .unwrap();
     let start = on(&s, Topic::Execution)
         .into_iter()
-        .find_map(|(m, e)| match e {
-            LogMessage::Execution(e) if e.event == ExecutionEvent::Start => Some(m.log_time_ns),
+        .find_map(|(_, e)| match e {
+            LogMessage::Execution(e) if e.event == ExecutionEvent::Start => Some(e.start.as_ns()),
             _ => None,
         })
         .expect("an execution");
@@ -360,8 +380,8 @@ fn the_predicted_trajectory_is_logged_on_the_plans_time_axis() {
     for (k, (m, p)) in samples.iter().enumerate() {
         assert_eq!(p.plan_id, plan.plan_id);
         assert_eq!(p.t_plan_s, plan.t_s[k]);
-        let due = start as f64 + p.t_plan_s * 1e9;
-        assert!((m.log_time_ns as f64 - due).abs() < 2.0, "sample {k}");
+        let due = start + (p.t_plan_s * 1e9) as u64;
+        assert_eq!(m.log_time_ns, due, "sample {k}");
         assert_eq!(p.position[0], plan.theta_rad[0][k]);
         assert_eq!(p.position[3], plan.delta_m[0][k]);
         assert_eq!(p.effort_name, plan.joint_names);
@@ -371,7 +391,7 @@ fn the_predicted_trajectory_is_logged_on_the_plans_time_axis() {
 }
 
 #[test]
-fn can_frames_start_with_the_connect() {
+fn can_frames_run_from_the_connect_to_the_disconnect() {
     let s = read_log(&session_log().path).unwrap();
     let connected = on(&s, Topic::ConsoleState)
         .into_iter()
@@ -403,6 +423,19 @@ fn can_frames_start_with_the_connect() {
             "no SDO to node {node} before connected"
         );
     }
+    // And the disconnect at quit: its NMT command comes after the execution has ended.
+    let ended = on(&s, Topic::Execution)
+        .into_iter()
+        .map(|(m, _)| m.log_time_ns)
+        .max()
+        .unwrap();
+    assert!(
+        on(&s, Topic::CanFrames).into_iter().any(|(m, f)| {
+            matches!(f, LogMessage::CanFrame(f) if f.id == 0 && f.direction == Direction::Tx)
+                && m.log_time_ns > ended
+        }),
+        "no NMT frame of the disconnect"
+    );
 }
 
 #[test]

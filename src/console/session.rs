@@ -206,6 +206,16 @@ impl Driver {
         if let Some(rig) = self.rig.take() {
             rig.disconnect().await;
         }
+        // The disconnect's frames (here or in the task of Effect::Disconnect) are still on their
+        // way from the forwarding task: log them until the link has been quiet a moment (best
+        // effort: the log ends here).
+        while let Ok(Some(link)) =
+            tokio::time::timeout(std::time::Duration::from_millis(100), link_rx.recv()).await
+        {
+            if let Link::RigEvent(_, RigEvent::Frame { tx, frame, at_s }) = link {
+                self.log.frame(tx, &frame, at_s);
+            }
+        }
         self.keep_alive = None;
         self.log.finish();
         self.publish();
