@@ -299,7 +299,7 @@ fn one_topic_exports_as_csv_and_json_lines_with_every_message() {
     );
 }
 
-fn on<'a>(s: &'a LogSummary, topic: Topic) -> Vec<(&'a LoggedMessage, &'a LogMessage)> {
+fn on(s: &LogSummary, topic: Topic) -> Vec<(&LoggedMessage, &LogMessage)> {
     s.on(topic).collect()
 }
 

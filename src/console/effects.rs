@@ -57,6 +57,9 @@ pub enum Effect {
     Quit,
 }
 
+// A joint sample (six axes of measured and commanded values) is the common case at the SYNC
+// rate; boxing it would allocate per SYNC.
+#[allow(clippy::large_enum_variant)]
 /// Outcomes fed back by the driver.
 #[derive(Debug, Clone)]
 pub enum Event {

@@ -419,10 +419,8 @@ impl SessionLog {
                 }
             }
             // Recorded with its details by `rig_fault` just before, unless it is another.
-            Event::Fault(reason) => {
-                if self.rig_fault.take().as_ref() != Some(reason) {
-                    self.fault("rig", 0, reason)
-                }
+            Event::Fault(reason) if self.rig_fault.take().as_ref() != Some(reason) => {
+                self.fault("rig", 0, reason)
             }
             Event::Connected(Err(e)) => self.fault("connect", 0, &e.to_string()),
             Event::Executed(r) => {

@@ -59,6 +59,9 @@ impl std::fmt::Debug for SessionHooks {
     }
 }
 
+// A joint sample (six axes of measured and commanded values) is the common case at the SYNC
+// rate; boxing it would allocate per SYNC.
+#[allow(clippy::large_enum_variant)]
 /// Results of rig work that the driver itself must hold (not console events).
 enum Link {
     Connected(Result<Opened, ConnectError>),

@@ -180,6 +180,9 @@ pub struct ExecutionReport {
     pub samples: usize,
 }
 
+// A joint sample (six axes of measured and commanded values) is the common case at the SYNC
+// rate; boxing it would allocate per SYNC.
+#[allow(clippy::large_enum_variant)]
 /// What the rig reports as it goes.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RigEvent {
