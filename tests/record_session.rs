@@ -175,9 +175,11 @@ fn record_session(h: &RecorderHandle) {
                 timestamp: ts(t),
                 plan_id: "p1".into(),
                 t_s: x,
+                t_plan_s: x,
                 name: names.clone(),
                 position: vec![x; 4],
                 velocity: vec![1.0; 4],
+                acceleration: vec![0.0; 4],
             },
         )
         .unwrap();
@@ -197,16 +199,8 @@ fn record_session(h: &RecorderHandle) {
         .unwrap();
     }
     let tf = at(1);
-    h.log(
-        tf,
-        FaultMsg {
-            timestamp: ts(tf),
-            source: "node 2".into(),
-            code: 0x8611,
-            text: "following error".into(),
-        },
-    )
-    .unwrap();
+    h.log(tf, FaultMsg::plain(tf, "node 2", 0x8611, "following error"))
+        .unwrap();
     let end = at(1);
     h.log(
         end,
@@ -386,9 +380,9 @@ fn log_command_gives_the_report_as_text_and_json() {
     let h = Recorder::new(&dir, "3PRRR").start(WALL).unwrap();
     record_session(&h);
     let path = h.finish().unwrap();
-    let text = log_command(&path, false).unwrap();
+    let text = log_command(&path, false).unwrap().text;
     assert!(text.contains("executions 1"));
-    let json: Value = serde_json::from_str(&log_command(&path, true).unwrap()).unwrap();
+    let json: Value = serde_json::from_str(&log_command(&path, true).unwrap().text).unwrap();
     assert_eq!(json["complete"], true);
     assert_eq!(json["executions"][0]["plan_id"], "p1");
     assert_eq!(json["executions"][0]["joints"][0]["measured_nm"], 0.315);

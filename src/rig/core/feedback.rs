@@ -118,6 +118,8 @@ impl Core {
             .max()
             .unwrap_or(self.last_sync);
         let mut setpoint = [0.0; 6];
+        let mut setpoint_velocity = [0.0; 6];
+        let mut setpoint_acceleration = [0.0; 6];
         let start = self.motion.as_ref().and_then(|m| m.start);
         let elapsed_ms = start.map(|s| secs(t.saturating_sub(s)) * 1000.0);
         for (i, sp) in setpoint.iter_mut().enumerate() {
@@ -131,7 +133,11 @@ impl Core {
             *sp = match (traj, at_ms) {
                 (Some(tr), Some(ms)) => {
                     let u = self.cfg.axes[i].units;
-                    u.from_qc(tr.position_at(ms, u.qc_per_motor_rev))
+                    let (p, v, acc) = tr.state_at(ms, u.qc_per_motor_rev);
+                    // qc/ms and qc/ms^2 to joint units per s and per s^2.
+                    setpoint_velocity[i] = u.from_qc(v * 1e3);
+                    setpoint_acceleration[i] = u.from_qc(acc * 1e6);
+                    u.from_qc(p)
                 }
                 _ => a.hold.unwrap_or(a.position),
             };
@@ -143,6 +149,9 @@ impl Core {
             current_a: [0.0; 6],
             torque_nm: [0.0; 6],
             setpoint,
+            setpoint_velocity,
+            setpoint_acceleration,
+            t_plan_s: elapsed_ms.map(|ms| ms / 1000.0),
         };
         for (i, a) in self.axes.iter_mut().enumerate() {
             a.setpoint = setpoint[i];

@@ -320,6 +320,11 @@ impl Core {
         self.clock.elapsed()
     }
 
+    /// The instant of rig time 0.
+    pub(crate) fn epoch(&self) -> Instant {
+        self.clock
+    }
+
     fn axis(&self, i: usize) -> &AxisConfig {
         &self.cfg.axes[i]
     }
@@ -387,6 +392,7 @@ impl Core {
             axis: a.name.clone(),
             reason: format!("{}: {reason}", a.label()),
             code,
+            error_register: None,
         }
     }
 
@@ -396,6 +402,7 @@ impl Core {
             axis: "bus".into(),
             reason: format!("bus {}: {reason}", self.uri),
             code: None,
+            error_register: None,
         }
     }
 
