@@ -52,7 +52,7 @@ const CASES: &[Case] = &[
         P,
         "profile-unknown-key.toml",
         "an unknown key (`limits.jerk_limit`)",
-        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`, `jog_revolute_rad_s`, `jog_prismatic_m_s`, `jog_platform_m_s`, `jog_platform_rad_s`, `approach_revolute_rad_s`, `approach_prismatic_m_s`, `end_tolerance_rad`, `end_tolerance_m`, `revolute_range_rad`, `motor_acceleration_limit_rpm_s`",
+        "tests/badinput/profile-unknown-key.toml:46:1: field `limits.jerk_limit`: unknown field `jerk_limit`, expected one of `kappa_limit`, `torque_limit_nm`, `revolute_speed_limit_rad_s`, `prismatic_speed_limit_m_s`, `following_error_rad`, `following_error_m`, `start_tolerance_rad`, `start_tolerance_m`, `reaction_time_s`, `jog_revolute_rad_s`, `jog_prismatic_m_s`, `jog_platform_m_s`, `jog_platform_rad_s`, `approach_revolute_rad_s`, `approach_prismatic_m_s`, `end_tolerance_rad`, `end_tolerance_m`, `revolute_range_rad`, `motor_acceleration_limit_rpm_s`, `streamed_torque_ratio_limit`",
     ),
     case(
         P,
@@ -83,6 +83,18 @@ const CASES: &[Case] = &[
         "profile-huge-number.toml",
         "a number too long to print (`current_noise = 1e300`)",
         "tests/badinput/profile-huge-number.toml:150:1: field `sim.current_noise`: expected a value in [0, 1], got 1e300",
+    ),
+    case(
+        P,
+        "profile-sim-plant-key.toml",
+        "a `[sim.plant]` key without its unit (`link2_mass = 0.7`)",
+        "tests/badinput/profile-sim-plant-key.toml:171:1: field `sim.plant.link2_mass`: unknown field `link2_mass`, expected one of `link1_mass_kg`, `link1_inertia_kg_m2`, `link1_com_m`, `link2_mass_kg`, `link2_inertia_kg_m2`, `link2_com_m`, `carriage_mass_kg`, `carriage_inertia_kg_m2`, `end_effector_mass_kg`, `end_effector_inertia_kg_m2`, `motor_rotor_inertia_kg_m2`, `prismatic_viscous_n_s_per_m`, `revolute_viscous_nm_s_per_rad`, `revolute_coulomb_nm`",
+    ),
+    case(
+        P,
+        "profile-sim-plant-negative.toml",
+        "a negative friction of the simulated plant (`[sim.plant] prismatic_viscous_n_s_per_m = -1800.0`)",
+        "tests/badinput/profile-sim-plant-negative.toml:170:1: field `sim.plant.prismatic_viscous_n_s_per_m`: expected a number >= 0, got -1800",
     ),
     case(
         P,

@@ -139,6 +139,7 @@ fn plan_connect_home_execute_done() {
         duration_s: 1.0,
         measured_peak_nm: [0.18; 6],
         predicted_peak_nm: [0.18; 6],
+        streamed_peak_nm: None,
         peak_following_error: [0.0; 6],
     })));
     assert_eq!(c.state, State::Done);

@@ -395,6 +395,7 @@ fn execution_view_shows_following_errors_and_faults() {
         duration_s: 1.01,
         measured_peak_nm: [0.2, 0.21, 0.1, 0.05, 0.0, 0.0],
         predicted_peak_nm: [0.18, 0.19, 0.1, 0.05, 0.0, 0.0],
+        streamed_peak_nm: None,
         peak_following_error: [0.001; 6],
     });
     snap.log_path = Some("logs/20261214-211932-3PRRR.mcap".into());

@@ -163,5 +163,8 @@ pub struct Execution {
     pub duration_s: f64,
     pub measured_peak_nm: [f64; 6],
     pub predicted_peak_nm: [f64; 6],
+    /// The peak torque of the motion streamed (the model along the drives' PVT splines),
+    /// predicted before the start; `None` where the rig did not say.
+    pub streamed_peak_nm: Option<f64>,
     pub peak_following_error: [f64; 6],
 }

@@ -522,6 +522,7 @@ impl Driver {
                             duration_s: rep.duration_s,
                             measured_peak_nm: rep.peak_measured_torque_nm,
                             predicted_peak_nm: predicted_peaks(plan.plan(), &m),
+                            streamed_peak_nm: rep.streamed.map(|s| s.streamed.peak_nm),
                             peak_following_error: rep.peak_following_error,
                         }))
                     })

@@ -106,7 +106,9 @@ pub(crate) fn forces<T: Real>(m: &Manipulator, x: &PoseRates<T>, ws: &mut Worksp
 }
 
 /// Friction (eq. 21) and the force-to-torque conversion of the prismatic axes (eq. 22):
-/// fills `ws.tau_nm` from `ws.tau_g`.
+/// fills `ws.tau_nm` from `ws.tau_g`. Beyond the paper (all 0 in the shipped profile): the
+/// arms' viscous and Coulomb friction, and every motor's rotor inertia reflected through its
+/// gear (and screw), added where each axis' motor torque is formed.
 #[inline(always)]
 pub fn motor_torques(m: &Manipulator, ws: &mut Workspace) {
     torques(m, ws)
@@ -118,9 +120,37 @@ pub(crate) fn torques<T: Real>(m: &Manipulator, ws: &mut Workspace<T>) {
     let k = T::splat(m.lead_m / (2.0 * std::f64::consts::PI));
     let mu = T::splat(m.mu);
     ws.tau_nm = ws.tau_g;
+    let extra = m.revolute_viscous != 0.0
+        || m.revolute_coulomb != 0.0
+        || m.rotor_revolute != 0.0
+        || m.rotor_prismatic != 0.0;
     for i in 0..CHAINS {
         if let Some(col) = m.chains[i].column {
-            ws.tau_nm[col] = k * (ws.tau_g[col] + mu * ws.chains[i].delta_dot);
+            let mut f = ws.tau_g[col] + mu * ws.chains[i].delta_dot;
+            if extra {
+                f = f + T::splat(m.rotor_prismatic) * ws.chains[i].delta_ddot;
+            }
+            ws.tau_nm[col] = k * f;
+        }
+    }
+    // Skipped when all are 0 so the paper's figures keep their bits.
+    if extra {
+        for i in 0..CHAINS {
+            let s = &ws.chains[i];
+            let mut sign = T::splat(0.0);
+            for (o, &w) in sign.lanes_mut().iter_mut().zip(s.theta_dot.lanes()) {
+                *o = if w > 0.0 {
+                    1.0
+                } else if w < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                };
+            }
+            ws.tau_nm[i] = ws.tau_nm[i]
+                + T::splat(m.revolute_viscous) * s.theta_dot
+                + T::splat(m.revolute_coulomb) * sign
+                + T::splat(m.rotor_revolute) * s.theta_ddot;
         }
     }
     for t in ws.tau_nm.iter_mut() {

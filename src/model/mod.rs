@@ -8,6 +8,7 @@ mod conditioning;
 mod dynamics;
 mod evaluate;
 mod forward;
+mod joint_motion;
 mod kinematics;
 mod real;
 pub mod task;
@@ -26,6 +27,7 @@ pub use forward::{
     AssemblyError, FORWARD_MAX_ITERATIONS, FORWARD_TOLERANCE, ForwardError, assembled_pose,
     forward_kinematics, held_deltas, pose_guesses, pose_of_joints,
 };
+pub use joint_motion::{JointMotionError, JointTorques, joint_motion_torques};
 pub use kinematics::{ChainState, inverse_kinematics};
 pub use task::{Task, TaskPoint, TaskSamples, TimeLaw};
 pub use unlock::{UnlockSet, UnlockSetError};
@@ -105,6 +107,13 @@ pub struct Manipulator {
     pub(crate) me: f64,
     pub(crate) ie: f64,
     pub(crate) mu: f64,
+    /// Revolute viscous (N.m s/rad) and Coulomb (N.m) friction after the gear.
+    pub(crate) revolute_viscous: f64,
+    pub(crate) revolute_coulomb: f64,
+    /// Rotor inertia reflected to the joint: J g^2 at an arm (kg m^2), J (2 pi g / lead)^2 at
+    /// a carriage (kg), so the motor torque of an axis gains it times the joint acceleration.
+    pub(crate) rotor_revolute: f64,
+    pub(crate) rotor_prismatic: f64,
     pub(crate) lead_m: f64,
     stroke_m: [f64; 2],
     locked_delta_m: [f64; 3],
@@ -158,6 +167,13 @@ impl Manipulator {
             me: n.end_effector_mass_kg,
             ie: n.end_effector_inertia_kg_m2,
             mu: profile.friction.prismatic_viscous_n_s_per_m,
+            revolute_viscous: profile.friction.revolute_viscous_nm_s_per_rad,
+            revolute_coulomb: profile.friction.revolute_coulomb_nm,
+            rotor_revolute: n.motor_rotor_inertia_kg_m2 * profile.motor.gear_ratio.powi(2),
+            rotor_prismatic: n.motor_rotor_inertia_kg_m2
+                * (std::f64::consts::TAU * profile.motor.gear_ratio
+                    / profile.transmission.screw_lead_m)
+                    .powi(2),
             lead_m: profile.transmission.screw_lead_m,
             stroke_m: g.stroke_m,
             locked_delta_m: g.locked_delta_m,

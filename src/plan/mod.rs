@@ -4,11 +4,13 @@
 //! move to a plan's start and of the platform jog's steps.
 
 mod check;
+mod figures;
 pub mod jog;
 mod optimise;
 pub mod transfer;
 
 pub use check::{CheckFailure, CheckedPlan, RigStanding, check_against_rig, preflight};
+pub use figures::{TorqueAccumulator, TorqueFigures};
 pub use optimise::{PlanningError, optimise_plan};
 
 use crate::model::{

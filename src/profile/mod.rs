@@ -10,7 +10,7 @@ mod task;
 pub use locate::{Location, line_col};
 pub use rig::{
     Axis, AxisKind, Bus, CostWeights, DriveFamily, Friction, Geometry, HoldMode, Inertia,
-    InertiaReference, Limits, Motor, Profile, SimSettings, Transmission,
+    InertiaReference, Limits, Motor, PlantOverrides, Profile, SimSettings, Transmission,
 };
 pub use task::{AlphaSpec, PathSpec, TaskFile, TimeLawSpec};
 

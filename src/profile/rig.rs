@@ -77,6 +77,10 @@ pub struct Inertia {
     pub carriage_inertia_kg_m2: f64,
     pub end_effector_mass_kg: f64,
     pub end_effector_inertia_kg_m2: f64,
+    /// Rotor (and gearhead input) inertia of each motor about its shaft; the model reflects
+    /// it through the gear (and the screw lead). 0 (the paper's model) if absent.
+    #[serde(default)]
+    pub motor_rotor_inertia_kg_m2: f64,
 }
 
 /// Eq. 21: viscous sliding friction on each unlocked guide.
@@ -84,6 +88,69 @@ pub struct Inertia {
 #[serde(deny_unknown_fields)]
 pub struct Friction {
     pub prismatic_viscous_n_s_per_m: f64,
+    /// Viscous friction at each revolute joint (after the gear), N.m per rad/s; 0 if absent.
+    #[serde(default)]
+    pub revolute_viscous_nm_s_per_rad: f64,
+    /// Coulomb friction at each revolute joint (after the gear), N.m; 0 if absent.
+    #[serde(default)]
+    pub revolute_coulomb_nm: f64,
+}
+
+/// `[sim.plant]`: the simulated manipulator's own values of any key of `[inertia]` and
+/// `[friction]`, where the plant the drives move differs from the planning profile.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantOverrides {
+    pub link1_mass_kg: Option<f64>,
+    pub link1_inertia_kg_m2: Option<f64>,
+    pub link1_com_m: Option<f64>,
+    pub link2_mass_kg: Option<f64>,
+    pub link2_inertia_kg_m2: Option<f64>,
+    pub link2_com_m: Option<f64>,
+    pub carriage_mass_kg: Option<f64>,
+    pub carriage_inertia_kg_m2: Option<f64>,
+    pub end_effector_mass_kg: Option<f64>,
+    pub end_effector_inertia_kg_m2: Option<f64>,
+    pub motor_rotor_inertia_kg_m2: Option<f64>,
+    pub prismatic_viscous_n_s_per_m: Option<f64>,
+    pub revolute_viscous_nm_s_per_rad: Option<f64>,
+    pub revolute_coulomb_nm: Option<f64>,
+}
+
+impl PlantOverrides {
+    fn apply(&self, n: &mut Inertia, f: &mut Friction) {
+        let set = |dst: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *dst = v;
+            }
+        };
+        set(&mut n.link1_mass_kg, self.link1_mass_kg);
+        set(&mut n.link1_inertia_kg_m2, self.link1_inertia_kg_m2);
+        set(&mut n.link1_com_m, self.link1_com_m);
+        set(&mut n.link2_mass_kg, self.link2_mass_kg);
+        set(&mut n.link2_inertia_kg_m2, self.link2_inertia_kg_m2);
+        set(&mut n.link2_com_m, self.link2_com_m);
+        set(&mut n.carriage_mass_kg, self.carriage_mass_kg);
+        set(&mut n.carriage_inertia_kg_m2, self.carriage_inertia_kg_m2);
+        set(&mut n.end_effector_mass_kg, self.end_effector_mass_kg);
+        set(
+            &mut n.end_effector_inertia_kg_m2,
+            self.end_effector_inertia_kg_m2,
+        );
+        set(
+            &mut n.motor_rotor_inertia_kg_m2,
+            self.motor_rotor_inertia_kg_m2,
+        );
+        set(
+            &mut f.prismatic_viscous_n_s_per_m,
+            self.prismatic_viscous_n_s_per_m,
+        );
+        set(
+            &mut f.revolute_viscous_nm_s_per_rad,
+            self.revolute_viscous_nm_s_per_rad,
+        );
+        set(&mut f.revolute_coulomb_nm, self.revolute_coulomb_nm);
+    }
 }
 
 /// Eq. 22: ball-screw lead turning guide forces into motor torques.
@@ -160,6 +227,15 @@ pub struct Limits {
     /// drive's quick stop, so it may not be below the rig's quick stop deceleration.
     #[serde(default = "default_motor_acceleration_limit")]
     pub motor_acceleration_limit_rpm_s: f64,
+    /// The largest ratio of the streamed motion's peak torque (the model along the PVT
+    /// splines the drives will follow) to the plan's that the rig executes; above it the
+    /// execution is refused before anything moves.
+    #[serde(default = "default_streamed_torque_ratio_limit")]
+    pub streamed_torque_ratio_limit: f64,
+}
+
+fn default_streamed_torque_ratio_limit() -> f64 {
+    1.05
 }
 
 fn default_end_tolerance_rad() -> f64 {
@@ -329,6 +405,8 @@ pub struct SimSettings {
     /// Coulomb friction at each revolute joint, N.m (the model has none).
     pub revolute_friction_nm: f64,
     pub seed: u64,
+    /// The simulated plant's own inertia and friction values (see [`PlantOverrides`]).
+    pub plant: Option<PlantOverrides>,
 }
 
 impl Default for SimSettings {
@@ -337,6 +415,7 @@ impl Default for SimSettings {
             current_noise: 0.01,
             revolute_friction_nm: 0.0,
             seed: 1,
+            plant: None,
         }
     }
 }
@@ -351,6 +430,16 @@ impl Profile {
     /// Parse and validate profile text; `file` names it in errors.
     pub fn parse(src: &str, file: &Path) -> Result<Profile, ConfigError> {
         super::parse_validated(src, file, Profile::validate)
+    }
+
+    /// The profile of the simulated plant: this one with `[sim.plant]`'s values (the planning
+    /// profile itself where there is no such table).
+    pub fn plant_profile(&self) -> Profile {
+        let mut p = self.clone();
+        if let Some(o) = &self.sim.plant {
+            o.apply(&mut p.inertia, &mut p.friction);
+        }
+        p
     }
 
     /// The axis of a joint: revolute chain i (theta_i) or prismatic chain i (delta_i).
@@ -396,24 +485,14 @@ impl Profile {
                 g.stroke_m[1],
             )?;
         }
-        let n = &self.inertia;
-        positive("inertia.link1_mass_kg", n.link1_mass_kg)?;
-        non_negative("inertia.link1_inertia_kg_m2", n.link1_inertia_kg_m2)?;
-        in_range("inertia.link1_com_m", n.link1_com_m, 0.0, g.link1_m)?;
-        positive("inertia.link2_mass_kg", n.link2_mass_kg)?;
-        non_negative("inertia.link2_inertia_kg_m2", n.link2_inertia_kg_m2)?;
-        in_range("inertia.link2_com_m", n.link2_com_m, 0.0, g.link2_m)?;
-        non_negative("inertia.carriage_mass_kg", n.carriage_mass_kg)?;
-        non_negative("inertia.carriage_inertia_kg_m2", n.carriage_inertia_kg_m2)?;
-        non_negative("inertia.end_effector_mass_kg", n.end_effector_mass_kg)?;
-        non_negative(
-            "inertia.end_effector_inertia_kg_m2",
-            n.end_effector_inertia_kg_m2,
-        )?;
-        non_negative(
-            "friction.prismatic_viscous_n_s_per_m",
-            self.friction.prismatic_viscous_n_s_per_m,
-        )?;
+        dynamics_checks(&self.inertia, &self.friction, g, &|table, key| {
+            format!("{table}.{key}")
+        })?;
+        if let Some(o) = &self.sim.plant {
+            let (mut n, mut f) = (self.inertia.clone(), self.friction.clone());
+            o.apply(&mut n, &mut f);
+            dynamics_checks(&n, &f, g, &|_, key| format!("sim.plant.{key}"))?;
+        }
         positive("transmission.screw_lead_m", self.transmission.screw_lead_m)?;
         let c = &self.cost;
         non_negative("cost.w_torque", c.w_torque)?;
@@ -491,6 +570,12 @@ impl Profile {
                 ));
             }
         }
+        in_range(
+            "limits.streamed_torque_ratio_limit",
+            l.streamed_torque_ratio_limit,
+            1.0,
+            10.0,
+        )?;
         in_range(
             "limits.motor_acceleration_limit_rpm_s",
             l.motor_acceleration_limit_rpm_s,
@@ -672,4 +757,39 @@ impl Profile {
         }
         Ok(())
     }
+}
+
+/// The checks of the inertia and friction values; `name(table, key)` names a field.
+fn dynamics_checks(
+    n: &Inertia,
+    f: &Friction,
+    g: &Geometry,
+    name: &dyn Fn(&str, &str) -> String,
+) -> Result<(), Invalid> {
+    let i = |k: &str| name("inertia", k);
+    positive(&i("link1_mass_kg"), n.link1_mass_kg)?;
+    non_negative(&i("link1_inertia_kg_m2"), n.link1_inertia_kg_m2)?;
+    in_range(&i("link1_com_m"), n.link1_com_m, 0.0, g.link1_m)?;
+    positive(&i("link2_mass_kg"), n.link2_mass_kg)?;
+    non_negative(&i("link2_inertia_kg_m2"), n.link2_inertia_kg_m2)?;
+    in_range(&i("link2_com_m"), n.link2_com_m, 0.0, g.link2_m)?;
+    non_negative(&i("carriage_mass_kg"), n.carriage_mass_kg)?;
+    non_negative(&i("carriage_inertia_kg_m2"), n.carriage_inertia_kg_m2)?;
+    non_negative(&i("end_effector_mass_kg"), n.end_effector_mass_kg)?;
+    non_negative(
+        &i("end_effector_inertia_kg_m2"),
+        n.end_effector_inertia_kg_m2,
+    )?;
+    non_negative(&i("motor_rotor_inertia_kg_m2"), n.motor_rotor_inertia_kg_m2)?;
+    let fr = |k: &str| name("friction", k);
+    non_negative(
+        &fr("prismatic_viscous_n_s_per_m"),
+        f.prismatic_viscous_n_s_per_m,
+    )?;
+    non_negative(
+        &fr("revolute_viscous_nm_s_per_rad"),
+        f.revolute_viscous_nm_s_per_rad,
+    )?;
+    non_negative(&fr("revolute_coulomb_nm"), f.revolute_coulomb_nm)?;
+    Ok(())
 }

@@ -22,6 +22,7 @@ mod axis;
 mod core;
 mod layout;
 mod stop;
+mod streamed;
 mod trajectory;
 
 use std::sync::Arc;
@@ -40,6 +41,9 @@ use crate::profile::Profile;
 
 pub use axis::{AxisConfig, AxisUnits};
 pub use layout::{PdoLayout, configuration_writes};
+pub use streamed::{
+    StreamedError, StreamedPrediction, streamed_joints, streamed_prediction, streamed_torques,
+};
 pub use trajectory::{TrajectoryError, plan_trajectories, rest_to_rest_trajectory};
 
 /// A jog that is not repeated within this time is stopped (dead-man).
@@ -170,6 +174,8 @@ pub struct ExecutionReport {
     pub peak_following_error: [f64; 6],
     /// Sample events emitted during the run.
     pub samples: usize,
+    /// The plan's torques and those of the streamed splines, computed before the start.
+    pub streamed: Option<StreamedPrediction>,
 }
 
 /// What the rig reports as it goes.
@@ -316,6 +322,15 @@ pub struct RigConfig {
     /// The motors' continuous and output current limits, mA.
     pub continuous_current_ma: u32,
     pub output_current_ma: u32,
+    /// The planning model of this lock pattern: what the streamed splines' torques are
+    /// predicted with (`streamed_prediction`) and the records chosen by.
+    pub manipulator: crate::model::Manipulator,
+    /// `limits.streamed_torque_ratio_limit`: the streamed peak torque over the plan's above
+    /// which an execution is refused.
+    pub streamed_torque_ratio_limit: f64,
+    /// `limits.torque_limit_nm`: 1 % of it is the floor below which a streamed excess is
+    /// noise, not a reason to refuse (a slow move to the start whose torques are tiny).
+    pub torque_limit_nm: f64,
 }
 
 impl RigConfig {
@@ -344,6 +359,9 @@ impl RigConfig {
                 .map_err(|e| RigError::Refused(format!("{}: {e}", a.label())))?;
         }
         Ok(RigConfig {
+            manipulator: crate::model::Manipulator::new(profile, unlocked),
+            streamed_torque_ratio_limit: l.streamed_torque_ratio_limit,
+            torque_limit_nm: l.torque_limit_nm,
             axes,
             unlocked,
             master_node_id: b.master_node_id,
@@ -495,14 +513,42 @@ impl Rig {
                 self.config.unlocked
             )));
         }
-        let spec = plan_trajectories(&self.config, plan.plan()).map_err(RigError::from)?;
+        let (spec, streamed) = self.predict(plan)?;
         let start = plan.plan().start_position();
-        self.call(|reply| Cmd::Execute {
-            spec: Box::new(spec),
-            start,
-            reply,
-        })
-        .await
+        let mut report = self
+            .call(|reply| Cmd::Execute {
+                spec: Box::new(spec),
+                start,
+                reply,
+            })
+            .await?;
+        report.streamed = Some(streamed);
+        Ok(report)
+    }
+
+    /// The records `plan` would be streamed as and the torques of the motion they make
+    /// beside the plan's: refused where the streamed peak exceeds the plan's by more than
+    /// `limits.streamed_torque_ratio_limit` (and by more than 1 % of the nominal torque).
+    pub fn predict(
+        &self,
+        plan: &CheckedPlan,
+    ) -> Result<(MotionSpec, StreamedPrediction), RigError> {
+        let c = &self.config;
+        let spec = plan_trajectories(c, plan.plan()).map_err(RigError::from)?;
+        let p = streamed_prediction(&c.manipulator, c, plan.plan(), &spec)
+            .map_err(|e| RigError::Refused(format!("{}: {e}", spec.what)))?;
+        let excess = p.streamed.peak_nm - p.plan.peak_nm;
+        if p.peak_ratio > c.streamed_torque_ratio_limit && excess > 0.01 * c.torque_limit_nm {
+            return Err(RigError::Refused(format!(
+                "{}: the streamed motion's peak torque {:.4} N.m is {:.3} of the plan's {:.4} N.m, above limits.streamed_torque_ratio_limit = {}",
+                spec.what,
+                p.streamed.peak_nm,
+                p.peak_ratio,
+                p.plan.peak_nm,
+                c.streamed_torque_ratio_limit
+            )));
+        }
+        Ok((spec, p))
     }
 
     /// Controlled halt of whatever moves; resolves when the axes stand still.

@@ -3,7 +3,7 @@
 
 use super::axis::AxisConfig;
 use super::{MotionSpec, RigConfig, RigError};
-use crate::canopen::epos::{DrivePoint, DriveTrajectory};
+use crate::canopen::epos::{DrivePoint, DriveTrajectory, PVT_TIME_MAX_MS};
 use crate::plan::Plan;
 
 /// An axis' trajectory cannot be streamed.
@@ -172,8 +172,217 @@ fn build(axis: &AxisConfig, points: Vec<DrivePoint>) -> Result<DriveTrajectory, 
     Ok(traj)
 }
 
-/// The plan resampled every `ipm_record_ms` into one trajectory per active axis
-/// (locked prismatic axes get none: they never receive motion frames).
+/// One millisecond of an axis' trajectory in joint units: position, velocity, acceleration.
+type Sample = [f64; 3];
+
+/// Where one axis' knot times may lie (`t % step_ms == offset_ms`) and how much the
+/// acceleration's peaks weigh in its cost: each variant is a different rounding of the same
+/// trajectory, and the set of axes' variants with the least torque error is streamed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Variant {
+    step_ms: usize,
+    offset_ms: usize,
+    peak_weight: f64,
+}
+
+/// Every axis gets these: a 5 ms grid at its five offsets, with and without the peaks
+/// weighted (measured on Table 5: from a 1 ms grid's single rounding, whose peak torques
+/// came out 0.998 to 1.022 of the plan's, to within 1 %, in a quarter of the time).
+fn variants() -> Vec<Variant> {
+    let mut v = Vec::new();
+    for peak_weight in [0.0, 10.0] {
+        for offset_ms in 0..5 {
+            v.push(Variant {
+                step_ms: 5,
+                offset_ms,
+                peak_weight,
+            });
+        }
+    }
+    v
+}
+
+/// The shortest and longest PVT record the plan's streams use, from the profile's nominal
+/// record time `ipm_record_ms` (50 ms: 40 to 120 ms).
+#[cfg(test)]
+pub(super) fn record_window_ms_for_test(nominal_ms: u8) -> (u32, u32) {
+    record_window_ms(nominal_ms)
+}
+
+fn record_window_ms(nominal_ms: u8) -> (u32, u32) {
+    let r = f64::from(nominal_ms.max(1));
+    let lo = (0.8 * r).round().max(1.0) as u32;
+    let hi = ((2.4 * r).round() as u32).clamp(lo + 1, PVT_TIME_MAX_MS);
+    (lo, hi)
+}
+
+/// The PVT points of one axis, knot times and integers chosen together so that the drive's
+/// spline has the trajectory's acceleration.
+///
+/// Why the times are free: the spline's mean acceleration over a segment is exactly
+/// (v1 - v0) / h, and its velocities are whole rpm, so on a fixed grid every segment's mean
+/// acceleration is off by up to half an rpm over h whatever integers are chosen (on the
+/// prototype's arms 1 rpm over 50 ms is 0.6 rad/s^2 against peaks of 3.3 to 8.7 rad/s^2: the
+/// +10 to +15 % of peak torque the fixed 50 ms grid streamed). The time byte belongs to each
+/// record (CANOPEN.md, 0x20C1: position i32 qc, velocity i24 rpm, time u8 ms), so the knots
+/// go where the trajectory's velocity is nearly a whole rpm, and the positions drift by
+/// less than a qc so their differences fit too. A finer velocity unit is no lever we can
+/// rely on: CANOPEN.md gives the record's velocity in rpm and says nothing of the velocity
+/// notation index 0x608B applying to it, so the record stays in whole rpm.
+///
+/// A shortest path over (knot time, qc within +-1 of the nearest, rpm within +-1; +-2 rpm
+/// measured no better): segments of `window` ms, cost the squared acceleration error of
+/// the spline summed every ms (in closed form from prefix sums, weighted towards the
+/// acceleration's peaks by `variant`), a tie-break towards the nearest values. The knot
+/// times lie on the `variant`'s grid. The first and last points are the nearest values at
+/// rest (start and end exact).
+fn quantise_timed(
+    axis: &AxisConfig,
+    samples: &[Sample],
+    window: (u32, u32),
+    variant: Variant,
+) -> Result<Vec<DrivePoint>, TrajectoryError> {
+    let units = axis.units;
+    let end = samples.len() - 1;
+    let (h_min, h_max) = (window.0 as usize, window.1 as usize);
+    let fits = |v: f64| {
+        v.is_finite()
+            && (f64::from(i32::MIN + QC_CANDIDATES + RPM_CANDIDATES)
+                ..=f64::from(i32::MAX - QC_CANDIDATES - RPM_CANDIDATES))
+                .contains(&v)
+    };
+    // Per ms: the trajectory in qc and rpm, and its acceleration in qc/s^2.
+    let mut nearest = Vec::with_capacity(samples.len());
+    for (t, s) in samples.iter().enumerate() {
+        let (qc, rpm) = (units.to_qc(s[0]), units.to_rpm(s[1]));
+        if !fits(qc.round()) || !fits(rpm.round()) {
+            return Err(TrajectoryError {
+                axis: axis.label(),
+                reason: format!(
+                    "point at {t} ms ({} / {} per s) is outside the drive range",
+                    s[0], s[1]
+                ),
+            });
+        }
+        nearest.push((qc, rpm));
+    }
+    let acc: Vec<f64> = samples.iter().map(|s| units.to_qc(s[2])).collect();
+    let (rq, rv) = (QC_CANDIDATES, 1);
+    let (step, offset) = (variant.step_ms.max(1), variant.offset_ms);
+    let amax = acc.iter().fold(0.0f64, |m, a| m.max(a.abs())).max(1e-9);
+    let w = |t: usize| 1.0 + variant.peak_weight * (acc[t].abs() / amax).powi(4);
+    let prefix = |f: &dyn Fn(usize) -> f64| {
+        let mut out = Vec::with_capacity(samples.len() + 1);
+        out.push(0.0);
+        for t in 0..samples.len() {
+            out.push(out[t] + f(t));
+        }
+        out
+    };
+    // Sums over ms t0..t1 of 1, (t - t0) and (t - t0)^2 follow from those of t, t^2.
+    let s0 = prefix(&|t| w(t));
+    let s1 = prefix(&|t| w(t) * t as f64);
+    let s2 = prefix(&|t| w(t) * (t * t) as f64);
+    let sa = prefix(&|t| w(t) * acc[t]);
+    let sat = prefix(&|t| w(t) * acc[t] * t as f64);
+    let saa = prefix(&|t| w(t) * acc[t] * acc[t]);
+    let candidates = |t: usize| -> Vec<(i32, i32)> {
+        let (qc, rpm) = (nearest[t].0.round() as i32, nearest[t].1.round() as i32);
+        if t == 0 || t == end {
+            return vec![(qc, if t == end { 0 } else { rpm })];
+        }
+        let mut c = Vec::with_capacity(15);
+        for dq in -rq..=rq {
+            for dv in -rv..=rv {
+                c.push((qc + dq, rpm + dv));
+            }
+        }
+        c
+    };
+    let qc_s_per_rpm = units.qc_per_motor_rev / 60.0;
+    let nearest_weight = 1e-6;
+    let segment_cost = |t0: usize, t1: usize, c0: (i32, i32), c1: (i32, i32)| -> f64 {
+        let hn = (t1 - t0) as f64;
+        let h = hn / 1000.0;
+        let dp = f64::from(c1.0) - f64::from(c0.0);
+        let (m0, m1) = (
+            f64::from(c0.1) * qc_s_per_rpm * h,
+            f64::from(c1.1) * qc_s_per_rpm * h,
+        );
+        let a0 = (6.0 * dp - 4.0 * m0 - 2.0 * m1) / (h * h);
+        let a1 = (-6.0 * dp + 2.0 * m0 + 4.0 * m1) / (h * h);
+        let d = a1 - a0;
+        let z = t0 as f64;
+        // sum over t of (a0 + d (t - t0) / hn - acc[t])^2, t = t0..t1.
+        let n = s0[t1] - s0[t0];
+        let st = (s1[t1] - s1[t0] - z * n) / hn;
+        let stt = (s2[t1] - s2[t0] - 2.0 * z * (s1[t1] - s1[t0]) + z * z * n) / (hn * hn);
+        let s_a = sa[t1] - sa[t0];
+        let s_as = (sat[t1] - sat[t0] - z * s_a) / hn;
+        let err = a0 * a0 * n + 2.0 * a0 * d * st + d * d * stt - 2.0 * (a0 * s_a + d * s_as)
+            + (saa[t1] - saa[t0]);
+        let dq = f64::from(c1.0) - nearest[t1].0;
+        let dv = (f64::from(c1.1) - nearest[t1].1) * qc_s_per_rpm * h;
+        let tie = nearest_weight * (dq * dq + dv * dv) * 36.0 / (h * h * h * h);
+        err.max(0.0) / 1000.0 + h * tie
+    };
+    // best[t][j]: least cost of a path 0..t ending in candidate j of time t; from: (t0, j0).
+    let cands: Vec<Vec<(i32, i32)>> = (0..=end).map(candidates).collect();
+    let mut best: Vec<Vec<f64>> = cands.iter().map(|c| vec![f64::INFINITY; c.len()]).collect();
+    let mut from: Vec<Vec<(usize, usize)>> = cands.iter().map(|c| vec![(0, 0); c.len()]).collect();
+    best[0][0] = 0.0;
+    for t1 in 1..=end {
+        if t1 != end && t1 % step != offset {
+            continue;
+        }
+        // The last segment may be shorter than the window (a short motion is one segment).
+        let lo = if t1 == end { 1 } else { h_min };
+        if t1 < lo {
+            continue;
+        }
+        let first = t1.saturating_sub(h_max);
+        for t0 in first..=t1 - lo {
+            if (t0 != 0 && t0 % step != offset) || best[t0].iter().all(|c| c.is_infinite()) {
+                continue;
+            }
+            for (j1, &c1) in cands[t1].iter().enumerate() {
+                for (j0, &c0) in cands[t0].iter().enumerate() {
+                    let b = best[t0][j0];
+                    if b.is_infinite() {
+                        continue;
+                    }
+                    let c = b + segment_cost(t0, t1, c0, c1);
+                    if c < best[t1][j1] {
+                        best[t1][j1] = c;
+                        from[t1][j1] = (t0, j0);
+                    }
+                }
+            }
+        }
+    }
+    let mut t = end;
+    let mut j = 0;
+    let mut points = Vec::new();
+    loop {
+        let (qc, rpm) = cands[t][j];
+        points.push(DrivePoint {
+            t_ms: t as u32,
+            position_qc: qc,
+            velocity_rpm: rpm,
+        });
+        if t == 0 {
+            break;
+        }
+        (t, j) = from[t][j];
+    }
+    points.reverse();
+    Ok(points)
+}
+
+/// The plan as one trajectory per active axis (locked prismatic axes get none: they never
+/// receive motion frames), its PVT records timed by [`quantise_timed`]: of each axis'
+/// roundings (its [`variants`]), the ones whose streamed motion has the least torque error
+/// against the plan (`streamed::choose_streams`).
 pub fn plan_trajectories(rig: &RigConfig, plan: &Plan) -> Result<MotionSpec, TrajectoryError> {
     let t = &plan.trace.t_s;
     let t0 = t.first().copied().unwrap_or(0.0);
@@ -184,8 +393,7 @@ pub fn plan_trajectories(rig: &RigConfig, plan: &Plan) -> Result<MotionSpec, Tra
             reason: format!("{} samples over {duration_s} s", t.len()),
         });
     }
-    let duration_ms = (duration_s * 1000.0).round() as u32;
-    let grid = grid_ms(duration_ms, u32::from(rig.ipm_record_ms));
+    let duration_ms = (duration_s * 1000.0).round().max(1.0) as u32;
     // The plan's revolute angles are continuous (model::evaluate unwraps them).
     let unwrapped: Vec<[f64; 6]> = (0..t.len()).map(|k| plan.position(k)).collect();
     // Linear interpolation between the plan's dense samples.
@@ -219,34 +427,28 @@ pub fn plan_trajectories(rig: &RigConfig, plan: &Plan) -> Result<MotionSpec, Tra
         let (v0, v1) = (at(lo).1, at(hi).1);
         std::array::from_fn(|j| (v1[j] - v0[j]) / (hi - lo))
     };
-    let last = grid.len() - 1;
-    // The knots of all six axes at every grid time.
-    let samples: Vec<[Knot; 6]> = grid
-        .iter()
-        .enumerate()
-        .map(|(i, &ms)| {
+    // All six axes every ms.
+    let per_ms: Vec<[Sample; 6]> = (0..=duration_ms)
+        .map(|ms| {
             let ts = f64::from(ms) / 1000.0;
             let (p, v) = at(ts);
-            let next = grid.get(i + 1).map_or(ts, |&n| f64::from(n) / 1000.0);
-            let (a, a_mid) = (acc(ts), acc(0.5 * (ts + next)));
-            std::array::from_fn(|j| Knot {
-                t_ms: ms,
-                position: p[j],
-                // End at rest exactly: the zero-time record holds the final position.
-                velocity: if i == last { 0.0 } else { v[j] },
-                acceleration: a[j],
-                acceleration_mid: a_mid[j],
-            })
+            let a = acc(ts);
+            std::array::from_fn(|j| [p[j], v[j], a[j]])
         })
         .collect();
-    let mut axes: [Option<DriveTrajectory>; 6] = Default::default();
+    let window = record_window_ms(rig.ipm_record_ms);
+    let variants = variants();
+    let mut options: [Vec<DriveTrajectory>; 6] = Default::default();
     for (j, axis) in rig.axes.iter().enumerate() {
         if !axis.active {
             continue;
         }
-        let knots: Vec<Knot> = samples.iter().map(|k| k[j]).collect();
-        axes[j] = Some(build(axis, quantise(axis, &knots)?)?);
+        let samples: Vec<Sample> = per_ms.iter().map(|k| k[j]).collect();
+        for &v in &variants {
+            options[j].push(build(axis, quantise_timed(axis, &samples, window, v)?)?);
+        }
     }
+    let axes = super::streamed::choose_streams(rig, plan, options, duration_ms);
     Ok(MotionSpec {
         axes,
         duration_s: f64::from(duration_ms) / 1000.0,

@@ -610,8 +610,14 @@ pub fn report_line(label: &str, snap: &Snapshot) -> String {
     };
     let predicted = p.evaluation.max_torque_nm;
     let measured = c.measured_peak_nm();
+    // The streamed motion's peak (what the drives are made to follow) beside the plan's.
+    let streamed = c
+        .last_execution
+        .as_ref()
+        .and_then(|e| e.streamed_peak_nm)
+        .map_or(String::new(), |s| format!("  streamed {s:.4} N.m"));
     format!(
-        "{label:<28} {:<22} {:<15} cost {:.4}  kappa {:.3}  predicted {:.4} N.m  measured {}",
+        "{label:<28} {:<22} {:<15} cost {:.4}  kappa {:.3}  predicted {:.4} N.m{streamed}  measured {}",
         p.machine_name(),
         p.scheme.to_string(),
         p.cost.cost,

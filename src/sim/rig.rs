@@ -209,7 +209,8 @@ impl SimRig {
         let start = Instant::now();
         let inner = Arc::new(Mutex::new(Inner {
             slots,
-            plant: Plant::new(profile, opts.unlocked, opts.start_pose),
+            // The plant the drives move: `[sim.plant]` may make it differ from the profile.
+            plant: Plant::new(&profile.plant_profile(), opts.unlocked, opts.start_pose),
             mechanism: opts.mechanism,
             start,
             ticks: 0,

@@ -83,6 +83,40 @@ impl DriveTrajectory {
             .collect()
     }
 
+    /// The PVT spline's position (qc), velocity (qc/s) and acceleration (qc/s^2) at `t_ms`:
+    /// what a drive that follows its records by the cubic Hermite demands there (at rest
+    /// before the start and after the end).
+    pub fn state_at(&self, t_ms: f64, qc_per_rev: f64) -> [f64; 3] {
+        let pts = &self.points;
+        let last = pts[pts.len() - 1];
+        if t_ms >= f64::from(last.t_ms) {
+            return [f64::from(last.position_qc), 0.0, 0.0];
+        }
+        if t_ms < 0.0 {
+            return [f64::from(pts[0].position_qc), 0.0, 0.0];
+        }
+        let k = pts.partition_point(|p| f64::from(p.t_ms) <= t_ms) - 1;
+        let (a, b) = (pts[k], pts[k + 1]);
+        let h = f64::from(b.t_ms - a.t_ms) / 1000.0;
+        let s = (t_ms - f64::from(a.t_ms)) / 1000.0 / h;
+        let to_qc_s = qc_per_rev / 60.0;
+        let (p0, p1) = (f64::from(a.position_qc), f64::from(b.position_qc));
+        let (m0, m1) = (
+            f64::from(a.velocity_rpm) * to_qc_s * h,
+            f64::from(b.velocity_rpm) * to_qc_s * h,
+        );
+        let (s2, s3) = (s * s, s * s * s);
+        let p = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+            + (s3 - 2.0 * s2 + s) * m0
+            + (-2.0 * s3 + 3.0 * s2) * p1
+            + (s3 - s2) * m1;
+        let dp = (6.0 * s2 - 6.0 * s) * (p0 - p1)
+            + (3.0 * s2 - 4.0 * s + 1.0) * m0
+            + (3.0 * s2 - 2.0 * s) * m1;
+        let ddp = (12.0 * s - 6.0) * (p0 - p1) + (6.0 * s - 4.0) * m0 + (6.0 * s - 2.0) * m1;
+        [p, dp / h, ddp / (h * h)]
+    }
+
     /// Cubic Hermite interpolation (the PVT spline of IPM) at `t_ms`, in qc.
     /// `qc_per_rev` converts the rpm velocities to qc/ms.
     pub fn position_at(&self, t_ms: f64, qc_per_rev: f64) -> f64 {

@@ -296,6 +296,7 @@ impl Core {
             peak_measured_torque_nm: m.peak_torque,
             peak_following_error: m.peak_fe,
             samples: m.samples,
+            streamed: None,
         };
         self.log(format!(
             "{} done in {:.3} s, {} samples",

@@ -1,0 +1,299 @@
+//! The torques of the motion the rig streams: the drives follow the splines of their PVT
+//! records (or CSP targets), not the plan, so the prediction a run is held against is the
+//! model along those splines (`model::joint_motion_torques`, as the simulated plant computes
+//! them), beside the plan's own figures.
+
+use super::{MotionSpec, RigConfig};
+use crate::canopen::epos::DriveTrajectory;
+use crate::model::{
+    JointMotionError, Manipulator, Workspace, joint_motion_torques, pose_of_joints,
+};
+use crate::plan::{Plan, TorqueAccumulator, TorqueFigures};
+use serde::Serialize;
+
+/// Where the streamed motion is evaluated: every millisecond (the plan's own density on the
+/// paper line, 1001 samples a second).
+const STEP_MS: f64 = 1.0;
+
+/// The plan's torques beside those of the motion streamed for it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StreamedPrediction {
+    pub plan: TorqueFigures,
+    pub streamed: TorqueFigures,
+    /// streamed / plan.
+    pub peak_ratio: f64,
+    pub rms_ratio: f64,
+}
+
+/// Why the streamed motion has no torques.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StreamedError {
+    #[error("the streamed joints do not assemble at {t_s:.3} s: {why}")]
+    Assembly { t_s: f64, why: String },
+}
+
+/// The joints (position, velocity, acceleration; joint units) of `axes` at `t_ms`; an axis
+/// without a trajectory stands at `rest[j]`.
+pub fn streamed_joints(
+    cfg: &RigConfig,
+    axes: &[Option<DriveTrajectory>; 6],
+    rest: &[f64; 6],
+    t_ms: f64,
+) -> [[f64; 3]; 6] {
+    std::array::from_fn(|j| match &axes[j] {
+        Some(tr) => {
+            let u = cfg.axes[j].units;
+            tr.state_at(t_ms, u.qc_per_motor_rev).map(|x| u.from_qc(x))
+        }
+        None => [rest[j], 0.0, 0.0],
+    })
+}
+
+/// The model's torques along `axes` every millisecond over `counted` joints, and (with a
+/// plan) the largest |streamed - planned| torque at the same instant.
+fn evaluate_streams(
+    m: &Manipulator,
+    cfg: &RigConfig,
+    axes: &[Option<DriveTrajectory>; 6],
+    duration_ms: u32,
+    counted: &[bool; 6],
+    plan: Option<&Plan>,
+) -> Result<(TorqueFigures, f64), StreamedError> {
+    let locked = m.locked_delta_m();
+    let rest = [0.0, 0.0, 0.0, locked[0], locked[1], locked[2]];
+    let mut ws = Workspace::new();
+    let mut acc = TorqueAccumulator::default();
+    let q0 = streamed_joints(cfg, axes, &rest, 0.0);
+    let mut guess = pose_of_joints(m, std::array::from_fn(|j| q0[j][0])).map_err(|e| {
+        StreamedError::Assembly {
+            t_s: 0.0,
+            why: e.to_string(),
+        }
+    })?;
+    let mut worst = 0.0f64;
+    let n = (f64::from(duration_ms) / STEP_MS).round() as usize;
+    for k in 0..=n {
+        let t_ms = k as f64 * STEP_MS;
+        let q = streamed_joints(cfg, axes, &rest, t_ms);
+        match joint_motion_torques(m, &q, guess, &mut ws) {
+            Ok(r) => {
+                guess = r.pose;
+                acc.add(t_ms / 1000.0, &r.torque_nm, counted);
+                if let Some(plan) = plan {
+                    let planned = plan_torque_at(plan, m, t_ms / 1000.0);
+                    for j in (0..6).filter(|&j| counted[j]) {
+                        worst = worst.max((r.torque_nm[j] - planned[j]).abs());
+                    }
+                }
+            }
+            Err(JointMotionError::Assembly(e)) => {
+                return Err(StreamedError::Assembly {
+                    t_s: t_ms / 1000.0,
+                    why: e.to_string(),
+                });
+            }
+            // A singular pose on the way: the plan's own preflight refuses those.
+            Err(JointMotionError::Singular { pose }) => guess = pose,
+        }
+    }
+    Ok((acc.figures(), worst))
+}
+
+/// The plan's predicted torques at `t_s` from its start, linear between its samples.
+fn plan_torque_at(plan: &Plan, m: &Manipulator, t_s: f64) -> [f64; 6] {
+    let t = &plan.trace.t_s;
+    if t.len() < 2 {
+        return plan.torque_nm(0, m);
+    }
+    let ts = t[0] + t_s;
+    let k = t.partition_point(|&x| x <= ts).clamp(1, t.len() - 1) - 1;
+    let s = if t[k + 1] > t[k] {
+        ((ts - t[k]) / (t[k + 1] - t[k])).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (a, b) = (plan.torque_nm(k, m), plan.torque_nm(k + 1, m));
+    std::array::from_fn(|j| a[j] + s * (b[j] - a[j]))
+}
+
+/// The model's torques along `spec` every millisecond, over `counted` joints.
+pub fn streamed_torques(
+    m: &Manipulator,
+    cfg: &RigConfig,
+    spec: &MotionSpec,
+    counted: &[bool; 6],
+) -> Result<TorqueFigures, StreamedError> {
+    let duration_ms = (spec.duration_s * 1000.0).round() as u32;
+    evaluate_streams(m, cfg, &spec.axes, duration_ms, counted, None).map(|r| r.0)
+}
+
+/// Of each axis' candidate streams (`options[j]`, none for an axis that does not move), the
+/// set whose streamed motion is nearest the plan in torque: peak and RMS ratios nearest 1,
+/// then the least instantaneous error. One axis at a time, twice round (coordinate descent
+/// from every axis' first option): the torques couple the axes through the platform, so an
+/// axis' best rounding depends on the others'.
+pub(super) fn choose_streams(
+    cfg: &RigConfig,
+    plan: &Plan,
+    mut options: [Vec<DriveTrajectory>; 6],
+    duration_ms: u32,
+) -> [Option<DriveTrajectory>; 6] {
+    let m = &cfg.manipulator;
+    let counted = plan.counted_joints();
+    let planned = plan.torque_figures(m);
+    let score = |axes: &[Option<DriveTrajectory>; 6]| -> f64 {
+        match evaluate_streams(m, cfg, axes, duration_ms, &counted, Some(plan)) {
+            Ok((f, worst)) if planned.peak_nm > 0.0 && planned.rms_nm > 0.0 => {
+                let peak = (f.peak_nm / planned.peak_nm - 1.0).abs();
+                let rms = (f.rms_nm / planned.rms_nm - 1.0).abs();
+                peak.max(rms) + 0.1 * worst / planned.peak_nm
+            }
+            Ok(_) => 0.0,
+            Err(_) => f64::INFINITY,
+        }
+    };
+    let mut pick = [0usize; 6];
+    let current = |pick: &[usize; 6], options: &[Vec<DriveTrajectory>; 6]| {
+        std::array::from_fn(|j| options[j].get(pick[j]).cloned())
+    };
+    let mut best = score(&current(&pick, &options));
+    for _round in 0..2 {
+        for j in 0..6 {
+            for v in 1..options[j].len() {
+                let mut trial = pick;
+                trial[j] = if v == pick[j] { 0 } else { v };
+                let c = score(&current(&trial, &options));
+                if c < best {
+                    best = c;
+                    pick = trial;
+                }
+            }
+        }
+    }
+    std::array::from_fn(|j| {
+        let n = options[j].len();
+        (n > 0).then(|| options[j].swap_remove(pick[j]))
+    })
+}
+
+/// The plan's figures and those of `spec`, the motion streamed for it.
+pub fn streamed_prediction(
+    m: &Manipulator,
+    cfg: &RigConfig,
+    plan: &Plan,
+    spec: &MotionSpec,
+) -> Result<StreamedPrediction, StreamedError> {
+    let planned = plan.torque_figures(m);
+    let streamed = streamed_torques(m, cfg, spec, &plan.counted_joints())?;
+    let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { f64::NAN };
+    Ok(StreamedPrediction {
+        plan: planned,
+        streamed,
+        peak_ratio: ratio(streamed.peak_nm, planned.peak_nm),
+        rms_ratio: ratio(streamed.rms_nm, planned.rms_nm),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Task, UnlockSet};
+    use crate::profile::{Profile, TaskFile};
+    use crate::resolve::{FINE_SAMPLES, Objective, ProblemSpec, SchemeKind, Weights};
+    use crate::rig::plan_trajectories;
+    use std::path::Path;
+
+    /// Table 5's rows at the README's decision variables.
+    pub(crate) fn table5_plans(profile: &Profile) -> Vec<(String, Plan)> {
+        let task =
+            Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
+        let rows: [(&str, SchemeKind, Vec<f64>); 7] = [
+            ("", SchemeKind::None, vec![]),
+            ("1", SchemeKind::Prepositioning, vec![-0.0591]),
+            ("1", SchemeKind::Ongoing, vec![-0.0591, -0.1011]),
+            ("1,2", SchemeKind::Prepositioning, vec![-0.0602, 0.1075]),
+            (
+                "1,2",
+                SchemeKind::Ongoing,
+                vec![-0.0498, 0.1746, -0.0463, 0.1340],
+            ),
+            ("all", SchemeKind::Prepositioning, vec![0.0474, 0.0726, 0.3]),
+            (
+                "all",
+                SchemeKind::Ongoing,
+                vec![0.0361, 0.1419, 0.3, 0.0876, 0.0905, 0.3],
+            ),
+        ];
+        rows.into_iter()
+            .map(|(u, scheme, x)| {
+                let unlocked = if u.is_empty() {
+                    UnlockSet::NONE
+                } else {
+                    u.parse().unwrap()
+                };
+                let problem = ProblemSpec {
+                    profile,
+                    task: &task,
+                    unlocked,
+                    scheme,
+                    objective: Objective::Weighted,
+                    weights: Weights::from(&profile.cost),
+                }
+                .problem(FINE_SAMPLES);
+                let plan = Plan::build(&problem, &task, &x).unwrap();
+                (format!("{} {scheme}", unlocked.machine_name()), plan)
+            })
+            .collect()
+    }
+
+    /// The motion the drives are streamed for each Table 5 row has the plan's peak and RMS
+    /// torques within 2 % (the model along the PVT splines the drives follow; the simulated
+    /// plant computes the same, noise apart). The fixed 50 ms grid of rounded records gave
+    /// peaks 1.10 to 1.15 of the plan's.
+    #[test]
+    fn the_streamed_motion_of_every_table5_row_has_the_plans_torques_within_2_percent() {
+        let profile = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+        for (name, plan) in table5_plans(&profile) {
+            let cfg = RigConfig::new(&profile, plan.unlocked).unwrap();
+            let spec = plan_trajectories(&cfg, &plan).unwrap();
+            let p = streamed_prediction(&cfg.manipulator, &cfg, &plan, &spec).unwrap();
+            eprintln!(
+                "{name:28} plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
+                p.plan.peak_nm,
+                p.plan.rms_nm,
+                p.streamed.peak_nm,
+                p.streamed.rms_nm,
+                p.peak_ratio,
+                p.rms_ratio
+            );
+            assert!((p.peak_ratio - 1.0).abs() < 0.02, "{name}: {p:?}");
+            assert!((p.rms_ratio - 1.0).abs() < 0.02, "{name}: {p:?}");
+            // Every record fits the drive: times within the byte, the last one ends it.
+            for tr in spec.axes.iter().flatten() {
+                let records = tr.pvt_records().unwrap();
+                assert_eq!(records.last().unwrap().time_ms(), 0);
+                assert!(
+                    records[..records.len() - 1]
+                        .iter()
+                        .all(|r| (1..=255).contains(&r.time_ms()))
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_record_window_follows_the_nominal_record_time() {
+        assert_eq!(
+            super::super::trajectory::record_window_ms_for_test(50),
+            (40, 120)
+        );
+        assert_eq!(
+            super::super::trajectory::record_window_ms_for_test(10),
+            (8, 24)
+        );
+        assert_eq!(
+            super::super::trajectory::record_window_ms_for_test(255),
+            (204, 255)
+        );
+    }
+}
