@@ -537,18 +537,10 @@ impl Rig {
         let spec = plan_trajectories(c, plan.plan()).map_err(RigError::from)?;
         let p = streamed_prediction(&c.manipulator, c, plan.plan(), &spec)
             .map_err(|e| RigError::Refused(format!("{}: {e}", spec.what)))?;
-        let excess = p.streamed.peak_nm - p.plan.peak_nm;
-        if p.peak_ratio > c.streamed_torque_ratio_limit && excess > 0.01 * c.torque_limit_nm {
-            return Err(RigError::Refused(format!(
-                "{}: the streamed motion's peak torque {:.4} N.m is {:.3} of the plan's {:.4} N.m, above limits.streamed_torque_ratio_limit = {}",
-                spec.what,
-                p.streamed.peak_nm,
-                p.peak_ratio,
-                p.plan.peak_nm,
-                c.streamed_torque_ratio_limit
-            )));
+        match streamed::refusal(&p, c.streamed_torque_ratio_limit, c.torque_limit_nm) {
+            Some(why) => Err(RigError::Refused(format!("{}: {why}", spec.what))),
+            None => Ok((spec, p)),
         }
-        Ok((spec, p))
     }
 
     /// Controlled halt of whatever moves; resolves when the axes stand still.

@@ -194,6 +194,19 @@ pub fn streamed_prediction(
     })
 }
 
+/// Why `p` may not be executed: its streamed peak above `ratio_limit` times the plan's, by
+/// more than 1 % of the nominal torque `torque_limit_nm` (below that the excess is noise on
+/// tiny torques, a slow move to the start, not a reason to refuse).
+pub fn refusal(p: &StreamedPrediction, ratio_limit: f64, torque_limit_nm: f64) -> Option<String> {
+    let excess = p.streamed.peak_nm - p.plan.peak_nm;
+    (p.peak_ratio > ratio_limit && excess > 0.01 * torque_limit_nm).then(|| {
+        format!(
+            "the streamed motion's peak torque {:.4} N.m is {:.3} of the plan's {:.4} N.m, above limits.streamed_torque_ratio_limit = {ratio_limit}",
+            p.streamed.peak_nm, p.peak_ratio, p.plan.peak_nm
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -279,6 +292,34 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_streamed_peak_above_the_limit_is_refused_naming_the_key() {
+        let fig = |peak_nm| TorqueFigures {
+            peak_nm,
+            rms_nm: 0.1,
+            ..TorqueFigures::default()
+        };
+        let p = |plan: f64, streamed: f64| StreamedPrediction {
+            plan: fig(plan),
+            streamed: fig(streamed),
+            peak_ratio: streamed / plan,
+            rms_ratio: 1.0,
+        };
+        let why = refusal(&p(0.20, 0.23), 1.05, 0.82).unwrap();
+        assert!(
+            why.contains("0.2300 N.m is 1.150 of the plan's 0.2000 N.m")
+                && why.contains("limits.streamed_torque_ratio_limit = 1.05"),
+            "{why}"
+        );
+        assert_eq!(
+            refusal(&p(0.20, 0.209), 1.05, 0.82),
+            None,
+            "within the limit"
+        );
+        // 1.5 times a tiny torque: an excess of 0.005 N.m, below 1 % of 0.82 N.m.
+        assert_eq!(refusal(&p(0.01, 0.015), 1.05, 0.82), None);
     }
 
     #[test]
