@@ -336,5 +336,19 @@ mod tests {
             super::super::trajectory::record_window_ms_for_test(255),
             (204, 255)
         );
+        // Short nominal records (test profiles use 10 ms; 2 ms here) still stream a plan.
+        let profile = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+        let (_, plan) = table5_plans(&profile).swap_remove(0);
+        let mut cfg = RigConfig::new(&profile, plan.unlocked).unwrap();
+        cfg.ipm_record_ms = 2;
+        let spec = plan_trajectories(&cfg, &plan).unwrap();
+        for tr in spec.axes.iter().flatten() {
+            let records = tr.pvt_records().unwrap();
+            assert!(
+                records[..records.len() - 1]
+                    .iter()
+                    .all(|r| (1..=5).contains(&r.time_ms()))
+            );
+        }
     }
 }

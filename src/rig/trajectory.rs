@@ -268,7 +268,9 @@ fn quantise_timed(
     }
     let acc: Vec<f64> = samples.iter().map(|s| units.to_qc(s[2])).collect();
     let (rq, rv) = (QC_CANDIDATES, 1);
-    let (step, offset) = (variant.step_ms.max(1), variant.offset_ms);
+    // A grid no coarser than the shortest record, so short records stay reachable.
+    let step = variant.step_ms.min(h_min).max(1);
+    let offset = variant.offset_ms % step;
     let amax = acc.iter().fold(0.0f64, |m, a| m.max(a.abs())).max(1e-9);
     let w = |t: usize| 1.0 + variant.peak_weight * (acc[t].abs() / amax).powi(4);
     let prefix = |f: &dyn Fn(usize) -> f64| {
@@ -359,6 +361,15 @@ fn quantise_timed(
                 }
             }
         }
+    }
+    if best[end][0].is_infinite() {
+        return Err(TrajectoryError {
+            axis: axis.label(),
+            reason: format!(
+                "no PVT records of {} to {} ms reach the end at {end} ms",
+                window.0, window.1
+            ),
+        });
     }
     let mut t = end;
     let mut j = 0;
