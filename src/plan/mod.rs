@@ -10,6 +10,8 @@ mod optimise;
 pub mod transfer;
 
 pub use check::{CheckFailure, CheckedPlan, RigStanding, check_against_rig, preflight};
+#[cfg(test)]
+pub(crate) use figures::table5::table5_plans;
 pub use figures::{TorqueAccumulator, TorqueFigures};
 pub use optimise::{PlanningError, optimise_plan};
 

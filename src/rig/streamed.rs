@@ -210,54 +210,10 @@ pub fn refusal(p: &StreamedPrediction, ratio_limit: f64, torque_limit_nm: f64) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Task, UnlockSet};
-    use crate::profile::{Profile, TaskFile};
-    use crate::resolve::{FINE_SAMPLES, Objective, ProblemSpec, SchemeKind, Weights};
+    use crate::plan::table5_plans;
+    use crate::profile::Profile;
     use crate::rig::plan_trajectories;
     use std::path::Path;
-
-    /// Table 5's rows at the README's decision variables.
-    pub(crate) fn table5_plans(profile: &Profile) -> Vec<(String, Plan)> {
-        let task =
-            Task::from_file(&TaskFile::load(Path::new("profiles/tasks/paper-line.toml")).unwrap());
-        let rows: [(&str, SchemeKind, Vec<f64>); 7] = [
-            ("", SchemeKind::None, vec![]),
-            ("1", SchemeKind::Prepositioning, vec![-0.0591]),
-            ("1", SchemeKind::Ongoing, vec![-0.0591, -0.1011]),
-            ("1,2", SchemeKind::Prepositioning, vec![-0.0602, 0.1075]),
-            (
-                "1,2",
-                SchemeKind::Ongoing,
-                vec![-0.0498, 0.1746, -0.0463, 0.1340],
-            ),
-            ("all", SchemeKind::Prepositioning, vec![0.0474, 0.0726, 0.3]),
-            (
-                "all",
-                SchemeKind::Ongoing,
-                vec![0.0361, 0.1419, 0.3, 0.0876, 0.0905, 0.3],
-            ),
-        ];
-        rows.into_iter()
-            .map(|(u, scheme, x)| {
-                let unlocked = if u.is_empty() {
-                    UnlockSet::NONE
-                } else {
-                    u.parse().unwrap()
-                };
-                let problem = ProblemSpec {
-                    profile,
-                    task: &task,
-                    unlocked,
-                    scheme,
-                    objective: Objective::Weighted,
-                    weights: Weights::from(&profile.cost),
-                }
-                .problem(FINE_SAMPLES);
-                let plan = Plan::build(&problem, &task, &x).unwrap();
-                (format!("{} {scheme}", unlocked.machine_name()), plan)
-            })
-            .collect()
-    }
 
     /// The motion the drives are streamed for each Table 5 row has the plan's peak and RMS
     /// torques within 2 % (the model along the PVT splines the drives follow; the simulated
