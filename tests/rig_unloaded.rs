@@ -24,6 +24,9 @@ use tokio::sync::broadcast;
 fn profile() -> Profile {
     let mut p = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
     p.bus.ipm_record_ms = 10;
+    // 10 ms records stream the plan's torques 1.28 times over (too short for whole rpm to
+    // fit); these tests are about the frames, not the torques, so the rig may stream them.
+    p.limits.streamed_torque_ratio_limit = 2.0;
     for a in p.axis.iter_mut() {
         if a.kind == pkmctl::profile::AxisKind::Prismatic {
             a.home_position = -0.3;

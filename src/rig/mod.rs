@@ -514,15 +514,6 @@ impl Rig {
             )));
         }
         let (spec, streamed) = self.predict(plan)?;
-        // Said before anything moves (the session log, the TUI's log pane).
-        let _ = self.events.send(RigEvent::Log(format!(
-            "{}: plan peak torque {:.4} N.m, streamed {:.4} N.m (ratio {:.3}; RMS ratio {:.3})",
-            spec.what,
-            streamed.plan.peak_nm,
-            streamed.streamed.peak_nm,
-            streamed.peak_ratio,
-            streamed.rms_ratio
-        )));
         let start = plan.plan().start_position();
         let mut report = self
             .call(|reply| Cmd::Execute {
