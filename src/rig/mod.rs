@@ -23,6 +23,7 @@ mod beat;
 mod core;
 mod layout;
 mod stop;
+mod streamed;
 mod trajectory;
 
 use std::sync::Arc;
@@ -42,6 +43,9 @@ use crate::profile::Profile;
 
 pub use axis::{AxisConfig, AxisUnits};
 pub use layout::{PdoLayout, configuration_writes};
+pub use streamed::{
+    StreamedError, StreamedPrediction, streamed_joints, streamed_prediction, streamed_torques,
+};
 pub use trajectory::{TrajectoryError, plan_trajectories, rest_to_rest_trajectory};
 
 /// A jog that is not repeated within this time is stopped (dead-man).
@@ -180,6 +184,8 @@ pub struct ExecutionReport {
     pub peak_following_error: [f64; 6],
     /// Sample events emitted during the run.
     pub samples: usize,
+    /// The plan's torques and those of the streamed splines, computed before the start.
+    pub streamed: Option<StreamedPrediction>,
 }
 
 // A joint sample (six axes of measured and commanded values) is the common case at the SYNC
@@ -336,6 +342,15 @@ pub struct RigConfig {
     /// The motors' continuous and output current limits, mA.
     pub continuous_current_ma: u32,
     pub output_current_ma: u32,
+    /// The planning model of this lock pattern: what the streamed splines' torques are
+    /// predicted with (`streamed_prediction`) and the records chosen by.
+    pub manipulator: crate::model::Manipulator,
+    /// `limits.streamed_torque_ratio_limit`: the streamed peak torque over the plan's above
+    /// which an execution is refused.
+    pub streamed_torque_ratio_limit: f64,
+    /// `limits.torque_limit_nm`: 1 % of it is the floor below which a streamed excess is
+    /// noise, not a reason to refuse (a slow move to the start whose torques are tiny).
+    pub torque_limit_nm: f64,
 }
 
 impl RigConfig {
@@ -364,6 +379,9 @@ impl RigConfig {
                 .map_err(|e| RigError::Refused(format!("{}: {e}", a.label())))?;
         }
         Ok(RigConfig {
+            manipulator: crate::model::Manipulator::new(profile, unlocked),
+            streamed_torque_ratio_limit: l.streamed_torque_ratio_limit,
+            torque_limit_nm: l.torque_limit_nm,
             axes,
             unlocked,
             master_node_id: b.master_node_id,
@@ -542,14 +560,34 @@ impl Rig {
                 self.config.unlocked
             )));
         }
-        let spec = plan_trajectories(&self.config, plan.plan()).map_err(RigError::from)?;
+        let (spec, streamed) = self.predict(plan)?;
         let start = plan.plan().start_position();
-        self.call(|reply| Cmd::Execute {
-            spec: Box::new(spec),
-            start,
-            reply,
-        })
-        .await
+        let mut report = self
+            .call(|reply| Cmd::Execute {
+                spec: Box::new(spec),
+                start,
+                reply,
+            })
+            .await?;
+        report.streamed = Some(streamed);
+        Ok(report)
+    }
+
+    /// The records `plan` would be streamed as and the torques of the motion they make
+    /// beside the plan's: refused where the streamed peak exceeds the plan's by more than
+    /// `limits.streamed_torque_ratio_limit` (and by more than 1 % of the nominal torque).
+    pub fn predict(
+        &self,
+        plan: &CheckedPlan,
+    ) -> Result<(MotionSpec, StreamedPrediction), RigError> {
+        let c = &self.config;
+        let spec = plan_trajectories(c, plan.plan()).map_err(RigError::from)?;
+        let p = streamed_prediction(&c.manipulator, c, plan.plan(), &spec)
+            .map_err(|e| RigError::Refused(format!("{}: {e}", spec.what)))?;
+        match streamed::refusal(&p, c.streamed_torque_ratio_limit, c.torque_limit_nm) {
+            Some(why) => Err(RigError::Refused(format!("{}: {why}", spec.what))),
+            None => Ok((spec, p)),
+        }
     }
 
     /// Controlled halt of whatever moves; resolves when the axes stand still.

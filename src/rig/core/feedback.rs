@@ -133,10 +133,10 @@ impl Core {
             *sp = match (traj, at_ms) {
                 (Some(tr), Some(ms)) => {
                     let u = self.cfg.axes[i].units;
-                    let (p, v, acc) = tr.state_at(ms, u.qc_per_motor_rev);
-                    // qc/ms and qc/ms^2 to joint units per s and per s^2.
-                    setpoint_velocity[i] = u.from_qc(v * 1e3);
-                    setpoint_acceleration[i] = u.from_qc(acc * 1e6);
+                    let [p, v, acc] = tr.state_at(ms, u.qc_per_motor_rev);
+                    // qc/s and qc/s^2 to joint units per s and per s^2.
+                    setpoint_velocity[i] = u.from_qc(v);
+                    setpoint_acceleration[i] = u.from_qc(acc);
                     u.from_qc(p)
                 }
                 _ => a.hold.unwrap_or(a.position),
