@@ -250,7 +250,8 @@ fn a_file_that_is_not_mcap_is_refused_from_its_first_bytes() {
     let e = read_log(Path::new("/dev/zero")).unwrap_err();
     assert!(matches!(e, ReadError::NotMcap { .. }), "{e}");
     let (code, _, err) = pkmctl_log(&[], Path::new("/dev/zero"));
-    assert_eq!(code, 1);
+    // Bad input, by the exit code table.
+    assert_eq!(code, 2);
     assert!(err.contains("not an MCAP file"), "{err}");
 }
 

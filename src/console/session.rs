@@ -281,7 +281,7 @@ impl Driver {
                 // Forward the rig's events for as long as it lives.
                 self.generation += 1;
                 let generation = self.generation;
-                let mut events = rig.subscribe();
+                let mut events = rig.subscribe_from_connect();
                 // Frames are logged at their own stamps: rig time 0 on the wall clock.
                 let since = tokio::time::Instant::now().saturating_duration_since(rig.epoch());
                 self.log.set_rig_epoch(

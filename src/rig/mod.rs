@@ -475,9 +475,16 @@ impl Rig {
         self.epoch
     }
 
-    /// The rig's events. The first subscriber also gets those since the connect began (up
-    /// to [`EVENT_CAPACITY`]), so a log holds the connect's frames; later ones start now.
+    /// The rig's events from now on.
     pub fn subscribe(&self) -> broadcast::Receiver<RigEvent> {
+        self.events.subscribe()
+    }
+
+    /// The events from the connect on (its frames, logs and samples, up to
+    /// [`EVENT_CAPACITY`]), for the one subscriber that records the whole session, so its
+    /// log holds the connect's frames; a second call, or a connect whose early
+    /// events were already taken, gets the live events only.
+    pub fn subscribe_from_connect(&self) -> broadcast::Receiver<RigEvent> {
         let first = self
             .first_events
             .lock()
