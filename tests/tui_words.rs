@@ -104,3 +104,20 @@ fn no_color_legends_name_no_colour() {
         assert_eq!(named, !no_color, "NO_COLOR {no_color}:\n{s}");
     }
 }
+
+#[test]
+fn below_the_smallest_layout_the_body_says_the_terminal_is_too_small() {
+    let app = app(true);
+    let snap = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    // Words as read, whatever the wrapping.
+    let words = |s: String| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let small = words(capture(&app, &snap, 39, 12));
+    assert!(
+        small.contains("terminal too small: need 40x12, have 39x12"),
+        "{small}"
+    );
+    let short = words(capture(&app, &snap, 60, 11));
+    assert!(short.contains("need 40x12, have 60x11"), "{short}");
+    let fits = capture(&app, &snap, 40, 12);
+    assert!(!fits.contains("terminal too small"), "{fits}");
+}

@@ -21,6 +21,10 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Clear, Paragraph, Tabs, Wrap};
 
 /// Draw the whole screen.
+/// The smallest terminal every view is laid out for (its header, tabs and axis names whole).
+pub const MIN_WIDTH: u16 = 40;
+pub const MIN_HEIGHT: u16 = 12;
+
 pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
     let theme = Theme::new(app.no_color);
     let area = frame.area();
@@ -49,7 +53,20 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
     if let Some((state, reason)) = banner {
         draw_banner(frame, banner_area, state, &reason, &theme);
     }
-    if body.height > 0 {
+    if area.width < MIN_WIDTH || area.height < MIN_HEIGHT {
+        // Below the smallest layout the views serve, say so rather than draw them cut;
+        // the header, the e-stop banner, the status and the footer still show.
+        if body.height > 0 {
+            let msg = format!(
+                "terminal too small: need {MIN_WIDTH}x{MIN_HEIGHT}, have {}x{}",
+                area.width, area.height
+            );
+            frame.render_widget(
+                ratatui::widgets::Paragraph::new(msg).wrap(ratatui::widgets::Wrap { trim: true }),
+                body,
+            );
+        }
+    } else if body.height > 0 {
         match app.view {
             View::Setup => setup::render(frame, body, app, snap, &theme),
             View::Optimisation => optimisation::render(frame, body, app, snap, &theme),
