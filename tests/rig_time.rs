@@ -91,6 +91,24 @@ async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>, within: Duratio
     last
 }
 
+/// Homes, then starts the move from where the rig stands to the paper line's start.
+async fn home_and_run_to_the_paper_line(
+    s: &Setup,
+) -> tokio::task::JoinHandle<Result<rig::ExecutionReport, rig::RigError>> {
+    s.rig.home().await.unwrap();
+    let plan = fixtures::paper_line_plan(
+        &s.profile,
+        Path::new("profiles/tasks"),
+        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
+    )
+    .unwrap();
+    let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
+    let transfer = transfer_plan(&s.profile, &plan, &from).unwrap();
+    let checked = fixtures::checked(&transfer, &s.profile, &s.rig).unwrap();
+    let r = s.rig.clone();
+    tokio::spawn(async move { r.execute(&checked).await })
+}
+
 fn logs(events: &mut broadcast::Receiver<RigEvent>) -> Vec<String> {
     let mut out = Vec::new();
     while let Ok(e) = events.try_recv() {
@@ -208,18 +226,7 @@ async fn a_silent_drive_is_caught_within_its_heartbeat_timeout_plus_the_reaction
 async fn feedback_that_stops_mid_run_faults_the_rig_within_k_syncs_and_the_run_is_never_done() {
     // A 600 ms heartbeat timeout: the heartbeat watch alone would take four times as long.
     let s = setup_with(600, false).await;
-    s.rig.home().await.unwrap();
-    let plan = fixtures::paper_line_plan(
-        &s.profile,
-        Path::new("profiles/tasks"),
-        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
-    )
-    .unwrap();
-    let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
-    let transfer = transfer_plan(&s.profile, &plan, &from).unwrap();
-    let checked = fixtures::checked(&transfer, &s.profile, &s.rig).unwrap();
-    let r = s.rig.clone();
-    let run = tokio::spawn(async move { r.execute(&checked).await });
+    let run = home_and_run_to_the_paper_line(&s).await;
     tokio::time::sleep(Duration::from_millis(500)).await;
     assert_eq!(s.rig.status().state, RigState::Executing);
     let mut tap = s.bus.tap();
@@ -260,19 +267,9 @@ async fn feedback_handled_after_a_stall_is_judged_at_the_sync_it_answers() {
     // with where its axis was meant to be at the SYNC it answers, not at the next one
     // (which would read the lag of the stall as a following error).
     let s = setup_with(600, false).await;
-    s.rig.home().await.unwrap();
-    let plan = fixtures::paper_line_plan(
-        &s.profile,
-        Path::new("profiles/tasks"),
-        &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
-    )
-    .unwrap();
-    let from: [f64; 6] = std::array::from_fn(|i| s.rig.status().axes[i].position);
-    let transfer = transfer_plan(&s.profile, &plan, &from).unwrap();
-    let checked = fixtures::checked(&transfer, &s.profile, &s.rig).unwrap();
+    let run = home_and_run_to_the_paper_line(&s).await;
+    // The run starts at the next await: nothing of it is missed.
     let mut events = s.rig.subscribe();
-    let r = s.rig.clone();
-    let run = tokio::spawn(async move { r.execute(&checked).await });
     tokio::time::sleep(Duration::from_millis(1500)).await;
     assert_eq!(s.rig.status().state, RigState::Executing);
     s.rig
