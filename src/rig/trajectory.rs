@@ -103,13 +103,7 @@ fn quantise(axis: &AxisConfig, knots: &[Knot]) -> Result<Vec<DrivePoint>, Trajec
     let nearest_weight = 1e-6;
     let segment_cost = |k0: &Knot, k1: &Knot, c0: (i32, i32), c1: (i32, i32)| -> f64 {
         let h = f64::from(k1.t_ms - k0.t_ms) / 1000.0;
-        let dp = f64::from(c1.0) - f64::from(c0.0);
-        let (m0, m1) = (
-            f64::from(c0.1) * qc_s_per_rpm * h,
-            f64::from(c1.1) * qc_s_per_rpm * h,
-        );
-        let a0 = (6.0 * dp - 4.0 * m0 - 2.0 * m1) / (h * h);
-        let a1 = (-6.0 * dp + 2.0 * m0 + 4.0 * m1) / (h * h);
+        let (a0, a1) = segment_end_accelerations(h, c0, c1, qc_s_per_rpm);
         let e0 = a0 - units.to_qc(k0.acceleration);
         let e1 = a1 - units.to_qc(k1.acceleration);
         let em = 0.5 * (a0 + a1) - units.to_qc(k0.acceleration_mid);
@@ -202,13 +196,13 @@ fn variants() -> Vec<Variant> {
     v
 }
 
-/// The shortest and longest PVT record the plan's streams use, from the profile's nominal
-/// record time `ipm_record_ms` (50 ms: 40 to 120 ms).
 #[cfg(test)]
 pub(super) fn record_window_ms_for_test(nominal_ms: u8) -> (u32, u32) {
     record_window_ms(nominal_ms)
 }
 
+/// The shortest and longest PVT record the plan's streams use, from the profile's nominal
+/// record time `ipm_record_ms` (50 ms: 40 to 120 ms).
 fn record_window_ms(nominal_ms: u8) -> (u32, u32) {
     let r = f64::from(nominal_ms.max(1));
     let lo = (0.8 * r).round().max(1.0) as u32;
@@ -306,13 +300,7 @@ fn quantise_timed(
     let segment_cost = |t0: usize, t1: usize, c0: (i32, i32), c1: (i32, i32)| -> f64 {
         let hn = (t1 - t0) as f64;
         let h = hn / 1000.0;
-        let dp = f64::from(c1.0) - f64::from(c0.0);
-        let (m0, m1) = (
-            f64::from(c0.1) * qc_s_per_rpm * h,
-            f64::from(c1.1) * qc_s_per_rpm * h,
-        );
-        let a0 = (6.0 * dp - 4.0 * m0 - 2.0 * m1) / (h * h);
-        let a1 = (-6.0 * dp + 2.0 * m0 + 4.0 * m1) / (h * h);
+        let (a0, a1) = segment_end_accelerations(h, c0, c1, qc_s_per_rpm);
         let d = a1 - a0;
         let z = t0 as f64;
         // sum over t of (a0 + d (t - t0) / hn - acc[t])^2, t = t0..t1.
@@ -505,6 +493,24 @@ pub fn rest_to_rest_trajectory(
         })
         .collect();
     build(axis, quantise(axis, &knots)?)
+}
+
+/// The accelerations (qc/s^2) at both ends of the cubic Hermite segment of `h_s` seconds
+/// between the records (qc, rpm) `c0` and `c1`: the spline a drive follows through them.
+fn segment_end_accelerations(
+    h_s: f64,
+    c0: (i32, i32),
+    c1: (i32, i32),
+    qc_s_per_rpm: f64,
+) -> (f64, f64) {
+    let dp = f64::from(c1.0) - f64::from(c0.0);
+    let (m0, m1) = (
+        f64::from(c0.1) * qc_s_per_rpm * h_s,
+        f64::from(c1.1) * qc_s_per_rpm * h_s,
+    );
+    let a0 = (6.0 * dp - 4.0 * m0 - 2.0 * m1) / (h_s * h_s);
+    let a1 = (-6.0 * dp + 2.0 * m0 + 4.0 * m1) / (h_s * h_s);
+    (a0, a1)
 }
 
 #[cfg(test)]
