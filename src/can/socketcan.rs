@@ -183,40 +183,18 @@ impl CanTransport for SocketCanTransport {
             self.socket
                 .write_frame(raw)
                 .await
-                .map_err(|e| match e.raw_os_error() {
-                    Some(libc::ENETDOWN) | Some(libc::ENODEV) | Some(libc::ENXIO) => {
-                        TransportError::Disconnected {
-                            uri: self.uri.clone(),
-                            reason: e.to_string(),
-                        }
-                    }
-                    _ => TransportError::Io {
-                        uri: self.uri.clone(),
-                        source: e,
-                    },
-                })
+                .map_err(|e| io_error(&self.uri, e))
         })
     }
 
     fn recv(&self) -> BoxFuture<'_, Result<Received, TransportError>> {
         Box::pin(async move {
             loop {
-                let (raw, stamps) =
-                    self.socket
-                        .read_frame_with_timestamps()
-                        .await
-                        .map_err(|e| match e.raw_os_error() {
-                            Some(libc::ENETDOWN) | Some(libc::ENODEV) => {
-                                TransportError::Disconnected {
-                                    uri: self.uri.clone(),
-                                    reason: e.to_string(),
-                                }
-                            }
-                            _ => TransportError::Io {
-                                uri: self.uri.clone(),
-                                source: e,
-                            },
-                        })?;
+                let (raw, stamps) = self
+                    .socket
+                    .read_frame_with_timestamps()
+                    .await
+                    .map_err(|e| io_error(&self.uri, e))?;
                 let mono_now = Instant::now();
                 let at = match stamps.socket.filter(|_| self.kernel_stamps) {
                     Some(stamp) => stamp_from_wall(stamp, SystemTime::now(), mono_now),
@@ -245,6 +223,22 @@ impl CanTransport for SocketCanTransport {
             // SAFETY: `fd` is a fresh descriptor nobody else owns.
             fd: unsafe { OwnedFd::from_raw_fd(fd) },
         }))
+    }
+}
+
+/// An I/O error of the socket: the interface gone (down, removed) is a disconnect.
+fn io_error(uri: &str, e: std::io::Error) -> TransportError {
+    match e.raw_os_error() {
+        Some(libc::ENETDOWN) | Some(libc::ENODEV) | Some(libc::ENXIO) => {
+            TransportError::Disconnected {
+                uri: uri.to_owned(),
+                reason: e.to_string(),
+            }
+        }
+        _ => TransportError::Io {
+            uri: uri.to_owned(),
+            source: e,
+        },
     }
 }
 
