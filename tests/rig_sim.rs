@@ -6,7 +6,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use pkmctl::bench::fixtures;
-use pkmctl::can::{SimBus, TappedFrame};
+use pkmctl::can::SimBus;
 use pkmctl::canopen::cia402::State;
 use pkmctl::model::{Manipulator, UnlockSet};
 use pkmctl::plan::transfer::transfer_plan;
@@ -14,7 +14,6 @@ use pkmctl::plan::{CheckedPlan, Plan};
 use pkmctl::profile::{AxisKind, DriveFamily, Profile};
 use pkmctl::rig::{self, Rig, RigEvent, RigState};
 use pkmctl::sim::{InjectedFault, Mechanism, SimOptions, SimRig};
-use tokio::sync::broadcast;
 use tokio::time::Instant;
 
 /// `plan` checked against the rig as it stands (the only thing the rig executes).
@@ -81,24 +80,6 @@ fn plan_3prrr(profile: &Profile) -> Plan {
         &[0.036, 0.142, 0.25, 0.0876, 0.0905, 0.25],
     )
     .unwrap()
-}
-
-async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>, within: Duration) -> Instant {
-    let mut seen = [false; 6];
-    let mut last = Instant::now();
-    tokio::time::timeout(within, async {
-        while !seen.iter().all(|&s| s) {
-            let Ok(t) = tap.recv().await else { continue };
-            let id = t.frame.id();
-            if (0x201..=0x206).contains(&id) && t.frame.payload()[1..3] == [0x02, 0x00] {
-                seen[usize::from(id - 0x201)] = true;
-                last = t.at;
-            }
-        }
-    })
-    .await
-    .unwrap_or_else(|_| panic!("quick stop on every axis within {within:?}: {seen:?}"));
-    last
 }
 
 #[tokio::test(start_paused = true)]
@@ -486,7 +467,7 @@ async fn emcy_of_a_simulated_drive_stops_every_axis_within_the_reaction_time() {
         .unwrap()
         .inject_fault(InjectedFault::OverCurrent);
     let reaction = Duration::from_secs_f64(s.profile.limits.reaction_time_s);
-    let last = quick_stops(&mut tap, reaction).await;
+    let last = fixtures::quick_stops(&mut tap, reaction).await;
     assert!(last - t0 <= reaction);
     let e = mv.await.unwrap().unwrap_err();
     assert!(
@@ -516,7 +497,7 @@ async fn lost_heartbeat_of_a_simulated_drive_stops_every_axis() {
     // detection needs the consumer time (150 ms) after the last heartbeat
     let timeout = Duration::from_millis(u64::from(s.profile.bus.heartbeat_timeout_ms))
         + Duration::from_secs_f64(s.profile.limits.reaction_time_s);
-    quick_stops(&mut tap, timeout).await;
+    fixtures::quick_stops(&mut tap, timeout).await;
     let e = mv.await.unwrap().unwrap_err();
     assert!(
         e.to_string().contains("delta3 (node 6): heartbeat lost"),
@@ -531,7 +512,7 @@ async fn following_error_on_a_stalled_simulated_axis_stops_every_axis() {
     let mv = homed_moving(&s).await;
     let mut tap = s.bus.tap();
     s.sim.drive(4).unwrap().set_stalled(true);
-    quick_stops(&mut tap, Duration::from_secs(1)).await;
+    fixtures::quick_stops(&mut tap, Duration::from_secs(1)).await;
     let e = mv.await.unwrap().unwrap_err();
     assert!(e.to_string().contains("delta1 (node 4)"), "{e}");
     assert_faulted_naming(&s, "following error");
@@ -547,7 +528,7 @@ async fn dropped_pvt_records_underflow_a_simulated_drive_and_stop_every_axis() {
         ids: Some(0x301..=0x301),
         ..Default::default()
     });
-    quick_stops(&mut tap, Duration::from_secs(2)).await;
+    fixtures::quick_stops(&mut tap, Duration::from_secs(2)).await;
     let e = mv.await.unwrap().unwrap_err();
     assert!(e.to_string().contains("theta1 (node 1)"), "{e}");
 }
@@ -569,7 +550,7 @@ async fn estop_on_the_simulated_rig_stops_every_axis_at_once() {
     let mut tap = s.bus.tap();
     let t0 = Instant::now();
     s.rig.estop("test");
-    let last = quick_stops(&mut tap, Duration::from_millis(10)).await;
+    let last = fixtures::quick_stops(&mut tap, Duration::from_millis(10)).await;
     assert!(last - t0 <= Duration::from_millis(1));
     assert!(mv.await.unwrap().is_err());
     tokio::time::sleep(Duration::from_millis(800)).await;

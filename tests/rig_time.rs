@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use pkmctl::bench::fixtures;
-use pkmctl::can::{Faults, SimBus, TappedFrame};
+use pkmctl::can::{Faults, SimBus};
 use pkmctl::model::UnlockSet;
 use pkmctl::plan::transfer::transfer_plan;
 use pkmctl::profile::{AxisKind, Profile};
@@ -70,25 +70,6 @@ async fn setup_beat(
 
 async fn setup(heartbeat_timeout_ms: u16) -> Setup {
     setup_with(heartbeat_timeout_ms, true).await
-}
-
-/// The time of the last of the six quick stops after now.
-async fn quick_stops(tap: &mut broadcast::Receiver<TappedFrame>, within: Duration) -> Instant {
-    let mut seen = [false; 6];
-    let mut last = Instant::now();
-    tokio::time::timeout(within, async {
-        while !seen.iter().all(|&s| s) {
-            let Ok(t) = tap.recv().await else { continue };
-            let id = t.frame.id();
-            if (0x201..=0x206).contains(&id) && t.frame.payload()[1..3] == [0x02, 0x00] {
-                seen[usize::from(id - 0x201)] = true;
-                last = t.at;
-            }
-        }
-    })
-    .await
-    .unwrap_or_else(|_| panic!("quick stop on every axis within {within:?}: {seen:?}"));
-    last
 }
 
 /// Homes, then starts the move from where the rig stands to the paper line's start.
@@ -209,7 +190,7 @@ async fn a_silent_drive_is_caught_within_its_heartbeat_timeout_plus_the_reaction
     s.sim.drive(5).unwrap().set_heartbeat_muted(true);
     let limit =
         Duration::from_millis(150) + Duration::from_secs_f64(s.profile.limits.reaction_time_s);
-    let last = quick_stops(&mut tap, limit).await;
+    let last = fixtures::quick_stops(&mut tap, limit).await;
     assert!(last - t0 <= limit, "{:?}", last - t0);
     let st = s.rig.status();
     assert_eq!(st.state, RigState::Faulted);
@@ -240,7 +221,7 @@ async fn feedback_that_stops_mid_run_faults_the_rig_within_k_syncs_and_the_run_i
     let k = u32::from(s.profile.bus.feedback_timeout_syncs);
     let sync = Duration::from_millis(u64::from(s.profile.bus.sync_period_ms));
     let limit = sync * k + Duration::from_secs_f64(s.profile.limits.reaction_time_s);
-    let last = quick_stops(&mut tap, limit).await;
+    let last = fixtures::quick_stops(&mut tap, limit).await;
     assert!(last - t0 <= limit, "{:?} > {limit:?}", last - t0);
     let e = run.await.unwrap().unwrap_err();
     assert!(e.to_string().contains("stale feedback"), "{e}");
@@ -294,7 +275,7 @@ async fn an_estop_from_the_handle_puts_exactly_one_quick_stop_per_drive_on_the_b
     let console = s.bus.find_port("console");
     let t0 = Instant::now();
     s.rig.estop("operator");
-    let last = quick_stops(&mut tap, Duration::from_millis(100)).await;
+    let last = fixtures::quick_stops(&mut tap, Duration::from_millis(100)).await;
     assert!(last - t0 <= Duration::from_millis(1), "{:?}", last - t0);
     // The stop thread or the rig task sent them, never both.
     let until = Instant::now() + Duration::from_millis(5);

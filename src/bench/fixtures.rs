@@ -37,3 +37,26 @@ pub fn checked(
 ) -> Result<CheckedPlan, Vec<CheckFailure>> {
     CheckedPlan::check(Arc::new(plan.clone()), profile, &rig.standing())
 }
+
+/// The bus time of the last of the six quick stops (controlword 0x0002 in a drive's RPDO1,
+/// 0x201-0x206) seen on `tap` after now; panics naming the axes missing after `within`.
+pub async fn quick_stops(
+    tap: &mut tokio::sync::broadcast::Receiver<crate::can::TappedFrame>,
+    within: std::time::Duration,
+) -> tokio::time::Instant {
+    let mut seen = [false; 6];
+    let mut last = tokio::time::Instant::now();
+    tokio::time::timeout(within, async {
+        while !seen.iter().all(|&s| s) {
+            let Ok(t) = tap.recv().await else { continue };
+            let id = t.frame.id();
+            if (0x201..=0x206).contains(&id) && t.frame.payload()[1..3] == [0x02, 0x00] {
+                seen[usize::from(id - 0x201)] = true;
+                last = t.at;
+            }
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("quick stop on every axis within {within:?}: {seen:?}"));
+    last
+}
