@@ -84,6 +84,8 @@ async fn run(script: &str, log_dir: &Path, removed: usize) -> Run {
         profile_path,
         bus_uri: "sim".into(),
         log_dir: Some(log_dir.to_path_buf()),
+        script_path: None,
+        live: None,
     });
     let mut rep = Collect(Vec::new());
     let result = run_script(&lines, path, &handle, &mut rep).await;

@@ -30,6 +30,8 @@ async fn a_second_console_on_a_locked_bus_is_refused_naming_the_holder() {
         profile_path: path,
         bus_uri: uri.clone(),
         log_dir: None,
+        script_path: None,
+        live: None,
     });
     let snap = connect(&handle).await;
     assert_eq!(

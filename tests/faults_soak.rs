@@ -77,6 +77,8 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
             profile_path: path,
             bus_uri: "sim".into(),
             log_dir: Some(logs.clone()),
+            script_path: None,
+            live: None,
         },
         std::sync::Arc::new(opener),
         SessionHooks::default(),

@@ -14,6 +14,8 @@ async fn home_with(profile: Profile) -> Vec<String> {
         profile_path,
         bus_uri: "sim".into(),
         log_dir: None,
+        script_path: None,
+        live: None,
     });
     for c in ["unlock 1,2,3", "connect"] {
         for k in pkmctl::console::parse_command(c).unwrap() {

@@ -26,6 +26,8 @@ async fn run(script: &str, guess: [f64; 3]) -> (Result<(), String>, [f64; 3]) {
         profile_path,
         bus_uri: "sim".into(),
         log_dir: None,
+        script_path: None,
+        live: None,
     });
     let file = Path::new("platform-jog.pkm");
     let lines = parse_script(script, file).unwrap();

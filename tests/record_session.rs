@@ -295,8 +295,9 @@ fn a_session_with_every_topic_reads_back_with_our_reader_and_python_mcap() {
             .find(|t| t.topic == topic)
             .unwrap_or_else(|| panic!("{topic}"));
         assert_eq!(t.count, count, "{topic}");
-        assert_eq!(t.schema_encoding, "jsonschema");
-        assert_eq!(t.message_encoding, "json");
+        let ours = Topic::from_name(topic).unwrap();
+        assert_eq!(t.schema_encoding, ours.schema_encoding(), "{topic}");
+        assert_eq!(t.message_encoding, ours.message_encoding(), "{topic}");
     }
     assert_eq!(
         s.topics
@@ -360,8 +361,9 @@ fn a_session_with_every_topic_reads_back_with_our_reader_and_python_mcap() {
     for (topic, count) in expected_counts() {
         let t = &py["topics"][topic];
         assert_eq!(t["count"], count, "{topic}: {py}");
-        assert_eq!(t["schema_encoding"], "jsonschema");
-        assert_eq!(t["message_encoding"], "json");
+        let known = Topic::from_name(topic).unwrap();
+        assert_eq!(t["schema_encoding"], known.schema_encoding(), "{topic}");
+        assert_eq!(t["message_encoding"], known.message_encoding(), "{topic}");
         let ours = s.topics.iter().find(|x| x.topic == topic).unwrap();
         assert_eq!(t["schema_name"], ours.schema_name.as_str());
         assert_eq!(

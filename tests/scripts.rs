@@ -48,6 +48,8 @@ async fn run(
         profile_path,
         bus_uri: "sim".into(),
         log_dir: Some(log_dir.to_path_buf()),
+        script_path: None,
+        live: None,
     });
     let mut rep = Collect(Vec::new());
     let r = run_script(&lines, path, &handle, &mut rep).await;
@@ -98,7 +100,11 @@ async fn quickstart_script_passes_on_the_simulated_rig() {
             v["topics"][topic]["count"].as_u64().unwrap_or(0) > 0,
             "{topic} in {v}"
         );
-        assert_eq!(v["topics"][topic]["message_encoding"], "json");
+        let known = pkmctl::record::Topic::from_name(topic).unwrap();
+        assert_eq!(
+            v["topics"][topic]["message_encoding"],
+            known.message_encoding()
+        );
     }
 }
 
@@ -139,6 +145,8 @@ async fn quickstart_takes_well_under_15_s_of_rig_time_and_says_how_long_the_move
         profile_path,
         bus_uri: "sim".into(),
         log_dir: Some(dir.clone()),
+        script_path: None,
+        live: None,
     });
     let mut rep = Timed(Vec::new());
     let r = run_script(&lines, path, &handle, &mut rep).await;
@@ -245,6 +253,8 @@ async fn a_script_runs_a_pareto_sweep_and_keeps_the_plan() {
         profile_path,
         bus_uri: "sim".into(),
         log_dir: None,
+        script_path: None,
+        live: None,
     });
     let mut rep = Collect(Vec::new());
     let r = run_script(&lines, &path, &handle, &mut rep).await;

@@ -38,6 +38,8 @@ async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_with
         profile_path,
         bus_uri: "sim".into(),
         log_dir: Some(log_dir.clone()),
+        script_path: None,
+        live: None,
     });
     let mut rep = Collect(Vec::new());
     let r = run_script(&lines, path, &handle, &mut rep).await;

@@ -21,6 +21,8 @@ fn options() -> SessionOptions {
         profile_path: path,
         bus_uri: "sim".into(),
         log_dir: None,
+        script_path: None,
+        live: None,
     }
 }
 
@@ -135,6 +137,8 @@ async fn an_operator_goes_from_the_machine_to_a_finished_execution_and_a_log_by_
     let _ = std::fs::remove_dir_all(&log_dir);
     let (handle, join) = spawn(SessionOptions {
         log_dir: Some(log_dir.clone()),
+        script_path: None,
+        live: None,
         ..options()
     });
     let mut app = app();

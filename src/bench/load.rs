@@ -100,6 +100,8 @@ pub async fn run_script_once(
         profile_path: profile_path.to_path_buf(),
         bus_uri: "sim".into(),
         log_dir: Some(log_dir.to_path_buf()),
+        script_path: None,
+        live: None,
     });
     let t0 = Instant::now();
     let mut stalls = BTreeSet::new();

@@ -25,6 +25,39 @@ pub struct RunArgs {
     /// JSON lines instead of text.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub live: LiveArgs,
+}
+
+/// The live view in Foxglove (off by default).
+#[derive(Args, Debug, Default)]
+pub struct LiveArgs {
+    /// Serve the log's topics live to the Foxglove app (WebSocket) at ADDR, e.g.
+    /// 127.0.0.1:8765; loopback only unless --foxglove-public.
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove: Option<std::net::SocketAddr>,
+    /// Allow --foxglove on a non-loopback address (anyone who reaches it sees the rig).
+    #[arg(long, requires = "foxglove")]
+    pub foxglove_public: bool,
+}
+
+impl LiveArgs {
+    /// The live server, started on the current runtime (None without --foxglove).
+    async fn start(&self) -> anyhow::Result<Option<pkmctl::record::LiveServer>> {
+        let Some(addr) = self.foxglove else {
+            return Ok(None);
+        };
+        match pkmctl::record::LiveServer::start(addr, self.foxglove_public).await {
+            Ok(s) => {
+                errln!("foxglove live view: ws://{}", s.addr());
+                Ok(Some(s))
+            }
+            Err(e @ pkmctl::record::LiveError::NotLoopback(_)) => {
+                Err(super::BadInput(e.to_string()).into())
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
 }
 
 /// What stopped a script before its end.
@@ -47,11 +80,14 @@ pub fn run(a: RunArgs) -> anyhow::Result<i32> {
         // Signals first: from here on SIGINT, SIGTERM and SIGHUP stop the rig, not the process.
         let signals = pkmctl::tui::terminal_signals()?;
         super::out::watch_stdout();
+        let live = a.live.start().await?;
         let (handle, join) = spawn_session(SessionOptions {
             profile,
             profile_path: a.profile.profile.clone(),
             bus_uri,
             log_dir: Some(a.log_dir.clone()),
+            script_path: Some(a.file.clone()),
+            live,
         });
         let out: Output = Box::new(super::out::Stdout);
         let inner: Box<dyn Reporter> = if a.json {
@@ -245,6 +281,8 @@ pub struct TuiArgs {
     /// Where logs are written.
     #[arg(long, default_value = "logs")]
     pub log_dir: PathBuf,
+    #[command(flatten)]
+    pub live: LiveArgs,
 }
 
 /// Why the console cannot open here: it draws on a terminal and reads keys from one.
@@ -261,11 +299,14 @@ pub fn tui(a: TuiArgs) -> anyhow::Result<i32> {
     let bus_uri = pkmctl::wiring::bus_uri(a.bus.as_deref(), &profile)?;
     let rt = pkmctl::wiring::console_runtime()?;
     rt.block_on(async move {
+        let live = a.live.start().await?;
         let (handle, join) = spawn_session(SessionOptions {
             profile,
             profile_path: profile_path.clone(),
             bus_uri,
             log_dir: Some(a.log_dir.clone()),
+            script_path: None,
+            live,
         });
         let mut opts = pkmctl::tui::TuiOptions::for_profile(&profile_path);
         opts.log_dir = a.log_dir.clone();

@@ -143,6 +143,32 @@ pub fn execution_msg(
     }
 }
 
+/// Attaches the file at `path` as `PREFIX/FILE_NAME`; the attachment's name, if it was read.
+fn attach_file(
+    r: &RecorderHandle,
+    prefix: &str,
+    path: &std::path::Path,
+    media_type: &str,
+) -> Option<String> {
+    let bytes = std::fs::read(path).ok()?;
+    let file = path
+        .file_name()
+        .map_or_else(|| prefix.to_string(), |n| n.to_string_lossy().into_owned());
+    let name = format!("{prefix}/{file}");
+    r.attach(wall_ns(), &name, media_type, bytes).ok()?;
+    Some(name)
+}
+
+/// An unlock set as the `unlock` command takes it: `1,3`, or `none`.
+fn unlock_words(set: &crate::model::UnlockSet) -> String {
+    let chains: Vec<String> = set.chains().map(|c| c.to_string()).collect();
+    if chains.is_empty() {
+        "none".into()
+    } else {
+        chains.join(",")
+    }
+}
+
 /// The session's log: the recorder (started at the first plan or connection), its health, and
 /// the last lines the faces show.
 pub(super) struct SessionLog {
@@ -166,6 +192,12 @@ pub(super) struct SessionLog {
     /// Bus URI and profile file, for the log's metadata and attachments.
     bus_uri: String,
     profile_path: Option<PathBuf>,
+    /// The script of `pkmctl run`, attached beside the profile.
+    script_path: Option<PathBuf>,
+    /// The seed and task file of the optimisation under way, for its plan's metadata.
+    planning: Option<(u64, PathBuf)>,
+    /// The live view (`--foxglove`): sent every message the log is sent.
+    live: Option<LiveServer>,
 }
 
 /// Lines the faces keep.
@@ -193,6 +225,9 @@ impl SessionLog {
             lines: Vec::new(),
             bus_uri: String::new(),
             profile_path: None,
+            script_path: None,
+            planning: None,
+            live: None,
         }
     }
 
@@ -201,6 +236,36 @@ impl SessionLog {
         self.bus_uri = bus_uri.to_string();
         self.profile_path = Some(profile_path.to_path_buf());
         self
+    }
+
+    /// The script the session runs (`pkmctl run SCRIPT`), attached to the log.
+    pub fn with_script(mut self, script_path: Option<&std::path::Path>) -> SessionLog {
+        self.script_path = script_path.map(std::path::Path::to_path_buf);
+        self
+    }
+
+    /// The live view that streams what is logged.
+    pub fn with_live(mut self, live: Option<LiveServer>) -> SessionLog {
+        self.live = live;
+        self
+    }
+
+    /// Sends to the log and the live view.
+    fn send(&self, at_ns: u64, msg: impl Into<LogMessage>) {
+        let msg = msg.into();
+        if let Some(l) = &self.live {
+            l.publish(at_ns, &msg);
+        }
+        if let Some(r) = &self.recorder {
+            // A full queue drops and counts; the status reports it.
+            let _ = r.log(at_ns, msg);
+        }
+    }
+
+    /// An optimisation of `sel` starts, with its task from `task_path`: its plan's metadata
+    /// carries the seed and the task file is attached, so the log alone re-plans it.
+    pub fn planning(&mut self, seed: u64, task_path: PathBuf) {
+        self.planning = Some((seed, task_path));
     }
 
     /// The `pkmctl` metadata record (build, command line, bus, machine, profile) and the
@@ -221,20 +286,15 @@ impl SessionLog {
         {
             m.insert("host".to_string(), h);
         }
+        if let Some(p) = &self.script_path {
+            m.insert("script".to_string(), p.display().to_string());
+        }
         let _ = r.metadata("pkmctl", m);
-        if let Some(p) = &self.profile_path
-            && let Ok(bytes) = std::fs::read(p)
-        {
-            let name = p.file_name().map_or_else(
-                || "profile.toml".into(),
-                |n| n.to_string_lossy().into_owned(),
-            );
-            let _ = r.attach(
-                wall_ns(),
-                &format!("profile/{name}"),
-                "application/toml",
-                bytes,
-            );
+        if let Some(p) = &self.profile_path {
+            attach_file(r, "profile", p, "application/toml");
+        }
+        if let Some(p) = &self.script_path {
+            attach_file(r, "script", p, "text/plain");
         }
     }
 
@@ -255,6 +315,15 @@ impl SessionLog {
         m.insert("variable_names".to_string(), plan.var_names.join(","));
         m.insert("cost".to_string(), plan.cost.cost.to_string());
         m.insert("evaluations".to_string(), plan.evaluations.to_string());
+        // In the words of the script commands that re-plan it (unlock, scheme, objective ...).
+        m.insert("unlock".to_string(), unlock_words(&plan.unlocked));
+        m.insert("objective_name".to_string(), plan.objective.to_string());
+        if let Some((seed, task_path)) = &self.planning {
+            m.insert("seed".to_string(), seed.to_string());
+            if let Some(name) = attach_file(r, &msg.plan_id, task_path, "application/toml") {
+                m.insert("task_attachment".to_string(), name);
+            }
+        }
         let _ = r.metadata(&msg.plan_id, m);
         if let Ok(json) = serde_json::to_vec_pretty(msg) {
             let _ = r.attach(
@@ -325,10 +394,7 @@ impl SessionLog {
     }
 
     pub fn record(&self, msg: impl Into<LogMessage>) {
-        if let Some(r) = &self.recorder {
-            // A full queue drops and counts; the status reports it.
-            let _ = r.log(wall_ns(), msg);
-        }
+        self.send(wall_ns(), msg);
     }
 
     fn flush(&self) {
@@ -385,9 +451,9 @@ impl SessionLog {
     /// plan's time axis from now.
     pub fn execution_started(&mut self, plan: &Plan) {
         self.exec_start_ns = wall_ns();
-        if let Some(r) = &self.recorder {
+        if self.recorder.is_some() || self.live.is_some() {
             for (at, m) in plan_samples(plan, &self.plan_id, self.exec_start_ns) {
-                let _ = r.log(at, m);
+                self.send(at, m);
             }
         }
         self.record(execution_msg(
@@ -446,7 +512,7 @@ impl SessionLog {
     /// (the frames of the connect reach the session after it, in one go).
     pub fn frame(&self, tx: bool, frame: &crate::rig::Frame, at_s: f64) {
         use crate::rig::FrameKind;
-        if self.recorder.is_none() {
+        if self.recorder.is_none() && self.live.is_none() {
             return;
         }
         let (kind, err) = match frame.kind() {
@@ -468,9 +534,7 @@ impl SessionLog {
         if let Some(e) = err {
             msg.error = e;
         }
-        if let Some(r) = &self.recorder {
-            let _ = r.log(at, msg);
-        }
+        self.send(at, msg);
     }
 
     /// Flush when due; if the recorder has failed, drop it and say why (once).

@@ -35,6 +35,10 @@ pub struct SessionOptions {
     pub bus_uri: String,
     /// Where logs are written (`logs/`); None records nothing.
     pub log_dir: Option<PathBuf>,
+    /// The script of `pkmctl run`, attached to the log.
+    pub script_path: Option<PathBuf>,
+    /// The live view (`--foxglove ADDR`), streaming the log's topics; None: off.
+    pub live: Option<crate::record::LiveServer>,
 }
 
 /// Seams for the fault campaign and the soak test: what plans, how the log is written.
@@ -106,7 +110,9 @@ pub fn spawn(
         rig: None,
         keep_alive: None,
         log: SessionLog::new(opts.log_dir.clone(), hooks.recorder.clone())
-            .with_provenance(&opts.bus_uri, &opts.profile_path),
+            .with_provenance(&opts.bus_uri, &opts.profile_path)
+            .with_script(opts.script_path.as_deref())
+            .with_live(opts.live.clone()),
         planner: hooks.planner,
         jog_deadline: None,
         platform_jog: false,
@@ -474,6 +480,9 @@ impl Driver {
                 Effect::StartOptimiser(sel) => {
                     self.log
                         .ensure(&self.console.selection.unlocked.machine_name());
+                    let tasks_dir = TaskFile::tasks_dir_of(&self.opts.profile_path);
+                    self.log
+                        .planning(sel.seed, TaskFile::resolve_path(&sel.task, &tasks_dir));
                     self.start_optimiser(sel)
                 }
                 Effect::StartPareto {

@@ -95,6 +95,18 @@ fn resolve_topic(summary: &LogSummary, topic: &str) -> anyhow::Result<String> {
     }
 }
 
+/// A message body as JSON: pkmctl's topics are JSON already; the SDK's protobuf types
+/// (`/console/log`, `/scene`) are decoded and written in our JSON form.
+fn body_json(topic: &str, body: &[u8]) -> Option<Value> {
+    match super::messages::Topic::from_name(topic) {
+        Some(t) if t.is_foxglove() => {
+            let m = super::messages::LogMessage::decode(t, body).ok()?;
+            serde_json::from_slice(&m.to_json().ok()?).ok()
+        }
+        _ => serde_json::from_slice(body).ok(),
+    }
+}
+
 /// Writes the messages of `topic` in `path` to `out`, one row each.
 pub fn export_topic(
     path: &Path,
@@ -112,7 +124,7 @@ pub fn export_topic(
         if format != ExportFormat::Csv || !matches(&m.topic) {
             return;
         }
-        let Ok(v) = serde_json::from_slice::<Value>(body) else {
+        let Some(v) = body_json(&m.topic, body) else {
             not_json += 1;
             return;
         };
@@ -151,7 +163,7 @@ pub fn export_topic(
         }
         let r = match format {
             ExportFormat::Csv => {
-                let Ok(v) = serde_json::from_slice::<Value>(body) else {
+                let Some(v) = body_json(&m.topic, body) else {
                     return;
                 };
                 let mut cells = Vec::new();
@@ -165,8 +177,8 @@ pub fn export_topic(
                 writeln!(out, "{},{}", m.log_time_ns, row.join(","))
             }
             ExportFormat::JsonLines => {
-                let message = serde_json::from_slice::<Value>(body)
-                    .unwrap_or_else(|_| Value::String(String::from_utf8_lossy(body).into_owned()));
+                let message = body_json(&m.topic, body)
+                    .unwrap_or_else(|| Value::String(String::from_utf8_lossy(body).into_owned()));
                 let line = serde_json::json!({
                     "log_time_ns": m.log_time_ns,
                     "publish_time_ns": m.publish_time_ns,

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use super::messages::{LogMessage, MESSAGE_ENCODING, SCHEMA_ENCODING, Topic};
+use super::messages::{LogMessage, Topic};
 use super::recorder::{ChunkCompression, RecorderOptions, WriteError};
 
 /// An MCAP error with its causes (the I/O error itself, e.g. "No space left on device").
@@ -117,12 +117,17 @@ impl Session {
             let schema = writer
                 .add_schema(
                     topic.schema_name(),
-                    SCHEMA_ENCODING,
-                    topic.schema().as_bytes(),
+                    topic.schema_encoding(),
+                    &topic.schema_data(),
                 )
                 .map_err(|e| fail(&e))?;
             let channel = writer
-                .add_channel(schema, topic.name(), MESSAGE_ENCODING, &BTreeMap::new())
+                .add_channel(
+                    schema,
+                    topic.name(),
+                    topic.message_encoding(),
+                    &BTreeMap::new(),
+                )
                 .map_err(|e| fail(&e))?;
             channels.insert(topic, channel);
         }
@@ -144,7 +149,7 @@ impl Session {
         publish_time: u64,
         msg: &LogMessage,
     ) -> Result<(), WriteError> {
-        let data = msg.to_json().map_err(|e| self.fail(e))?;
+        let data = msg.encode().map_err(|e| self.fail(e))?;
         let channel_id = self.channels[&msg.topic()];
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {

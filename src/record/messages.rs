@@ -1,16 +1,29 @@
-//! The messages pkmctl records, one struct per topic, each with a hand-written JSON
-//! Schema (schema encoding `jsonschema`, message encoding `json`, Foxglove conventions:
-//! times are `{sec, nsec}` objects titled `time`, arrays of numbers plot directly).
+//! The messages pkmctl records, one struct per topic. pkmctl's own topics have a
+//! hand-written JSON Schema (schema encoding `jsonschema`, message encoding `json`, Foxglove
+//! conventions: times are `{sec, nsec}` objects titled `time`, arrays of numbers plot
+//! directly); the well-known ones (`/console/log` as `foxglove.Log`, `/scene` as
+//! `foxglove.SceneUpdate`) are the Foxglove SDK's types in its encoding (protobuf, with the
+//! SDK's descriptors as schema), which the Foxglove app reads natively.
 //!
 //! The structs are the wire format: field names are the JSON keys. Units are in the
 //! field names where they are not obvious.
 
+use foxglove::Encode as _;
 use serde::{Deserialize, Deserializer, Serialize};
 
-/// Schema encoding of every schema we write.
+/// Schema encoding of pkmctl's own topics.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
-/// Message encoding of every channel we write.
+/// Message encoding of pkmctl's own topics.
 pub const MESSAGE_ENCODING: &str = "json";
+/// Encoding (schema and message) of the Foxglove SDK's well-known types.
+pub const PROTOBUF: &str = "protobuf";
+
+pub use foxglove::messages::SceneUpdate;
+
+/// Why a message body did not decode.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DecodeError(pub String);
 
 /// A Foxglove `time`: seconds and nanoseconds since the Unix epoch.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -234,6 +247,37 @@ pub struct LogMsg {
 }
 
 impl LogMsg {
+    /// As the SDK's `foxglove.Log`.
+    pub fn to_foxglove(&self) -> foxglove::messages::Log {
+        foxglove::messages::Log {
+            timestamp: Some(foxglove::messages::Timestamp::new(
+                self.timestamp.sec,
+                self.timestamp.nsec,
+            )),
+            level: i32::from(self.level),
+            message: self.message.clone(),
+            name: self.name.clone(),
+            file: self.file.clone(),
+            line: self.line,
+        }
+    }
+
+    /// From the SDK's `foxglove.Log` (an unknown level reads as 0, unknown).
+    pub fn from_foxglove(l: &foxglove::messages::Log) -> LogMsg {
+        let t = l.timestamp.unwrap_or_default();
+        LogMsg {
+            timestamp: Time {
+                sec: t.sec(),
+                nsec: t.nsec(),
+            },
+            level: u8::try_from(l.level).ok().filter(|v| *v <= 5).unwrap_or(0),
+            message: l.message.clone(),
+            name: l.name.clone(),
+            file: l.file.clone(),
+            line: l.line,
+        }
+    }
+
     /// A console log line with no source location.
     pub fn new(time_ns: u64, level: LogLevel, name: &str, message: impl Into<String>) -> LogMsg {
         LogMsg {
@@ -334,6 +378,7 @@ pub enum LogMessage {
     Fault(FaultMsg),
     OptimiserProgress(OptimiserProgressMsg),
     Execution(ExecutionMsg),
+    Scene(SceneUpdate),
 }
 
 macro_rules! from_msg {
@@ -356,6 +401,7 @@ from_msg!(
     FaultMsg => Fault,
     OptimiserProgressMsg => OptimiserProgress,
     ExecutionMsg => Execution,
+    SceneUpdate => Scene,
 );
 
 /// The topics of a pkmctl log.
@@ -371,10 +417,11 @@ pub enum Topic {
     Faults,
     OptimiserProgress,
     Execution,
+    Scene,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 10] = [
+    pub const ALL: [Topic; 11] = [
         Topic::Plan,
         Topic::PlanTrajectory,
         Topic::Setpoints,
@@ -385,6 +432,7 @@ impl Topic {
         Topic::Faults,
         Topic::OptimiserProgress,
         Topic::Execution,
+        Topic::Scene,
     ];
 
     /// The MCAP channel topic.
@@ -400,6 +448,7 @@ impl Topic {
             Topic::Faults => "/faults",
             Topic::OptimiserProgress => "/optimiser/progress",
             Topic::Execution => "/execution",
+            Topic::Scene => "/scene",
         }
     }
 
@@ -407,7 +456,7 @@ impl Topic {
         Topic::ALL.into_iter().find(|t| t.name() == name)
     }
 
-    /// The schema name (`foxglove.Log` for the console log, `pkmctl.*` otherwise).
+    /// The schema name (`foxglove.*` for the well-known types, `pkmctl.*` otherwise).
     pub fn schema_name(self) -> &'static str {
         match self {
             Topic::Plan => "pkmctl.Plan",
@@ -420,10 +469,48 @@ impl Topic {
             Topic::Faults => "pkmctl.Fault",
             Topic::OptimiserProgress => "pkmctl.OptimiserProgress",
             Topic::Execution => "pkmctl.Execution",
+            Topic::Scene => "foxglove.SceneUpdate",
         }
     }
 
-    /// The JSON Schema of the topic's messages.
+    /// Whether the topic is one of the SDK's well-known types (protobuf).
+    pub fn is_foxglove(self) -> bool {
+        matches!(self, Topic::ConsoleLog | Topic::Scene)
+    }
+
+    /// `protobuf` for the SDK's types, `jsonschema` for ours.
+    pub fn schema_encoding(self) -> &'static str {
+        if self.is_foxglove() {
+            PROTOBUF
+        } else {
+            SCHEMA_ENCODING
+        }
+    }
+
+    /// `protobuf` for the SDK's types, `json` for ours.
+    pub fn message_encoding(self) -> &'static str {
+        if self.is_foxglove() {
+            PROTOBUF
+        } else {
+            MESSAGE_ENCODING
+        }
+    }
+
+    /// The schema record's data: the SDK's descriptor set for its types, else the JSON Schema.
+    pub fn schema_data(self) -> std::borrow::Cow<'static, [u8]> {
+        let sdk = match self {
+            Topic::ConsoleLog => foxglove::messages::Log::get_schema(),
+            Topic::Scene => SceneUpdate::get_schema(),
+            _ => None,
+        };
+        match sdk {
+            Some(s) => s.data,
+            None => std::borrow::Cow::Borrowed(self.schema().as_bytes()),
+        }
+    }
+
+    /// The JSON Schema of pkmctl's own topics (the SDK's types are described by
+    /// [`schema_data`](Self::schema_data); for them this is the published JSON Schema's title only).
     pub fn schema(self) -> &'static str {
         match self {
             Topic::Plan => PLAN_SCHEMA,
@@ -436,6 +523,7 @@ impl Topic {
             Topic::Faults => FAULT_SCHEMA,
             Topic::OptimiserProgress => OPTIMISER_PROGRESS_SCHEMA,
             Topic::Execution => EXECUTION_SCHEMA,
+            Topic::Scene => r#"{"title":"foxglove.SceneUpdate"}"#,
         }
     }
 }
@@ -453,10 +541,23 @@ impl LogMessage {
             LogMessage::Fault(_) => Topic::Faults,
             LogMessage::OptimiserProgress(_) => Topic::OptimiserProgress,
             LogMessage::Execution(_) => Topic::Execution,
+            LogMessage::Scene(_) => Topic::Scene,
         }
     }
 
-    /// The message body as written to the log.
+    /// The message body as written to the log (and sent live), in the topic's encoding.
+    pub fn encode(&self) -> Result<Vec<u8>, DecodeError> {
+        let sdk = |r: Result<(), prost::EncodeError>| r.map_err(|e| DecodeError(e.to_string()));
+        let mut buf = Vec::new();
+        match self {
+            LogMessage::ConsoleLog(m) => sdk(m.to_foxglove().encode(&mut buf))?,
+            LogMessage::Scene(m) => sdk(m.encode(&mut buf))?,
+            _ => return self.to_json().map_err(|e| DecodeError(e.to_string())),
+        }
+        Ok(buf)
+    }
+
+    /// The message as JSON (the SDK's types by their serde form), for exports.
     pub fn to_json(&self) -> serde_json::Result<Vec<u8>> {
         match self {
             LogMessage::Plan(m) => serde_json::to_vec(m),
@@ -469,11 +570,28 @@ impl LogMessage {
             LogMessage::Fault(m) => serde_json::to_vec(m),
             LogMessage::OptimiserProgress(m) => serde_json::to_vec(m),
             LogMessage::Execution(m) => serde_json::to_vec(m),
+            LogMessage::Scene(m) => serde_json::to_vec(m),
         }
     }
 
     /// Decodes a message body of `topic`.
-    pub fn decode(topic: Topic, data: &[u8]) -> serde_json::Result<LogMessage> {
+    pub fn decode(topic: Topic, data: &[u8]) -> Result<LogMessage, DecodeError> {
+        let sdk = |e: prost::DecodeError| DecodeError(e.to_string());
+        match topic {
+            Topic::ConsoleLog => {
+                let l = <foxglove::messages::Log as prost::Message>::decode(data).map_err(sdk)?;
+                return Ok(LogMessage::ConsoleLog(LogMsg::from_foxglove(&l)));
+            }
+            Topic::Scene => {
+                let s = <SceneUpdate as prost::Message>::decode(data).map_err(sdk)?;
+                return Ok(LogMessage::Scene(s));
+            }
+            _ => {}
+        }
+        Self::decode_json(topic, data).map_err(|e| DecodeError(e.to_string()))
+    }
+
+    fn decode_json(topic: Topic, data: &[u8]) -> serde_json::Result<LogMessage> {
         Ok(match topic {
             Topic::Plan => LogMessage::Plan(serde_json::from_slice(data)?),
             Topic::PlanTrajectory => LogMessage::PlanSample(serde_json::from_slice(data)?),
@@ -482,6 +600,7 @@ impl LogMessage {
             Topic::CanFrames => LogMessage::CanFrame(serde_json::from_slice(data)?),
             Topic::ConsoleState => LogMessage::ConsoleState(serde_json::from_slice(data)?),
             Topic::ConsoleLog => LogMessage::ConsoleLog(serde_json::from_slice(data)?),
+            Topic::Scene => LogMessage::Scene(serde_json::from_slice(data)?),
             Topic::Faults => LogMessage::Fault(serde_json::from_slice(data)?),
             Topic::OptimiserProgress => {
                 LogMessage::OptimiserProgress(serde_json::from_slice(data)?)
@@ -600,6 +719,15 @@ mod tests {
                 outcome: String::new(),
             }
             .into(),
+            Topic::Scene => SceneUpdate {
+                deletions: vec![],
+                entities: vec![foxglove::messages::SceneEntity {
+                    id: "arms".into(),
+                    frame_id: "base".into(),
+                    ..Default::default()
+                }],
+            }
+            .into(),
         }
     }
 
@@ -635,6 +763,15 @@ mod tests {
     #[test]
     fn every_schema_is_json_titled_with_its_schema_name_and_matches_its_struct() {
         for topic in Topic::ALL {
+            let msg = sample(topic);
+            let back = LogMessage::decode(topic, &msg.encode().unwrap()).unwrap();
+            assert_eq!(back, msg, "{}", topic.name());
+            if topic.is_foxglove() {
+                // Described by the SDK's descriptor set, named as its type.
+                assert!(topic.schema_data().len() > 100);
+                assert!(topic.schema_name().starts_with("foxglove."));
+                continue;
+            }
             let schema: Value = serde_json::from_str(topic.schema())
                 .unwrap_or_else(|e| panic!("{}: {e}", topic.name()));
             assert_eq!(schema["title"], topic.schema_name());

@@ -4,12 +4,14 @@
 //!
 //! - [`messages`]: one struct per topic and its schema.
 //! - [`recorder`]: [`Recorder`] / [`RecorderHandle`], flushing, panic hook.
+//! - [`live`]: [`LiveServer`], the Foxglove WebSocket server of the live view.
 //! - [`reader`]: [`read_log`] of complete and truncated files.
 //! - [`report`]: the text report, Table 5-style per execution, and [`log_command`].
 
 pub mod export;
 mod file;
 mod flush;
+pub mod live;
 pub mod messages;
 pub mod naming;
 pub mod reader;
@@ -18,6 +20,7 @@ pub mod report;
 mod schemas;
 mod walk;
 
+pub use live::{LiveError, LiveServer};
 pub use messages::*;
 
 /// The git commit pkmctl was built from (`unknown` without git; `-dirty` with local changes).

@@ -13,7 +13,8 @@ Prints one JSON object:
   library          the Header's library string
   topics           {topic: {schema_name, schema_encoding, message_encoding, count}}
   message_count    messages read
-  invalid_json     messages whose body is not JSON, and schemas that are not JSON
+  invalid_json     messages of json channels whose body is not JSON, and jsonschema
+                   schemas that are not JSON (protobuf channels are the SDK's types)
   summary          for a complete file: counts from the summary section and from the
                    indexed reader (null otherwise)
   log_times        with --log-times: {topic: [log_time_ns, ...]}
@@ -48,7 +49,8 @@ def linear(path, want_times):
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                     try:
-                        json.loads(record.data)
+                        if record.encoding == "jsonschema":
+                            json.loads(record.data)
                     except ValueError:
                         out["invalid_json"].append("schema " + record.name)
                 elif isinstance(record, Channel):
@@ -59,7 +61,8 @@ def linear(path, want_times):
                     if want_times:
                         times.setdefault(channel.topic, []).append(record.log_time)
                     try:
-                        json.loads(record.data)
+                        if channel.message_encoding == "json":
+                            json.loads(record.data)
                     except ValueError:
                         out["invalid_json"].append(channel.topic)
                 elif isinstance(record, Footer):

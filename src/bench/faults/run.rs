@@ -107,6 +107,8 @@ pub async fn run_case(c: &Campaign, case: Case) -> Outcome {
             profile_path: c.profile_path.clone(),
             bus_uri: "sim".into(),
             log_dir: Some(log_dir),
+            script_path: None,
+            live: None,
         },
         opener,
         hooks,

@@ -46,6 +46,8 @@ pub async fn run_slcan_case(c: &Campaign, case: Case) -> Outcome {
             profile_path: c.profile_path.clone(),
             bus_uri: hub.uri(),
             log_dir: Some(log_dir),
+            script_path: None,
+            live: None,
         },
         SessionHooks {
             planner: Some(c.planner()),
