@@ -21,6 +21,7 @@ pub mod optimiser;
 mod platform_jog;
 mod preview;
 pub mod recording;
+pub mod scene;
 pub mod session;
 
 pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};

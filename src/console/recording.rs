@@ -198,6 +198,8 @@ pub(super) struct SessionLog {
     planning: Option<(u64, PathBuf)>,
     /// The live view (`--foxglove`): sent every message the log is sent.
     live: Option<LiveServer>,
+    /// The model of the connected rig, for `/scene`.
+    model: Option<crate::model::Manipulator>,
 }
 
 /// Lines the faces keep.
@@ -228,6 +230,7 @@ impl SessionLog {
             script_path: None,
             planning: None,
             live: None,
+            model: None,
         }
     }
 
@@ -451,6 +454,12 @@ impl SessionLog {
     /// plan's time axis from now.
     pub fn execution_started(&mut self, plan: &Plan) {
         self.exec_start_ns = wall_ns();
+        if let Some(m) = &self.model {
+            self.send(
+                self.exec_start_ns,
+                super::scene::planned_path_scene(m, plan, self.exec_start_ns),
+            );
+        }
         if self.recorder.is_some() || self.live.is_some() {
             for (at, m) in plan_samples(plan, &self.plan_id, self.exec_start_ns) {
                 self.send(at, m);
@@ -474,12 +483,25 @@ impl SessionLog {
             Event::Planned(Ok(plan)) => {
                 self.plan_seq += 1;
                 self.plan_id = format!("plan-{}", self.plan_seq);
-                let msg = plan_msg(plan, &self.plan_id, wall_ns());
+                let now = wall_ns();
+                let msg = plan_msg(plan, &self.plan_id, now);
                 self.write_plan_provenance(plan, &msg);
                 self.record(msg);
+                if let Some(m) = &self.model {
+                    self.send(now, super::scene::planned_path_scene(m, plan, now));
+                }
             }
             Event::Joints(j) => {
-                self.record(joint_state_msg(j, wall_ns()));
+                let now = wall_ns();
+                self.record(joint_state_msg(j, now));
+                // The scene at the rate of /joint_state, from the measured joints.
+                if let Some(s) = self
+                    .model
+                    .as_ref()
+                    .and_then(|m| super::scene::manipulator_scene(m, j.position, now))
+                {
+                    self.send(now, s);
+                }
                 if executing {
                     self.record(setpoints_msg(j, &self.plan_id, wall_ns()));
                 }
@@ -501,6 +523,11 @@ impl SessionLog {
             }
             _ => {}
         }
+    }
+
+    /// The model of the rig now connected (its unlock set), for the `/scene` of its joints.
+    pub fn set_model(&mut self, m: crate::model::Manipulator) {
+        self.model = Some(m);
     }
 
     /// Rig time 0 on the wall clock (ns), for [`frame`](Self::frame).

@@ -290,6 +290,8 @@ impl Driver {
                 let mut events = rig.subscribe_from_connect();
                 // Frames are logged at their own stamps: rig time 0 on the wall clock.
                 let since = tokio::time::Instant::now().saturating_duration_since(rig.epoch());
+                self.log
+                    .set_model(Manipulator::new(&self.opts.profile, rig.config().unlocked));
                 self.log.set_rig_epoch(
                     super::recording::wall_ns().saturating_sub(since.as_nanos() as u64),
                 );
