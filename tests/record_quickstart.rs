@@ -497,3 +497,131 @@ fn provenance_metadata_and_attachments_are_enough_to_replan() {
         "{out}"
     );
 }
+
+/// The attachments of `bytes` by name, with their contents (the mcap crate's summary reader).
+fn attachments(bytes: &[u8]) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let summary = mcap::read::Summary::read(bytes)
+        .unwrap()
+        .expect("a summary");
+    summary
+        .attachment_indexes
+        .iter()
+        .map(|i| {
+            let a = mcap::read::attachment(bytes, i).unwrap();
+            (a.name.clone(), a.data.into_owned())
+        })
+        .collect()
+}
+
+#[test]
+fn a_log_alone_replans_the_run_to_the_same_cost() {
+    let log = session_log();
+    let s = read_log(&log.path).unwrap();
+    let plan = |s: &LogSummary| {
+        s.metadata
+            .iter()
+            .find(|(n, _)| n == "plan-1")
+            .map(|(_, m)| m.clone())
+            .expect("plan-1 metadata")
+    };
+    let p = plan(&s);
+    let files = attachments(&log.bytes);
+    // The script ran is attached byte for byte.
+    assert_eq!(
+        files["script/quickstart.pkm"],
+        std::fs::read(QUICKSTART).unwrap()
+    );
+    assert_eq!(p["seed"], "1");
+    // From the log only: its profile and task file, and a script of the plan's metadata.
+    let dir = temp_dir("replan");
+    let profile = dir.join("profile.toml");
+    std::fs::write(&profile, &files["profile/usp-3prrr.toml"]).unwrap();
+    let task = dir.join("task.toml");
+    std::fs::write(&task, &files[&p["task_attachment"]]).unwrap();
+    let script = dir.join("replan.pkm");
+    std::fs::write(
+        &script,
+        format!(
+            "unlock {}\ntask {}\nscheme {}\nobjective {}\nweights {} {}\nseed {}\noptimise\nexpect state planned\n",
+            p["unlock"],
+            task.display(),
+            p["scheme"],
+            p["objective_name"],
+            p["w_torque"],
+            p["w_kappa"],
+            p["seed"]
+        ),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_pkmctl"))
+        .arg("run")
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--log-dir")
+        .arg(dir.join("logs"))
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let again = std::fs::read_dir(dir.join("logs"))
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("the re-plan's log");
+    let q = plan(&read_log(&again).unwrap());
+    let cost = |m: &std::collections::BTreeMap<String, String>| m["cost"].parse::<f64>().unwrap();
+    assert!(
+        (cost(&q) - cost(&p)).abs() <= 1e-9 * cost(&p).abs(),
+        "re-planned cost {} != logged {}",
+        q["cost"],
+        p["cost"]
+    );
+    assert_eq!(q["decision_variables"], p["decision_variables"]);
+}
+
+#[test]
+fn the_scene_follows_the_measured_joints_and_shows_the_planned_path() {
+    let log = session_log();
+    let mut arms = 0usize;
+    let mut paths = 0usize;
+    let s = read_log(&log.path).unwrap();
+    assert_eq!(s.decode_errors, 0, "{:?}", s.first_decode_error);
+    let joints = s.on(Topic::JointState).count();
+    for (_, m) in s.on(Topic::Scene) {
+        let LogMessage::Scene(u) = m else {
+            unreachable!()
+        };
+        for e in &u.entities {
+            assert_eq!(e.frame_id, "base");
+            match e.id.as_str() {
+                "manipulator" => {
+                    // Guides, three arms of three points, the platform triangle.
+                    assert_eq!(e.lines.len(), 5);
+                    assert!(e.lines[1..4].iter().all(|l| l.points.len() == 3));
+                    assert_eq!(e.lines[4].points.len(), 3);
+                    arms += 1;
+                }
+                "planned_path" => {
+                    assert!(e.lines[0].points.len() > 10);
+                    paths += 1;
+                }
+                other => panic!("entity {other}"),
+            }
+        }
+    }
+    // A scene per joint sample (the measured joints of a sample that does not assemble, as
+    // noise near a singular pose may make, leave the last scene standing).
+    assert!(joints > 100, "{joints}");
+    assert!(
+        arms <= joints && arms * 10 >= joints * 9,
+        "{arms} of {joints}"
+    );
+    assert!(paths >= 1);
+    let t = log.python["topics"]["/scene"].clone();
+    assert_eq!(t["schema_name"], "foxglove.SceneUpdate");
+    assert_eq!(t["message_encoding"], "protobuf");
+}
