@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// Every module the interop peers import (import names).
-pub const MODULES: &[&str] = &["can", "canopen", "serial", "mcap"];
+pub const MODULES: &[&str] = &["can", "canopen", "serial", "mcap", "websockets"];
 
 /// The interpreter: `$PKMCTL_PYTHON`; else `python3` from `PATH` if it has the peers'
 /// packages; else a venv under target/ with the pinned packages of
