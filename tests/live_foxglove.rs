@@ -19,7 +19,6 @@ fn free_port() -> u16 {
 }
 
 #[test]
-#[ignore = "open: the SDK server accepts the handshake (foxglove.sdk.v1) and sends serverInfo, then drops the connection before any advertise; not yet found why"]
 fn a_websocket_client_subscribes_and_receives_the_topics_live() {
     let dir = std::env::temp_dir().join(format!("pkmctl-live-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

@@ -28,6 +28,8 @@ pub struct LiveServer {
 
 struct Inner {
     server: Option<foxglove::WebSocketServerHandle>,
+    /// The server and the channels hold the context weakly: it lives here.
+    _context: Arc<foxglove::Context>,
     channels: BTreeMap<Topic, Arc<foxglove::RawChannel>>,
     addr: SocketAddr,
 }
@@ -88,6 +90,7 @@ impl LiveServer {
         Ok(LiveServer {
             inner: Arc::new(Inner {
                 server: Some(server),
+                _context: ctx,
                 channels,
                 addr,
             }),
