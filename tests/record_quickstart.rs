@@ -625,3 +625,100 @@ fn the_scene_follows_the_measured_joints_and_shows_the_planned_path() {
     assert_eq!(t["schema_name"], "foxglove.SceneUpdate");
     assert_eq!(t["message_encoding"], "protobuf");
 }
+
+#[test]
+fn every_message_validates_against_the_json_schema_of_the_schema_it_names() {
+    let log = session_log();
+    let out = Command::new(python::python())
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/interop/validate_foxglove.py"
+        ))
+        .arg(&log.path)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/foxglove-schemas"
+        ))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["errors"], serde_json::json!([]), "{v}");
+    assert_eq!(v["unknown"], serde_json::json!([]), "{v}");
+    let validated = v["validated"].as_object().unwrap();
+    // The SDK's types against the published Foxglove schemas, ours against the log's own.
+    for name in ["foxglove.Log", "foxglove.SceneUpdate", "pkmctl.JointState"] {
+        assert!(
+            validated.get(name).and_then(Value::as_u64).unwrap_or(0) > 0,
+            "{v}"
+        );
+    }
+    let total: u64 = validated.values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(total, log.total(), "every message validated: {v}");
+}
+
+/// The layout's panels are all placed, and every path it plots is a field of a log topic.
+#[test]
+fn the_shipped_foxglove_layout_plots_fields_the_log_holds() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/foxglove-layout.json"
+    ))
+    .unwrap();
+    let layout: Value = serde_json::from_str(&text).unwrap();
+    let configs = layout["configById"].as_object().unwrap();
+    fn placed(v: &Value, out: &mut Vec<String>) {
+        match v {
+            Value::String(s) => out.push(s.clone()),
+            Value::Object(m) => {
+                placed(&m["first"], out);
+                placed(&m["second"], out);
+            }
+            _ => panic!("layout node {v}"),
+        }
+    }
+    let mut ids = Vec::new();
+    placed(&layout["layout"], &mut ids);
+    let mut sorted = ids.clone();
+    sorted.sort();
+    let mut keys: Vec<String> = configs.keys().cloned().collect();
+    keys.sort();
+    assert_eq!(sorted, keys);
+    for kind in ["3D!", "RosOut!", "Plot!kappa", "Plot!tau_theta1"] {
+        assert!(ids.iter().any(|i| i.starts_with(kind)), "{kind}");
+    }
+    // Each plotted path, against a message of its topic in the quickstart log.
+    let s = read_log(&session_log().path).unwrap();
+    let mut paths = 0;
+    for c in configs.values() {
+        for p in c["paths"].as_array().into_iter().flatten() {
+            let path = p["value"].as_str().unwrap();
+            let (topic, field) = path.split_once('.').unwrap();
+            let (field, index) = field.split_once('[').map_or((field, None), |(f, i)| {
+                (f, Some(i.trim_end_matches(']').parse::<usize>().unwrap()))
+            });
+            let t = Topic::from_name(topic).unwrap_or_else(|| panic!("{path}: no such topic"));
+            let (_, m) = s
+                .on(t)
+                .last()
+                .unwrap_or_else(|| panic!("{path}: empty topic"));
+            let v: Value = serde_json::from_slice(&m.to_json().unwrap()).unwrap();
+            let f = &v[field];
+            match index {
+                Some(i) => assert!(f[i].is_number(), "{path}: {f}"),
+                None => assert!(f.is_number(), "{path}: {f}"),
+            }
+            paths += 1;
+        }
+    }
+    assert_eq!(paths, 13);
+    for c in configs.values() {
+        if let Some(t) = c["topicToRender"].as_str() {
+            assert_eq!(t, "/console/log");
+        }
+    }
+}

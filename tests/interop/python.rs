@@ -12,7 +12,15 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// Every module the interop peers import (import names).
-pub const MODULES: &[&str] = &["can", "canopen", "serial", "mcap", "websockets"];
+pub const MODULES: &[&str] = &[
+    "can",
+    "canopen",
+    "serial",
+    "mcap",
+    "websockets",
+    "google.protobuf",
+    "jsonschema",
+];
 
 /// The interpreter: `$PKMCTL_PYTHON`; else `python3` from `PATH` if it has the peers'
 /// packages; else a venv under target/ with the pinned packages of
