@@ -163,15 +163,15 @@ mod tests {
         // Guides, three arms, the platform.
         assert_eq!(e.lines.len(), 5);
         let tri = &e.lines[4].points;
-        for i in 0..3 {
-            let arm_end = e.lines[1 + i].points[2];
-            assert!((arm_end.x - tri[i].x).abs() < 1e-9 && (arm_end.y - tri[i].y).abs() < 1e-9);
+        for (c, arm) in tri.iter().zip(&e.lines[1..4]) {
+            let arm_end = arm.points[2];
+            assert!((arm_end.x - c.x).abs() < 1e-9 && (arm_end.y - c.y).abs() < 1e-9);
             // The platform joints are h from the centre.
-            let r = ((tri[i].x - x[0]).powi(2) + (tri[i].y - x[1]).powi(2)).sqrt();
+            let r = ((c.x - x[0]).powi(2) + (c.y - x[1]).powi(2)).sqrt();
             assert!((r - m.platform_radius_m()).abs() < 1e-9, "{r}");
             // The first link is l1 long.
-            let a = e.lines[1 + i].points[0];
-            let b = e.lines[1 + i].points[1];
+            let a = arm.points[0];
+            let b = arm.points[1];
             let l = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt();
             assert!((l - m.link_lengths_m()[0]).abs() < 1e-9);
         }
