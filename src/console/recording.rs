@@ -198,8 +198,10 @@ pub(super) struct SessionLog {
     planning: Option<(u64, PathBuf)>,
     /// The live view (`--foxglove`): sent every message the log is sent.
     live: Option<LiveServer>,
-    /// The model of the connected rig, for `/scene`.
+    /// The model of the connected rig, for `/scene`, with the last pose it showed.
     model: Option<crate::model::Manipulator>,
+    last_pose: Option<[f64; 3]>,
+    scene_ws: crate::model::Workspace,
 }
 
 /// Lines the faces keep.
@@ -231,6 +233,8 @@ impl SessionLog {
             planning: None,
             live: None,
             model: None,
+            last_pose: None,
+            scene_ws: crate::model::Workspace::new(),
         }
     }
 
@@ -495,11 +499,16 @@ impl SessionLog {
                 let now = wall_ns();
                 self.record(joint_state_msg(j, now));
                 // The scene at the rate of /joint_state, from the measured joints.
-                if let Some(s) = self
-                    .model
-                    .as_ref()
-                    .and_then(|m| super::scene::manipulator_scene(m, j.position, now))
+                if let Some(m) = &self.model
+                    && let Some((s, x)) = super::scene::manipulator_scene(
+                        m,
+                        j.position,
+                        self.last_pose,
+                        now,
+                        &mut self.scene_ws,
+                    )
                 {
+                    self.last_pose = Some(x);
                     self.send(now, s);
                 }
                 if executing {
@@ -528,6 +537,7 @@ impl SessionLog {
     /// The model of the rig now connected (its unlock set), for the `/scene` of its joints.
     pub fn set_model(&mut self, m: crate::model::Manipulator) {
         self.model = Some(m);
+        self.last_pose = None;
     }
 
     /// Rig time 0 on the wall clock (ns), for [`frame`](Self::frame).

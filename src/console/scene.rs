@@ -3,7 +3,7 @@
 //! arm (guide point A, elbow B, platform joint C) and the platform triangle; and the planned
 //! platform path of a plan. Plane z = 0, frame `base`, metres.
 
-use crate::model::{Manipulator, pose_of_joints};
+use crate::model::{Manipulator, Workspace, assembled_pose, held_deltas, pose_of_joints};
 use crate::plan::Plan;
 use foxglove::messages::{
     Color, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3,
@@ -71,11 +71,19 @@ fn entity(id: &str, ns: u64, lines: Vec<LinePrimitive>) -> SceneEntity {
     }
 }
 
-/// The manipulator at measured joints `q` (theta1..3 rad, delta1..3 m) at `ns`; None where the
-/// joints do not assemble (the scene keeps the last pose that did).
-pub fn manipulator_scene(m: &Manipulator, q: [f64; 6], ns: u64) -> Option<SceneUpdate> {
-    let x = pose_of_joints(m, q).ok()?;
-    let deltas = crate::model::held_deltas(m, q);
+/// The manipulator at measured joints `q` (theta1..3 rad, delta1..3 m) at `ns`, and its
+/// platform pose; None where the joints do not assemble (the scene keeps the last pose that
+/// did). `last` (the pose of the sample before) is tried first: one Newton run per sample.
+pub fn manipulator_scene(
+    m: &Manipulator,
+    q: [f64; 6],
+    last: Option<[f64; 3]>,
+    ns: u64,
+    ws: &mut Workspace,
+) -> Option<(SceneUpdate, [f64; 3])> {
+    let deltas = held_deltas(m, q);
+    let preferred: Vec<[f64; 3]> = last.into_iter().collect();
+    let x = assembled_pose(m, [q[0], q[1], q[2]], deltas, &preferred, ws).ok()?;
     let [l1, _] = m.link_lengths_m();
     let [lo, hi] = m.stroke_m();
     let mut guides = Vec::new();
@@ -99,25 +107,33 @@ pub fn manipulator_scene(m: &Manipulator, q: [f64; 6], ns: u64) -> Option<SceneU
     let mut lines = vec![line(Type::LineList, guides, 2.0, [0.6, 0.6, 0.6, 1.0])];
     lines.extend(arms);
     lines.push(line(Type::LineLoop, platform, 4.0, [1.0, 0.5, 0.1, 1.0]));
-    Some(SceneUpdate {
+    let update = SceneUpdate {
         deletions: Vec::new(),
         entities: vec![entity("manipulator", ns, lines)],
-    })
+    };
+    Some((update, x))
 }
 
 /// The platform path `plan` predicts (the platform centre at each sample, by forward
 /// kinematics of its joints), as entity `planned_path`.
 pub fn planned_path_scene(m: &Manipulator, plan: &Plan, ns: u64) -> SceneUpdate {
     let t = &plan.trace;
-    let points: Vec<Point3> = (0..t.t_s.len())
-        .filter_map(|k| {
-            let th = t.theta_rad[k];
-            let d = t.delta_m[k];
-            pose_of_joints(m, [th[0], th[1], th[2], d[0], d[1], d[2]])
-                .ok()
-                .map(|x| point([x[0], x[1]]))
-        })
-        .collect();
+    let mut ws = Workspace::new();
+    // Each sample from the pose of the one before: one Newton run a sample (the session
+    // computes this as the execution starts).
+    let mut last: Option<[f64; 3]> = None;
+    let mut points = Vec::with_capacity(t.t_s.len());
+    for k in 0..t.t_s.len() {
+        let (th, d) = (t.theta_rad[k], t.delta_m[k]);
+        let x = match last {
+            Some(l) => assembled_pose(m, th, d, &[l], &mut ws).ok(),
+            None => pose_of_joints(m, [th[0], th[1], th[2], d[0], d[1], d[2]]).ok(),
+        };
+        if let Some(x) = x {
+            points.push(point([x[0], x[1]]));
+            last = Some(x);
+        }
+    }
     SceneUpdate {
         deletions: Vec::new(),
         entities: vec![entity(
@@ -157,7 +173,8 @@ mod tests {
             d[1],
             d[2],
         ];
-        let s = manipulator_scene(&m, q, 5).unwrap();
+        let (s, pose) = manipulator_scene(&m, q, None, 5, &mut ws).unwrap();
+        assert!((pose[0] - x[0]).abs() < 1e-9 && (pose[1] - x[1]).abs() < 1e-9);
         let e = &s.entities[0];
         assert_eq!((e.id.as_str(), e.frame_id.as_str()), ("manipulator", FRAME));
         // Guides, three arms, the platform.
