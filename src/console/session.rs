@@ -35,6 +35,10 @@ pub struct SessionOptions {
     pub bus_uri: String,
     /// Where logs are written (`logs/`); None records nothing.
     pub log_dir: Option<PathBuf>,
+    /// The script of `pkmctl run`, attached to the log.
+    pub script_path: Option<PathBuf>,
+    /// The live view (`--foxglove ADDR`), streaming the log's topics; None: off.
+    pub live: Option<crate::record::LiveServer>,
 }
 
 /// Seams for the fault campaign and the soak test: what plans, how the log is written.
@@ -106,7 +110,9 @@ pub fn spawn(
         rig: None,
         keep_alive: None,
         log: SessionLog::new(opts.log_dir.clone(), hooks.recorder.clone())
-            .with_provenance(&opts.bus_uri, &opts.profile_path),
+            .with_provenance(&opts.bus_uri, &opts.profile_path)
+            .with_script(opts.script_path.as_deref())
+            .with_live(opts.live.clone()),
         planner: hooks.planner,
         jog_deadline: None,
         platform_jog: false,
@@ -284,6 +290,8 @@ impl Driver {
                 let mut events = rig.subscribe_from_connect();
                 // Frames are logged at their own stamps: rig time 0 on the wall clock.
                 let since = tokio::time::Instant::now().saturating_duration_since(rig.epoch());
+                self.log
+                    .set_model(Manipulator::new(&self.opts.profile, rig.config().unlocked));
                 self.log.set_rig_epoch(
                     super::recording::wall_ns().saturating_sub(since.as_nanos() as u64),
                 );
@@ -474,6 +482,9 @@ impl Driver {
                 Effect::StartOptimiser(sel) => {
                     self.log
                         .ensure(&self.console.selection.unlocked.machine_name());
+                    let tasks_dir = TaskFile::tasks_dir_of(&self.opts.profile_path);
+                    self.log
+                        .planning(sel.seed, TaskFile::resolve_path(&sel.task, &tasks_dir));
                     self.start_optimiser(sel)
                 }
                 Effect::StartPareto {
