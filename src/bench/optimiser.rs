@@ -146,6 +146,78 @@ pub fn row(r: &OptimiserRow) -> String {
     )
 }
 
+/// The spread issue 15 asks for at most: 0.1 % over the seeds.
+pub const MAX_SPREAD: f64 = 1e-3;
+
+/// Whether the figures meet issue 15: every row's spread within [`MAX_SPREAD`], and each
+/// 3PRRR spline at or below the 3PRRR ongoing optimum of the same seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    /// The largest spread and its row's scheme.
+    pub worst_spread: (f64, String),
+    /// (scheme, seed, spline cost, ongoing cost) where a spline is above ongoing.
+    pub above_ongoing: Vec<(SchemeKind, u64, f64, f64)>,
+}
+
+impl Verdict {
+    pub fn met(&self) -> bool {
+        self.worst_spread.0 <= MAX_SPREAD && self.above_ongoing.is_empty()
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "largest spread {:.3} % ({}; at most {:.1} %); ",
+            100.0 * self.worst_spread.0,
+            self.worst_spread.1,
+            100.0 * MAX_SPREAD
+        )?;
+        if self.above_ongoing.is_empty() {
+            write!(f, "every spline at or below ongoing on every seed")?;
+        } else {
+            for (k, seed, c, o) in &self.above_ongoing {
+                write!(f, "{k} seed {seed}: {c:.5} above ongoing {o:.5}; ")?;
+            }
+        }
+        write!(f, ": {}", if self.met() { "met" } else { "NOT met" })
+    }
+}
+
+/// The verdict on `rows` (the spline rows compared with the 3PRRR ongoing row, seed by seed).
+pub fn verdict(rows: &[OptimiserRow]) -> Verdict {
+    let mut worst_spread = (0.0, String::from("-"));
+    for r in rows {
+        if r.spread() > worst_spread.0 || r.spread().is_nan() {
+            worst_spread = (
+                r.spread(),
+                format!("{} {}", r.unlocked.machine_name(), r.scheme),
+            );
+        }
+    }
+    let ongoing = rows
+        .iter()
+        .find(|r| r.unlocked == UnlockSet::ALL && r.scheme == SchemeKind::Ongoing);
+    let mut above_ongoing = Vec::new();
+    if let Some(o) = ongoing {
+        for r in rows.iter().filter(|r| r.unlocked == UnlockSet::ALL) {
+            if !matches!(r.scheme, SchemeKind::OngoingSpline { .. }) {
+                continue;
+            }
+            for (i, (&c, &oc)) in r.costs.iter().zip(&o.costs).enumerate() {
+                if c > oc * (1.0 + 1e-9) {
+                    above_ongoing.push((r.scheme, i as u64 + 1, c, oc));
+                }
+            }
+        }
+    }
+    Verdict {
+        worst_spread,
+        above_ongoing,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,5 +237,23 @@ mod tests {
         assert!((r.gap() - (0.8885 - 0.888) / 0.888).abs() < 1e-15);
         assert!(row(&r).starts_with("| 3PRRR | {1,2,3} | ongoing | 0.88840 | 0.88850 | 0.90000 |"));
         assert_eq!(cases(8).len(), 7 + 8);
+        let spline = OptimiserRow {
+            scheme: SchemeKind::OngoingSpline { via: 2 },
+            costs: vec![0.877, 0.8886, 0.877],
+            ..r.clone()
+        };
+        let v = verdict(&[r.clone(), spline.clone()]);
+        assert!(!v.met());
+        assert_eq!(v.above_ongoing, [(spline.scheme, 2, 0.8886, 0.8885)]);
+        let tight = OptimiserRow {
+            costs: vec![0.8884, 0.8884, 0.8884],
+            ..r.clone()
+        };
+        let ok = OptimiserRow {
+            costs: vec![0.877, 0.877, 0.8771],
+            ..spline
+        };
+        let v = verdict(&[tight, ok]);
+        assert!(v.met(), "{v}");
     }
 }

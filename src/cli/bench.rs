@@ -253,6 +253,7 @@ fn bench_optimiser(a: &BenchArgs) -> anyhow::Result<i32> {
     )?;
     outln!()?;
     outln!("{TABLE_HEADER}")?;
+    let mut rows = Vec::new();
     for case in cases(a.max_via as usize) {
         let local = if a.local == "direct" {
             pkmctl::resolve::LocalMethod::Direct
@@ -268,8 +269,12 @@ fn bench_optimiser(a: &BenchArgs) -> anyhow::Result<i32> {
             local,
         );
         outln!("{}", row(&r))?;
+        rows.push(r);
     }
-    Ok(0)
+    let v = pkmctl::bench::optimiser::verdict(&rows);
+    outln!()?;
+    outln!("{v}")?;
+    Ok(if v.met() { 0 } else { 1 })
 }
 
 fn bench_load(a: &BenchArgs) -> anyhow::Result<i32> {

@@ -96,8 +96,31 @@ fn basis(p: &Problem, t_s: f64, unit: &mut [f64]) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// The scheme's [`basis`] at each sample, worked out once per local run: it depends on the
+/// sample's time alone, not on x (a spline's value is linear in its knots).
+#[derive(Default)]
+struct Bases(Vec<Option<Vec<[f64; 3]>>>);
+
+impl Bases {
+    fn at(&mut self, p: &Problem, k: usize, unit: &mut [f64]) -> Vec<[f64; 3]> {
+        let n = p.samples.t_s.len();
+        if self.0.len() != n {
+            self.0 = vec![None; n];
+        }
+        self.0[k]
+            .get_or_insert_with(|| basis(p, p.samples.t_s[k], unit))
+            .clone()
+    }
+}
+
 /// Linearise the cost of `p` at x; None where x is infeasible.
-fn linearise(p: &Problem, x: &[f64], ws: &mut Workspace, trace: &mut Trace) -> Option<Linear> {
+fn linearise(
+    p: &Problem,
+    x: &[f64],
+    ws: &mut Workspace,
+    trace: &mut Trace,
+    bases: &mut Bases,
+) -> Option<Linear> {
     let (a1, a2) = scales(p);
     let scheme = &p.scheme;
     let t_s = &p.samples.t_s;
@@ -170,7 +193,7 @@ fn linearise(p: &Problem, x: &[f64], ws: &mut Workspace, trace: &mut Trace) -> O
     for &k in &samples {
         let d = scheme.deltas(x, t_s[k]);
         let sg = sample_gradient(m, &p.samples.points[k], &d).ok()?;
-        let b = basis(p, t_s[k], &mut unit);
+        let b = bases.at(p, k, &mut unit);
         for &(_, j) in torque_at.iter().filter(|&&(kk, _)| kk == k) {
             let tau = trace.tau_nm[k][j];
             let s = if tau < 0.0 { -1.0 } else { 1.0 };
@@ -205,7 +228,7 @@ fn linearise(p: &Problem, x: &[f64], ws: &mut Workspace, trace: &mut Trace) -> O
                 if !(top || bottom) {
                     continue;
                 }
-                let b = basis(p, t_s[k], &mut unit);
+                let b = bases.at(p, k, &mut unit);
                 let s = if top { 1.0 } else { -1.0 };
                 let mut g = vec![0.0; n];
                 for (q, bq) in b.iter().enumerate() {
@@ -278,6 +301,50 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
     Some((d, pred))
 }
 
+/// The variables a step leaves alone: the knots of a spline's chain that stands flat at a
+/// stroke end. Any step that bends such a chain passes the stroke between its knots (a natural
+/// spline rings, so even moving one knot inwards lifts its neighbours' segments past the end),
+/// and every such step would be refused; the chain stays where it stands in this run.
+fn frozen(p: &Problem, x: &[f64]) -> Vec<bool> {
+    let n = x.len();
+    let m = p.scheme.unlocked.len().max(1);
+    if !matches!(p.scheme.kind, SchemeKind::OngoingSpline { .. }) {
+        return vec![false; n];
+    }
+    let [lo, hi] = p.scheme.stroke_m;
+    let flat: Vec<bool> = (0..m)
+        .map(|c| {
+            let at = |e: f64| x.iter().skip(c).step_by(m).all(|v| (v - e).abs() < 1e-12);
+            at(lo) || at(hi)
+        })
+        .collect();
+    (0..n).map(|j| flat[j % m]).collect()
+}
+
+/// The step's box at x: the strokes, the trust region of `radius_m`, frozen chains fixed.
+fn step_box(p: &Problem, x: &[f64], lo: &[f64], hi: &[f64], radius_m: f64) -> (Vec<f64>, Vec<f64>) {
+    let fixed = frozen(p, x);
+    let l = (0..x.len())
+        .map(|j| {
+            if fixed[j] {
+                0.0
+            } else {
+                (lo[j] - x[j]).max(-radius_m).min(0.0)
+            }
+        })
+        .collect();
+    let u = (0..x.len())
+        .map(|j| {
+            if fixed[j] {
+                0.0
+            } else {
+                (hi[j] - x[j]).min(radius_m).max(0.0)
+            }
+        })
+        .collect();
+    (l, u)
+}
+
 /// A point and its score.
 pub(crate) type Best = (Vec<f64>, CostEval);
 
@@ -309,21 +376,17 @@ pub(crate) fn refine(
     let mut evaluations = 0;
     let mut radius = first_step_m;
     let mut lin: Option<Linear> = None;
+    let mut bases = Bases::default();
     while radius > min_step_m && evaluations < budget && e.feasible() {
         if cancel.load(Ordering::Relaxed) {
             break;
         }
         if lin.is_none() {
-            lin = linearise(p, &x, &mut ws, &mut trace);
+            lin = linearise(p, &x, &mut ws, &mut trace, &mut bases);
             evaluations += 2;
         }
         let Some(model) = &lin else { break };
-        let l: Vec<f64> = (0..x.len())
-            .map(|j| (lo[j] - x[j]).max(-radius).min(0.0))
-            .collect();
-        let u: Vec<f64> = (0..x.len())
-            .map(|j| (hi[j] - x[j]).min(radius).max(0.0))
-            .collect();
+        let (l, u) = step_box(p, &x, lo, hi, radius);
         let Some((d, pred)) = step(model, &l, &u) else {
             break;
         };
@@ -383,6 +446,45 @@ mod tests {
         )
     }
 
+    /// The lifted ongoing optimum (chain 3 at its stroke end, 0.3 m, at every knot) is no
+    /// resting place for the spline: with chain 3 left standing, the steps are taken.
+    #[test]
+    fn a_spline_leaves_the_lifted_ongoing_optimum_with_its_chain_at_the_stroke_end_left_alone() {
+        let ongoing = problem(SchemeKind::Ongoing, 101);
+        let p = problem(SchemeKind::OngoingSpline { via: 4 }, 101);
+        let x = p
+            .scheme
+            .lift(&ongoing.scheme, &[0.0361, 0.1415, 0.3, 0.0875, 0.0901, 0.3])
+            .unwrap();
+        assert_eq!(
+            frozen(&p, &x),
+            (0..x.len()).map(|j| j % 3 == 2).collect::<Vec<_>>()
+        );
+        let mut ws = Workspace::new();
+        let e = p.cost(&x, &mut ws);
+        let [lo, hi] = p.scheme.stroke_m;
+        let (lo, hi) = (vec![lo; x.len()], vec![hi; x.len()]);
+        let r = refine(
+            &p,
+            (x.clone(), e),
+            &lo,
+            &hi,
+            [0.02, 1e-5],
+            usize::MAX,
+            &AtomicBool::new(false),
+            &mut |_, _| {},
+        );
+        assert!(
+            r.eval.cost < 0.99 * e.cost,
+            "{} from {}",
+            r.eval.cost,
+            e.cost
+        );
+        for j in (2..x.len()).step_by(3) {
+            assert_eq!(r.x[j], 0.3, "chain 3 stays at its stroke end");
+        }
+    }
+
     /// The rows' gradients (exact, from dual numbers through the scheme) against central
     /// differences of the sampled torque and kappa, for every scheme with variables.
     #[test]
@@ -400,7 +502,7 @@ mod tests {
             let (a1, a2) = scales(&p);
             let mut ws = Workspace::new();
             let mut trace = Trace::default();
-            let lin = linearise(&p, &x, &mut ws, &mut trace).unwrap();
+            let lin = linearise(&p, &x, &mut ws, &mut trace, &mut Bases::default()).unwrap();
             let ev = p.cost(&x, &mut ws);
             let ev = ev.evaluation.unwrap();
             // The row of the maximum torque sample (r = 0) predicts the first-order change of

@@ -1,6 +1,8 @@
 //! Nested warm starts: a scheme is optimised after the schemes it contains (prepositioning in
 //! ongoing, ongoing in every spline, spline:K in spline:2K+1), and starts from their optima
 //! lifted into its own variables, so a richer scheme never plans worse than one it contains.
+//! A spline also starts from the optimum of the spline with one knot fewer, its knots inserted
+//! (a continuation on K: close, not the same motion).
 
 use super::objective::Problem;
 use super::optimise::{OptimiseOptions, OptimiseResult, Progress, search};
@@ -45,7 +47,8 @@ fn nested(
     let start = Instant::now();
     let mut opts = opts.clone();
     let mut inner_evaluations = 0;
-    for inner in fine.scheme.contained() {
+    let continued = fine.scheme.continued_from();
+    for inner in fine.scheme.contained().into_iter().chain(continued) {
         let inner_fine = with_scheme(fine, inner);
         let r = match solved.iter().find(|(k, _)| *k == inner) {
             Some((_, r)) => r.clone(),
@@ -75,7 +78,12 @@ fn nested(
                 ..r
             };
         }
-        if let Some(x) = fine.scheme.lift(&inner_fine.scheme, &r.x) {
+        let lifted = if Some(inner) == continued {
+            fine.scheme.insert_knots(&inner_fine.scheme, &r.x)
+        } else {
+            fine.scheme.lift(&inner_fine.scheme, &r.x)
+        };
+        if let Some(x) = lifted {
             opts.warm_starts.push(x);
         }
     }

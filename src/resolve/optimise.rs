@@ -259,7 +259,13 @@ pub fn search(
     t.report(Phase::Global, 0, &best);
     let mut stall = 0;
     let mut cancelled = false;
-    for generation in 1..=opts.max_generations {
+    // A spline with warm starts searches from them alone: in its box of up to 30 dimensions
+    // the population stays far above them (measured: coarse costs 1.5-29 against 0.89 for the
+    // lifted ongoing optimum), and its members, as local starts, only made the answer depend
+    // on the seed.
+    let local_only = local_only(fine, opts);
+    let generations = if local_only { 0 } else { opts.max_generations };
+    for generation in 1..=generations {
         if cancel.load(Ordering::Relaxed) {
             cancelled = true;
             break;
@@ -433,6 +439,24 @@ pub fn search(
     finish(t, best, cancelled)
 }
 
+/// A spline with warm starts (the optima of the schemes it contains, lifted, and of the spline
+/// with one knot fewer) runs the local phase alone, from them and their bends.
+fn local_only(p: &Problem, opts: &OptimiseOptions) -> bool {
+    matches!(p.scheme.kind, SchemeKind::OngoingSpline { .. })
+        && opts.local == LocalMethod::Gradient
+        && gradient::supported(p)
+        && opts
+            .warm_starts
+            .iter()
+            .any(|w| w.len() == p.scheme.n_vars())
+}
+
+/// The fine polish of a rival to the best: only within this fraction of its cost.
+const POLISH_WITHIN: f64 = 0.002;
+
+/// Bends of each warm start of a spline, at most (`local_starts` where fewer).
+const BENDS: usize = 2;
+
 /// The largest random bend of a spline's warm start (m, each knot).
 const BEND_M: f64 = 0.03;
 
@@ -461,8 +485,15 @@ fn gradient_phase(
     };
     let mut starts: Vec<Vec<f64>> = Vec::new();
     let warm = opts.warm_starts.iter().filter(|w| w.len() == lo.len());
+    let no_members = local_only(fine, opts);
+    let members = if no_members { &members[..0] } else { members };
+    let limit = if no_members {
+        usize::MAX
+    } else {
+        opts.local_starts.max(1)
+    };
     for x in warm.chain(members) {
-        if starts.len() >= opts.local_starts.max(1) {
+        if starts.len() >= limit {
             break;
         }
         let mut x = x.clone();
@@ -482,11 +513,26 @@ fn gradient_phase(
             .filter(|w| w.len() == lo.len())
             .cloned()
             .collect();
+        let m = fine.scheme.unlocked.len().max(1);
         for w in &warm {
-            for _ in 0..opts.local_starts {
+            // A chain flat at a stroke end stays there: any bend of it overshoots the stroke
+            // between its knots (a natural spline rings), and halving the bend never helps.
+            let flat: Vec<bool> = (0..m)
+                .map(|c| {
+                    let at_end = |e: f64| w.iter().skip(c).step_by(m).all(|v| (v - e).abs() < 1e-9);
+                    at_end(lo[c]) || at_end(hi[c])
+                })
+                .collect();
+            // Two bends each: measured over seeds 1..3 and K 1..8, four gave the same optima
+            // at more cost.
+            for _ in 0..opts.local_starts.min(BENDS) {
                 let mut x: Vec<f64> = w
                     .iter()
-                    .map(|v| v + BEND_M * (2.0 * rng.uniform() - 1.0))
+                    .enumerate()
+                    .map(|(j, v)| {
+                        let r = BEND_M * (2.0 * rng.uniform() - 1.0);
+                        if flat[j % m] { *v } else { v + r }
+                    })
                     .collect();
                 project(&mut x, lo, hi);
                 // A bend can carry the spline past a stroke end between its knots (a chain
@@ -547,6 +593,13 @@ fn gradient_phase(
             break;
         }
         if !start.1.feasible() || polished.iter().any(|p| !far(p, &start.0)) {
+            continue;
+        }
+        // A second polish only for a rival within POLISH_WITHIN of the best: polishing a
+        // distant one on the fine sampling cost up to 4 s and never won.
+        if let Some(b) = &t.best
+            && start.1.cost > b.1.cost * (1.0 + POLISH_WITHIN)
+        {
             continue;
         }
         polished.push(start.0.clone());

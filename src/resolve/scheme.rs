@@ -205,6 +205,17 @@ impl Scheme {
     /// of J+1: a natural spline is also the natural spline of its values at finer knots).
     /// None where this scheme cannot hold `from`'s motion.
     pub fn lift(&self, from: &Scheme, x: &[f64]) -> Option<Vec<f64>> {
+        self.lift_or_insert(from, x, false)
+    }
+
+    /// As [`lift`](Self::lift), also where this spline's knots are not a superset of `from`'s
+    /// (spline:K from spline:K-1, knot insertion): then this scheme's knots take `from`'s
+    /// values there, a close motion but not the same one (a continuation's start, not a bound).
+    pub fn insert_knots(&self, from: &Scheme, x: &[f64]) -> Option<Vec<f64>> {
+        self.lift_or_insert(from, x, true)
+    }
+
+    fn lift_or_insert(&self, from: &Scheme, x: &[f64], approximate: bool) -> Option<Vec<f64>> {
         let m = self.unlocked.len();
         if from.unlocked != self.unlocked || x.len() != from.n_vars() {
             return None;
@@ -229,7 +240,7 @@ impl Scheme {
             (SchemeKind::Prepositioning, _) => true,
             (SchemeKind::Ongoing, SchemeKind::OngoingSpline { .. }) => true,
             (SchemeKind::OngoingSpline { via: j }, SchemeKind::OngoingSpline { via: k }) => {
-                (k + 1) % (j + 1) == 0
+                (k + 1) % (j + 1) == 0 || approximate
             }
             _ => false,
         };
@@ -272,6 +283,19 @@ impl Scheme {
                 }
                 v
             }
+        }
+    }
+
+    /// The schemes whose optima start this one besides those it contains: spline:K-1 for
+    /// spline:K where K is not 2K'+1 of it (its knots inserted, `insert_knots`): a continuation
+    /// on K, so each K starts from the one below it.
+    pub fn continued_from(&self) -> Option<SchemeKind> {
+        match self.kind {
+            SchemeKind::OngoingSpline { via } if via >= 2 => {
+                let below = SchemeKind::OngoingSpline { via: via - 1 };
+                (!self.contained().contains(&below)).then_some(below)
+            }
+            _ => None,
         }
     }
 
