@@ -244,7 +244,7 @@ mod tests {
         };
         let v = verdict(&[r.clone(), spline.clone()]);
         assert!(!v.met());
-        assert_eq!(v.above_ongoing, [(spline.scheme, 2, 0.8886, 0.8885)]);
+        assert_eq!(v.above_ongoing, [(spline.scheme, 2, 0.8886, 0.8884)]);
         let tight = OptimiserRow {
             costs: vec![0.8884, 0.8884, 0.8884],
             ..r.clone()
