@@ -77,6 +77,7 @@ fn sweep() -> ParetoSweep {
             optimum(1.0, f64::INFINITY, f64::INFINITY),
         ],
         running: false,
+        selection: None,
     }
 }
 
@@ -176,26 +177,13 @@ fn help_overlay_lists_every_binding_of_the_key_map() {
     let mut snap = snapshot(Console::new(profile()));
     press(&mut app, &mut snap, &[ch('?')]);
     assert!(app.help);
+    // The overlay's first screen at both sizes; tests/tui_help.rs scrolls through the rest.
     let big = capture(&app, &snap, 160, 48);
-    for b in pkmctl::tui::keymap::KEYMAP {
-        assert!(big.contains(b.help), "help misses `{}`", b.help);
-    }
-    // At 80x24 too every binding has its row, its text cut at the column's width.
     let small = capture(&app, &snap, 80, 24);
-    for b in pkmctl::tui::keymap::KEYMAP {
-        let scope = match b.scope {
-            pkmctl::tui::keymap::Scope::Global => String::new(),
-            pkmctl::tui::keymap::Scope::Views(vs) => format!(
-                "[{}] ",
-                vs.iter().map(|v| &v.title()[..1]).collect::<String>()
-            ),
-        };
-        let row = format!("{} {scope}{}", pkmctl::tui::keymap::keys_label(b), b.help);
-        let head: String = row.chars().take(16).collect();
-        assert!(
-            small.contains(&head),
-            "80x24 help misses `{head}`:\n{small}"
-        );
+    for s in [&big, &small] {
+        let first = pkmctl::tui::keymap::KEYMAP[0].help;
+        assert!(s.contains(first), "help misses `{first}`:\n{s}");
+        assert!(s.contains("PgUp/PgDn"), "the help says it scrolls:\n{s}");
     }
     screen!("help_80x24", small);
     screen!("help_160x48", big);
@@ -486,6 +474,7 @@ fn the_command_line_accepts_every_script_command() {
         "seed 7",
         "optimise",
         "pareto 5",
+        "choose 2",
         "cancel",
         "connect",
         "home",
@@ -643,6 +632,7 @@ fn drawing_never_panics_on_odd_states_and_tiny_terminals() {
             optimum(0.5, 1.0, f64::INFINITY),
         ],
         running: true,
+        selection: None,
     };
     odd.console.pareto = ParetoSweep {
         points: vec![optimum(0.0, 1.0, 1.0); 3],

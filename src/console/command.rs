@@ -25,6 +25,8 @@ pub enum Command {
     Pareto {
         points: usize,
     },
+    /// Make optimum `k` (0-based, in weight order) of the last Pareto sweep the plan.
+    Choose(usize),
     Cancel,
     Connect,
     Home,
@@ -61,6 +63,7 @@ impl Command {
             Command::Seed(_) => "seed",
             Command::Optimise => "optimise",
             Command::Pareto { .. } => "pareto",
+            Command::Choose(_) => "choose",
             Command::Cancel => "cancel",
             Command::Connect => "connect",
             Command::Home => "home",
@@ -106,7 +109,80 @@ pub fn words(line: &str) -> Vec<(usize, &str)> {
     out
 }
 
-pub const COMMAND_HELP: &str = "unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | pareto [N] | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit";
+pub const COMMAND_HELP: &str = "unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | pareto [N] | choose K | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit";
+
+/// Every command's form (as in `COMMAND_HELP`, in its order) and what it does: the TUI's
+/// `:help` and `:help CMD` and its Tab completion read it.
+pub const COMMAND_USAGE: &[(&str, &str)] = &[
+    ("unlock N[,N]", "drive these prismatic axes (1..3, or all)"),
+    (
+        "lock N[,N]",
+        "hold these prismatic axes at their locked delta",
+    ),
+    (
+        "task NAME",
+        "the task to plan (a name in profiles/tasks, or a path)",
+    ),
+    (
+        "scheme none|prepositioning|ongoing|ongoing-spline[:K]",
+        "how the unlocked deltas move (K via points of the spline)",
+    ),
+    (
+        "objective weighted|torque|kappa|energy",
+        "what the optimiser minimises",
+    ),
+    (
+        "weights W1 W2",
+        "w1 on tau/tau_max, w2 on kappa/kappa_max (both >= 0)",
+    ),
+    ("seed S", "the optimiser's random seed"),
+    (
+        "optimise",
+        "optimise the selection into a plan (also: optimize, plan)",
+    ),
+    (
+        "pareto [N]",
+        "sweep N weight pairs (default 11): max tau against max kappa",
+    ),
+    (
+        "choose K",
+        "make optimum K (1 = w1 0, in weight order) of the last Pareto sweep the plan",
+    ),
+    ("cancel", "cancel the optimisation or the sweep"),
+    (
+        "connect",
+        "connect to the rig with the selection's lock pattern",
+    ),
+    ("home", "home every axis"),
+    (
+        "jog AXIS VEL",
+        "jog one axis (1..6 or theta1..delta3) at VEL rad/s or m/s",
+    ),
+    (
+        "jog x|y|alpha VEL",
+        "jog the platform in x, y (m/s) or alpha (rad/s)",
+    ),
+    ("jog stop", "stop the jog"),
+    ("start", "move to the plan's start pose"),
+    ("execute", "execute the plan"),
+    ("stop", "controlled stop of the motion"),
+    ("estop", "e-stop: quick stop on every axis"),
+    ("reset", "reset after an e-stop or a fault"),
+    ("disconnect", "disconnect from the rig"),
+    ("quit", "quit (e-stops what moves, closes the log)"),
+];
+
+/// The command words, each once, in `COMMAND_USAGE`'s order.
+pub fn command_words() -> Vec<&'static str> {
+    let mut out: Vec<&str> = Vec::new();
+    for (form, _) in COMMAND_USAGE {
+        let w = form.split_whitespace().next().unwrap_or(form);
+        if !out.contains(&w) {
+            out.push(w);
+        }
+    }
+    out
+}
 
 /// Weight pairs of a `pareto` without a number (w1 = 0, 0.1, ..., 1).
 pub const PARETO_POINTS: usize = 11;
@@ -250,6 +326,21 @@ fn parse_words(line: &str) -> Result<Vec<Command>, ParseError> {
             };
             one(Command::Pareto { points }, 2)
         }
+        "choose" => {
+            let (col, t) = arg.ok_or_else(|| {
+                err(
+                    after,
+                    "expected the optimum's number K (1 = w1 0) of the Pareto sweep",
+                )
+            })?;
+            let k = t.parse::<usize>().ok().filter(|k| *k >= 1).ok_or_else(|| {
+                err(
+                    *col,
+                    format!("expected an optimum number 1, 2, ..., got `{t}`"),
+                )
+            })?;
+            one(Command::Choose(k - 1), 2)
+        }
         "cancel" => one(Command::Cancel, 1),
         "connect" => one(Command::Connect, 1),
         "home" => one(Command::Home, 1),
@@ -316,6 +407,20 @@ fn parse_words(line: &str) -> Result<Vec<Command>, ParseError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_usage_table_is_the_help_line() {
+        let forms: Vec<&str> = COMMAND_USAGE.iter().map(|u| u.0).collect();
+        assert_eq!(forms.join(" | "), COMMAND_HELP);
+        assert_eq!(parse_command("choose 3").unwrap(), vec![Command::Choose(2)]);
+        assert_eq!(parse_command("choose 0").unwrap_err().column, 8);
+        for w in command_words() {
+            assert!(
+                !matches!(parse_command(w), Err(e) if e.message.starts_with("unknown command")),
+                "`{w}` is no command"
+            );
+        }
+    }
 
     #[test]
     fn parses_commands_and_names_the_bad_column() {

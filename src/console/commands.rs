@@ -39,6 +39,7 @@ impl Console {
             Command::Seed(s) => self.seed(name, *s),
             Command::Optimise => self.optimise(name, f),
             Command::Pareto { points } => self.pareto(name, *points, f),
+            Command::Choose(k) => self.choose(name, *k, f),
             Command::Cancel => self.cancel(name, f),
             Command::Connect => self.connect(name, f),
             Command::Home => self.home(name, f),
@@ -184,6 +185,7 @@ impl Console {
             total: points,
             points: Vec::new(),
             running: true,
+            selection: Some(self.selection.clone()),
         };
         fx.push(Effect::StartPareto {
             id: self.pareto.id,
@@ -193,6 +195,56 @@ impl Console {
         self.go(
             State::Planning,
             format!("Pareto sweep over {points} weight pairs"),
+            fx,
+        );
+        Ok(())
+    }
+
+    /// Optimum `k` of the last sweep becomes the plan: the selection takes its weights and the
+    /// optimum's decision variables are sampled as `optimise` samples its own.
+    fn choose(&mut self, name: &str, k: usize, fx: &mut Fx) -> Result<(), Refusal> {
+        self.planning_guard(name)?;
+        self.idle_guard(name)?;
+        let sweep = &self.pareto;
+        let Some(swept) = sweep.selection.clone() else {
+            return Err(refuse(name, "no Pareto sweep yet: P sweeps"));
+        };
+        let Some(p) = sweep.points.get(k) else {
+            return Err(refuse(
+                name,
+                format!(
+                    "the sweep has {} optima; expected 1..={}",
+                    sweep.points.len(),
+                    sweep.points.len()
+                ),
+            ));
+        };
+        if !p.feasible() {
+            return Err(refuse(name, format!("optimum {} is infeasible", k + 1)));
+        }
+        let s = &self.selection;
+        if (s.unlocked, &s.task, s.scheme) != (swept.unlocked, &swept.task, swept.scheme) {
+            return Err(refuse(
+                name,
+                "the axes, task or scheme changed since the sweep: sweep again (P)",
+            ));
+        }
+        let (w1, w2, x) = (p.w_torque, p.w_kappa, p.x.clone());
+        let mut sel = swept;
+        sel.weights.w_torque = w1;
+        sel.weights.w_kappa = w2;
+        sel.objective = Objective::Weighted;
+        self.selection = sel.clone();
+        self.plan = None;
+        self.checks.clear();
+        self.planning_error = None;
+        fx.push(Effect::BuildPlan { selection: sel, x });
+        self.go(
+            State::Planning,
+            format!(
+                "Pareto optimum {} (w1 {w1:.2}, w2 {w2:.2}) as the plan",
+                k + 1
+            ),
             fx,
         );
         Ok(())

@@ -24,6 +24,12 @@ pub enum Effect {
         points: usize,
     },
     CancelOptimiser,
+    /// Sample decision variables `x` of the selection's problem into a plan (a Pareto
+    /// optimum chosen): `Event::Planned` reports it as an optimisation's plan.
+    BuildPlan {
+        selection: Selection,
+        x: Vec<f64>,
+    },
     /// Connect the rig with this lock pattern.
     Connect(UnlockSet),
     Home,
@@ -166,6 +172,8 @@ pub struct ParetoSweep {
     /// The optimima so far, in weight order (w1 = 0 first).
     pub points: Vec<ParetoPoint>,
     pub running: bool,
+    /// The selection swept (its weights aside): an optimum is a plan of this selection only.
+    pub selection: Option<Selection>,
 }
 
 impl ParetoSweep {

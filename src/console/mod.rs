@@ -23,7 +23,10 @@ mod preview;
 pub mod recording;
 pub mod session;
 
-pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
+pub use command::{
+    COMMAND_USAGE, Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, command_words,
+    parse_command,
+};
 pub use effects::{
     DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
     PlatformJogError,

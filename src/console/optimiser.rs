@@ -56,6 +56,21 @@ pub fn plan_selection(
     })
 }
 
+/// Decision variables `x` of the selection's problem sampled into a plan, on the samplings
+/// `optimise` uses (a Pareto optimum made the plan).
+pub fn build_plan(
+    profile: &Profile,
+    tasks_dir: &Path,
+    sel: &Selection,
+    x: &[f64],
+) -> Result<Plan, PlanningError> {
+    let (task, s) = load(profile, tasks_dir, sel)?;
+    if x.len() != s.fine.scheme.var_names().len() {
+        return Err(PlanningError::Infeasible);
+    }
+    Ok(Plan::build(&s.fine, &task, x)?)
+}
+
 /// Run Pareto sweep `id` of the selection over `points` weight pairs and post `ParetoPoint`s
 /// then `ParetoDone` (the caller's thread blocks). The optima are the plans `optimise` would
 /// find at those weights: the same samplings.

@@ -481,6 +481,18 @@ impl Driver {
                     selection,
                     points,
                 } => self.start_pareto(id, selection, points),
+                Effect::BuildPlan { selection, x } => {
+                    self.log
+                        .ensure(&self.console.selection.unlocked.machine_name());
+                    let ev = self.ev_tx.clone();
+                    let profile = self.opts.profile.clone();
+                    let tasks_dir = TaskFile::tasks_dir_of(&self.opts.profile_path);
+                    // Sampling one x is quick, but not for the event loop.
+                    std::thread::spawn(move || {
+                        let r = super::optimiser::build_plan(&profile, &tasks_dir, &selection, &x);
+                        let _ = ev.send(Event::Planned(r.map(Box::new)));
+                    });
+                }
                 Effect::CancelOptimiser => self.cancel.store(true, Ordering::SeqCst),
                 Effect::Transition { from, to, reason } => {
                     self.log(LogLevel::Info, format!("{from} -> {to}: {reason}"));

@@ -486,14 +486,16 @@ pub async fn run_script(
                 })?;
                 // Planning runs after the command is accepted: its failure fails the line
                 // (the console is back where it was, so the state alone would not show it).
-                if let Some(Command::Optimise) = cmds.last()
+                if let Some(Command::Optimise | Command::Choose(_)) = cmds.last()
                     && snap.console.planning_error.is_some()
                 {
                     let reason = snap.console.reason.clone();
                     rep.step(l, false, &reason, &snap);
                     return Err(fail(reason));
                 }
-                if let (Some(Command::Optimise), Some(p)) = (cmds.last(), &snap.console.plan) {
+                if let (Some(Command::Optimise | Command::Choose(_)), Some(p)) =
+                    (cmds.last(), &snap.console.plan)
+                {
                     detail = format!(
                         "cost {:.4}, max |tau| {:.4} N.m, max kappa {:.4}",
                         p.cost.cost, p.evaluation.max_torque_nm, p.evaluation.max_kappa

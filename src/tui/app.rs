@@ -4,6 +4,7 @@
 
 use super::geometry::KappaRegion;
 use super::keymap::{self, Action};
+use super::line::{complete, help_request};
 use crate::console::session::Snapshot;
 use crate::console::{
     Command, Console, MotionPreview, PARETO_POINTS, ParseError, PlatformDof, State, parse_command,
@@ -12,7 +13,7 @@ use crate::model::Task;
 use crate::profile::TaskFile;
 use crate::resolve::{Objective, SchemeKind};
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -126,6 +127,8 @@ pub struct CommandLine {
     pub error: Option<ParseError>,
     /// Position in the history while browsing with Up/Down (None: editing a new line).
     pub browsing: Option<usize>,
+    /// What Tab found to complete when it could not choose (the candidates), until the next key.
+    pub hint: Option<String>,
 }
 
 /// One task of profiles/tasks/, loaded once at start.
@@ -183,6 +186,21 @@ pub struct App {
     pub command_line: Option<CommandLine>,
     pub command_history: Vec<String>,
     pub help: bool,
+    /// What the help overlay shows: None every key and command, Some(word) that command.
+    pub help_topic: Option<String>,
+    /// The help overlay's first line shown (its text wraps to the screen and scrolls).
+    pub help_scroll: usize,
+    /// (lines it can scroll, lines it shows) at the overlay's last draw: the keys scroll
+    /// within what was drawn.
+    pub(crate) help_view: Cell<(usize, usize)>,
+    /// Lines back from the newest in the session log and in the faults panel (0: newest).
+    pub log_scroll: usize,
+    pub fault_scroll: usize,
+    /// (session log, faults): how far each could scroll and the lines each showed, at the
+    /// last draw.
+    pub(crate) logs_view: Cell<[(usize, usize); 2]>,
+    /// The optimum of the last Pareto sweep marked on the front (an index into its points).
+    pub pareto_cursor: Option<usize>,
     pub confirm_quit: bool,
     /// `g`, `e` or `h` asked first: y or Enter sends the command, any other key drops it.
     pub confirm: Option<Confirm>,
@@ -205,6 +223,13 @@ impl App {
             command_line: None,
             command_history: Vec::new(),
             help: false,
+            help_topic: None,
+            help_scroll: 0,
+            help_view: Cell::new((usize::MAX, 10)),
+            log_scroll: 0,
+            fault_scroll: 0,
+            logs_view: Cell::new([(usize::MAX, 10); 2]),
+            pareto_cursor: None,
             confirm_quit: false,
             confirm: None,
             note: None,
@@ -316,12 +341,7 @@ impl App {
             return out;
         }
         if self.help {
-            if matches!(
-                key.code,
-                KeyCode::Char('?') | KeyCode::Esc | KeyCode::Char('q')
-            ) {
-                self.help = false;
-            }
+            self.on_help_key(key);
             return out;
         }
         if key.code == KeyCode::Esc {
@@ -357,7 +377,7 @@ impl App {
                 vec![]
             }
             Action::ToggleHelp => {
-                self.help = !self.help;
+                self.open_help(None);
                 vec![]
             }
             Action::Quit => {
@@ -477,6 +497,45 @@ impl App {
                 self.jog_target = (self.jog_target + 1) % JOG_TARGETS.len();
                 vec![]
             }
+            Action::ParetoPrev | Action::ParetoNext => {
+                self.pareto_cursor = step_on_front(
+                    &con.pareto,
+                    self.pareto_cursor,
+                    action == Action::ParetoNext,
+                );
+                vec![]
+            }
+            Action::ParetoChoose => match self.marked_optimum(con) {
+                Some(k) => vec![Command::Choose(k)],
+                None => {
+                    self.note = Some("no optimum marked: Left/Right over the front".into());
+                    vec![]
+                }
+            },
+            Action::LogOlder | Action::LogNewer => {
+                let [(max, page), _] = self.logs_view.get();
+                let page = page.max(1);
+                self.log_scroll = if action == Action::LogOlder {
+                    self.log_scroll.min(max).saturating_add(page).min(max)
+                } else {
+                    self.log_scroll.min(max).saturating_sub(page)
+                };
+                vec![]
+            }
+            Action::FaultsOlder | Action::FaultsNewer => {
+                let [_, (max, _)] = self.logs_view.get();
+                self.fault_scroll = if action == Action::FaultsOlder {
+                    self.fault_scroll.min(max).saturating_add(1).min(max)
+                } else {
+                    self.fault_scroll.min(max).saturating_sub(1)
+                };
+                vec![]
+            }
+            Action::LogsNewest => {
+                self.log_scroll = 0;
+                self.fault_scroll = 0;
+                vec![]
+            }
             Action::JogPlus | Action::JogMinus => {
                 let sign = if action == Action::JogPlus { 1.0 } else { -1.0 };
                 let mut out = Vec::new();
@@ -491,6 +550,65 @@ impl App {
                 out
             }
         }
+    }
+
+    /// The marked optimum if it is still one of the sweep's feasible optima on the front.
+    pub fn marked_optimum(&self, con: &Console) -> Option<usize> {
+        let k = self.pareto_cursor?;
+        let p = con.pareto.points.get(k)?;
+        (p.feasible() && con.pareto.front().get(k) == Some(&true)).then_some(k)
+    }
+
+    /// Open the help overlay at its top, on every key and command or on one command.
+    pub fn open_help(&mut self, topic: Option<String>) {
+        self.help = true;
+        self.help_topic = topic;
+        self.help_scroll = 0;
+    }
+
+    /// Keys while the help overlay is open: it scrolls, or closes; nothing else happens.
+    fn on_help_key(&mut self, key: KeyEvent) {
+        let (max, page) = self.help_view.get();
+        let page = page.max(1);
+        let at = self.help_scroll.min(max);
+        self.help_scroll = match key.code {
+            KeyCode::Char('?') | KeyCode::Esc | KeyCode::Char('q') => {
+                self.help = false;
+                0
+            }
+            KeyCode::Down | KeyCode::Char('j') => at.saturating_add(1),
+            KeyCode::Up | KeyCode::Char('k') => at.saturating_sub(1),
+            KeyCode::PageDown | KeyCode::Char('f') => {
+                at.saturating_add(page.saturating_sub(1).max(1))
+            }
+            KeyCode::PageUp | KeyCode::Char('b') => {
+                at.saturating_sub(page.saturating_sub(1).max(1))
+            }
+            KeyCode::Home => 0,
+            KeyCode::End => max,
+            _ => at,
+        }
+        .min(max);
+    }
+
+    /// Scroll what is under the mouse wheel: the help, else the view's list or scrub.
+    pub fn scroll(&mut self, down: bool, snap: &Snapshot) -> Vec<Command> {
+        if self.help {
+            let code = if down { KeyCode::Down } else { KeyCode::Up };
+            self.on_help_key(KeyEvent::new(code, KeyModifiers::NONE));
+            return vec![];
+        }
+        let action = match (self.view, down) {
+            (View::Setup, false) => Action::TaskUp,
+            (View::Setup, true) => Action::TaskDown,
+            (View::Workspace | View::Torque, false) => Action::ScrubBack,
+            (View::Workspace | View::Torque, true) => Action::ScrubForward,
+            (View::Execution, false) => Action::LogOlder,
+            (View::Execution, true) => Action::LogNewer,
+            (View::Optimisation, false) => Action::ParetoPrev,
+            (View::Optimisation, true) => Action::ParetoNext,
+        };
+        self.act(action, snap)
     }
 
     /// A motion command the console would accept waits for a yes, showing what it moves;
@@ -509,12 +627,26 @@ impl App {
         let Some(cl) = self.command_line.as_mut() else {
             return vec![];
         };
+        cl.hint = None;
         match key.code {
             KeyCode::Esc => self.command_line = None,
             KeyCode::Enter => {
                 let line = cl.buffer.trim().to_string();
                 if line.is_empty() {
                     self.command_line = None;
+                    return vec![];
+                }
+                if let Some(r) = help_request(&cl.buffer) {
+                    match r {
+                        Ok(topic) => {
+                            if self.command_history.last() != Some(&line) {
+                                self.command_history.push(line);
+                            }
+                            self.command_line = None;
+                            self.open_help(topic);
+                        }
+                        Err(e) => cl.error = Some(e),
+                    }
                     return vec![];
                 }
                 match parse_command(&cl.buffer) {
@@ -527,6 +659,13 @@ impl App {
                     }
                     Err(e) => cl.error = Some(e),
                 }
+            }
+            KeyCode::Tab => {
+                let tasks: Vec<&str> = self.tasks.iter().map(|t| t.name.as_str()).collect();
+                let (buffer, hint) = complete(&cl.buffer, &tasks);
+                cl.buffer = buffer;
+                cl.hint = hint;
+                cl.error = None;
             }
             KeyCode::Backspace => {
                 cl.buffer.pop();
@@ -581,6 +720,26 @@ impl App {
         let c = &snap.console;
         matches!(c.state, State::EStopped | State::Faulted).then(|| (c.state, c.reason.clone()))
     }
+}
+
+/// The next (or previous) feasible optimum on the front from `at` (none marked: the first or
+/// the last), in weight order; stays where it is at the front's end.
+fn step_on_front(
+    sweep: &crate::console::ParetoSweep,
+    at: Option<usize>,
+    forward: bool,
+) -> Option<usize> {
+    let front = sweep.front();
+    let on: Vec<usize> = (0..sweep.points.len())
+        .filter(|&k| front[k] && sweep.points[k].feasible())
+        .collect();
+    let next = match at.and_then(|a| on.iter().position(|&k| k == a)) {
+        None if forward => on.first(),
+        None => on.last(),
+        Some(i) if forward => on.get(i + 1).or(on.get(i)),
+        Some(i) => on.get(i.saturating_sub(1)),
+    };
+    next.copied()
 }
 
 fn is_jog_key(key: &KeyEvent) -> bool {

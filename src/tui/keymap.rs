@@ -109,6 +109,14 @@ pub enum Action {
     JogSelectNext,
     JogPlus,
     JogMinus,
+    ParetoPrev,
+    ParetoNext,
+    ParetoChoose,
+    LogOlder,
+    LogNewer,
+    FaultsOlder,
+    FaultsNewer,
+    LogsNewest,
 }
 
 pub struct Binding {
@@ -126,6 +134,7 @@ use Key::{Char, Code, Ctrl};
 const SCRUB_VIEWS: &[View] = &[View::Workspace, View::Torque];
 const SETUP: &[View] = &[View::Setup];
 const EXEC: &[View] = &[View::Execution];
+const OPT: &[View] = &[View::Optimisation];
 
 /// Keys that move or stop the machine: global, the same in every view, and no view-local key
 /// reuses them (tested), so a letter never moves the rig in one view and edits in another.
@@ -428,6 +437,62 @@ pub const KEYMAP: &[Binding] = &[
         action: Action::JogMinus,
         help: "jog - while held (dead-man; release stops)",
         hint: "jog",
+    },
+    Binding {
+        keys: &[Code(KeyCode::PageUp)],
+        scope: Scope::Views(EXEC),
+        action: Action::LogOlder,
+        help: "session log: a page back (older lines)",
+        hint: "log",
+    },
+    Binding {
+        keys: &[Code(KeyCode::PageDown)],
+        scope: Scope::Views(EXEC),
+        action: Action::LogNewer,
+        help: "session log: a page forward",
+        hint: "log",
+    },
+    Binding {
+        keys: &[Char('[')],
+        scope: Scope::Views(EXEC),
+        action: Action::FaultsOlder,
+        help: "faults: scroll to older ones",
+        hint: "faults",
+    },
+    Binding {
+        keys: &[Char(']')],
+        scope: Scope::Views(EXEC),
+        action: Action::FaultsNewer,
+        help: "faults: scroll to newer ones",
+        hint: "faults",
+    },
+    Binding {
+        keys: &[Code(KeyCode::End)],
+        scope: Scope::Views(EXEC),
+        action: Action::LogsNewest,
+        help: "faults and session log: back to the newest",
+        hint: "",
+    },
+    Binding {
+        keys: &[Code(KeyCode::Left)],
+        scope: Scope::Views(OPT),
+        action: Action::ParetoPrev,
+        help: "Pareto front: mark the optimum to the left (lower w1)",
+        hint: "optimum",
+    },
+    Binding {
+        keys: &[Code(KeyCode::Right)],
+        scope: Scope::Views(OPT),
+        action: Action::ParetoNext,
+        help: "Pareto front: mark the optimum to the right (higher w1)",
+        hint: "optimum",
+    },
+    Binding {
+        keys: &[Code(KeyCode::Enter)],
+        scope: Scope::Views(OPT),
+        action: Action::ParetoChoose,
+        help: "make the marked optimum of the front the plan",
+        hint: "plan it",
     },
 ];
 

@@ -6,6 +6,7 @@ mod app;
 mod capture;
 mod geometry;
 pub mod keymap;
+mod line;
 mod render;
 mod run;
 mod theme;

@@ -167,7 +167,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         st.push(Line::from(format!("file      {name}")));
     }
     st.push(Line::styled(
-        "c connect  h home  g start  e execute  s stop  d disconnect",
+        "c connect  h home  g start  e execute  x stop  d disconnect",
         theme.dim(),
     ));
     frame.render_widget(
@@ -179,39 +179,64 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
 
     let [faults_area, log_area] =
         Layout::horizontal([Constraint::Percentage(40), Constraint::Percentage(60)]).areas(bottom);
-    let mut faults: Vec<Line> = if c.faults.is_empty() {
-        vec![Line::styled("none active", theme.good())]
+    // Faults newest first, then what a reset acknowledged, marked: wrapped to the panel and
+    // scrolled by [ and ] (0: the newest at the top).
+    let mut entries: Vec<(String, ratatui::style::Style)> = if c.faults.is_empty() {
+        vec![("none active".into(), theme.good())]
     } else {
         c.faults
             .iter()
             .rev()
-            .map(|f| Line::styled(f.clone(), theme.bad()))
+            .map(|f| (f.clone(), theme.bad()))
             .collect()
     };
-    // What a reset acknowledged stays, marked.
-    faults.extend(
+    entries.extend(
         c.cleared_faults
             .iter()
             .rev()
-            .map(|f| Line::styled(format!("cleared: {f}"), theme.dim())),
+            .map(|f| (format!("cleared: {f}"), theme.dim())),
     );
+    let fw = faults_area.width.saturating_sub(2) as usize;
+    let faults: Vec<Line> = entries
+        .iter()
+        .flat_map(|(t, st)| {
+            super::help::wrap(t, fw)
+                .into_iter()
+                .map(|l| Line::styled(l, *st))
+        })
+        .collect();
+    let fh = faults_area.height.saturating_sub(2) as usize;
+    let fmax = faults.len().saturating_sub(fh);
+    let fat = app.fault_scroll.min(fmax);
+    let ftitle = if fmax > 0 {
+        format!("faults, newest first ([ ] {}/{})", fat + 1, fmax + 1)
+    } else {
+        "faults (newest first)".to_string()
+    };
+    let faults: Vec<Line> = faults.into_iter().skip(fat).take(fh).collect();
     frame.render_widget(
-        Paragraph::new(faults)
-            .wrap(Wrap { trim: true })
-            .block(block("faults (newest first)", theme)),
+        Paragraph::new(faults).block(block(&ftitle, theme)),
         faults_area,
     );
+    // The session log, newest at the bottom; PgUp/PgDn go back through what it keeps.
     let h = log_area.height.saturating_sub(2) as usize;
-    let log: Vec<Line> = snap
-        .log_lines
+    let n = snap.log_lines.len();
+    let lmax = n.saturating_sub(h);
+    let lat = app.log_scroll.min(lmax);
+    app.logs_view.set([(lmax, h), (fmax, fh)]);
+    let end = n - lat;
+    let log: Vec<Line> = snap.log_lines[end.saturating_sub(h)..end]
         .iter()
-        .skip(snap.log_lines.len().saturating_sub(h))
         .map(|l| Line::from(l.clone()))
         .collect();
-    frame.render_widget(
-        Paragraph::new(log).block(block("session log", theme)),
-        log_area,
-    );
+    let ltitle = if lat > 0 {
+        format!("session log: {lat} lines back (PgDn, End: newest)")
+    } else if lmax > 0 {
+        "session log (PgUp: older)".to_string()
+    } else {
+        "session log".to_string()
+    };
+    frame.render_widget(Paragraph::new(log).block(block(&ltitle, theme)), log_area);
 }
 
 /// A CiA 402 state in at most 10 columns.

@@ -3,6 +3,7 @@
 //! footer, overlays) is here.
 
 mod execution;
+mod help;
 mod optimisation;
 mod setup;
 mod status;
@@ -81,7 +82,7 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
     status::draw_status(frame, status, app, snap, &theme);
     draw_footer(frame, footer, app, &theme);
     if app.help {
-        draw_help(frame, area, app, &theme);
+        help::draw_help(frame, area, app, &theme);
     }
     if app.confirm_quit {
         draw_confirm(frame, area, snap, &theme);
@@ -184,6 +185,8 @@ fn draw_footer(frame: &mut Frame, area: Rect, app: &App, theme: &Theme) {
                 format!("  ^ column {}: {}", e.column, e.message),
                 theme.bad(),
             ));
+        } else if let Some(h) = &cl.hint {
+            spans.push(Span::styled(format!("  Tab: {h}"), theme.dim()));
         }
         frame.render_widget(Paragraph::new(Line::from(spans)), area);
         if let Some(e) = &cl.error {
@@ -245,63 +248,6 @@ pub(crate) fn centered(area: Rect, w: u16, h: u16) -> Rect {
         w,
         h,
     )
-}
-
-/// Every binding of the one table, in two columns when narrow.
-fn draw_help(frame: &mut Frame, area: Rect, _app: &App, theme: &Theme) {
-    let rows: Vec<(String, String)> = KEYMAP
-        .iter()
-        .map(|b| {
-            let scope = match b.scope {
-                Scope::Global => String::new(),
-                Scope::Views(vs) => format!(
-                    "[{}] ",
-                    vs.iter().map(|v| &v.title()[..1]).collect::<String>()
-                ),
-            };
-            (keymap::keys_label(b), format!("{scope}{}", b.help))
-        })
-        .collect();
-    // Every row of the screen: at 80x24 the key map just fits in two columns.
-    let popup = centered(area, area.width.saturating_sub(2), area.height);
-    frame.render_widget(Clear, popup);
-    let block = Block::default().borders(Borders::ALL).title(Span::styled(
-        " keys: [S]etup [O]ptimisation [W]orkspace [T]orque [E]xecution; ? or Esc closes ",
-        theme.title(),
-    ));
-    let inner = block.inner(popup);
-    frame.render_widget(block, popup);
-    if inner.height == 0 || inner.width == 0 {
-        return;
-    }
-    let cols = if (rows.len() as u16) > inner.height && inner.width >= 60 {
-        2
-    } else {
-        1
-    };
-    let per = rows.len().div_ceil(cols);
-    let areas = Layout::horizontal(vec![Constraint::Ratio(1, cols as u32); cols]).split(inner);
-    for (ci, col_area) in areas.iter().enumerate() {
-        let kw = rows
-            .iter()
-            .skip(ci * per)
-            .take(per)
-            .map(|r| r.0.len())
-            .max()
-            .unwrap_or(0);
-        let lines: Vec<Line> = rows
-            .iter()
-            .skip(ci * per)
-            .take(per)
-            .map(|(k, h)| {
-                Line::from(vec![
-                    Span::styled(format!("{k:>kw$} "), theme.title()),
-                    Span::raw(h.clone()),
-                ])
-            })
-            .collect();
-        frame.render_widget(Paragraph::new(lines), *col_area);
-    }
 }
 
 fn draw_confirm(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {

@@ -13,7 +13,7 @@ use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Chart, Dataset, GraphType, Paragraph};
 
-pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme: &Theme) {
+pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
     let c = &snap.console;
     let [stats_area, bottom] =
         Layout::vertical([Constraint::Length(area.height.min(9)), Constraint::Min(0)]).areas(area);
@@ -38,7 +38,7 @@ pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme:
         ),
         Span::styled(
             if c.state == State::Planning {
-                "  (c cancels)"
+                "  (x cancels)"
             } else {
                 "  (p optimises, P sweeps the Pareto front)"
             },
@@ -97,7 +97,7 @@ pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme:
     );
 
     if let Some(a) = pareto_area {
-        pareto(frame, a, snap, theme);
+        pareto(frame, a, app, snap, theme);
     }
 
     // Convergence: best cost against evaluations.
@@ -144,8 +144,37 @@ pub fn render(frame: &mut Frame, area: Rect, _app: &App, snap: &Snapshot, theme:
 
 /// The sweep's optima: max kappa across, max torque up; the front as dots, the dominated ones
 /// as fine braille (told apart without colour).
-fn pareto(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
+fn pareto(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
     let sweep = &snap.console.pareto;
+    // Once the sweep is done, a line under the chart: the marked optimum, Enter plans it.
+    let marked = app.marked_optimum(&snap.console);
+    let area = if !sweep.running && sweep.points.iter().any(|p| p.feasible()) && area.height >= 7 {
+        let [chart, line] =
+            Layout::vertical([Constraint::Min(0), Constraint::Length(1)]).areas(area);
+        let text = match marked.map(|k| (k, &sweep.points[k])) {
+            Some((k, p)) => {
+                let what = format!(
+                    " w1 {} tau {} N.m kappa {}",
+                    num(p.w_torque, 2),
+                    num(p.max_torque_nm, 3),
+                    num(p.max_kappa, 2)
+                );
+                let mut spans = vec![Span::styled(format!("#{}", k + 1), theme.title())];
+                let used = what.chars().count() + 4;
+                spans.push(Span::raw(what));
+                // The key where it fits: the footer names it too.
+                if used + 15 <= line.width as usize {
+                    spans.push(Span::styled(" Enter plans it", theme.dim()));
+                }
+                Line::from(spans)
+            }
+            None => Line::styled("Left/Right mark an optimum of the front", theme.dim()),
+        };
+        frame.render_widget(Paragraph::new(text), line);
+        chart
+    } else {
+        area
+    };
     let title = if sweep.total == 0 {
         "Pareto: max tau vs max kappa".to_string()
     } else {
@@ -181,6 +210,10 @@ fn pareto(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
     // Room around the points: the axis titles sit in the chart's corners.
     let xb = bounds(all().map(|p| p.0), 0.1);
     let yb = bounds(all().map(|p| p.1), 0.25);
+    let mark: Vec<(f64, f64)> = marked
+        .map(|k| (sweep.points[k].max_kappa, sweep.points[k].max_torque_nm))
+        .into_iter()
+        .collect();
     let datasets = vec![
         Dataset::default()
             .marker(Marker::Braille)
@@ -192,6 +225,12 @@ fn pareto(frame: &mut Frame, area: Rect, snap: &Snapshot, theme: &Theme) {
             .graph_type(GraphType::Scatter)
             .style(theme.fg(Color::Yellow))
             .data(&on),
+        // The marked optimum as a whole cell, told apart without colour.
+        Dataset::default()
+            .marker(Marker::Block)
+            .graph_type(GraphType::Scatter)
+            .style(theme.title())
+            .data(&mark),
     ];
     let chart = Chart::new(datasets)
         .block(pblock)
