@@ -190,7 +190,7 @@ const CASES: &[Case] = &[
         S,
         "script-unknown-command.pkm",
         "an unknown command",
-        "tests/badinput/script-unknown-command.pkm:3:1: unknown command `teleport`; expected one of: unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | pareto [N] | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit",
+        "tests/badinput/script-unknown-command.pkm:3:1: unknown command `teleport`; expected one of: unlock N[,N] | lock N[,N] | task NAME | scheme none|prepositioning|ongoing|ongoing-spline[:K] | objective weighted|torque|kappa|energy | weights W1 W2 | seed S | optimise | pareto [N] | choose K | cancel | connect | home | jog AXIS VEL | jog x|y|alpha VEL | jog stop | start | execute | stop | estop | reset | disconnect | quit",
     ),
     case(
         S,
