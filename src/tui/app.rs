@@ -12,7 +12,9 @@ use crate::console::{
 use crate::model::Task;
 use crate::profile::TaskFile;
 use crate::resolve::{Objective, SchemeKind};
-use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use crossterm::event::{
+    KeyCode, KeyEvent, KeyEventKind, KeyModifiers, MouseButton, MouseEvent, MouseEventKind,
+};
 use std::cell::{Cell, RefCell};
 use std::path::Path;
 
@@ -611,6 +613,30 @@ impl App {
         self.act(action, snap)
     }
 
+    /// The mouse: a click on a tab shows its view, the wheel scrolls (`scroll`). A click
+    /// does nothing else: nothing moves by mouse.
+    pub fn on_mouse(&mut self, ev: MouseEvent, snap: &Snapshot) -> Vec<Command> {
+        let mut out = Vec::new();
+        // As any key, the mouse ends a jog (the dead-man is the held key).
+        if self.jog.is_some() {
+            self.jog = None;
+            out.push(Command::JogStop);
+        }
+        match ev.kind {
+            MouseEventKind::ScrollDown => out.extend(self.scroll(true, snap)),
+            MouseEventKind::ScrollUp => out.extend(self.scroll(false, snap)),
+            MouseEventKind::Down(MouseButton::Left)
+                if ev.row == 0 && !self.help && self.confirm.is_none() && !self.confirm_quit =>
+            {
+                if let Some(v) = tab_at(ev.column) {
+                    self.view = v;
+                }
+            }
+            _ => {}
+        }
+        out
+    }
+
     /// A motion command the console would accept waits for a yes, showing what it moves;
     /// one it would refuse (or one that moves nothing) goes at once and the refusal shows.
     fn ask(&mut self, command: Command, con: &Console) -> Vec<Command> {
@@ -740,6 +766,20 @@ fn step_on_front(
         Some(i) => on.get(i.saturating_sub(1)),
     };
     next.copied()
+}
+
+/// The view whose tab is at column `x` of the header (the titles as drawn: one after the
+/// other, a `|` between).
+pub fn tab_at(x: u16) -> Option<View> {
+    let mut left = 0u16;
+    for v in View::ALL {
+        let w = v.title().chars().count() as u16;
+        if (left..left + w).contains(&x) {
+            return Some(v);
+        }
+        left += w + 1;
+    }
+    None
 }
 
 fn is_jog_key(key: &KeyEvent) -> bool {

@@ -7,8 +7,8 @@ use super::render::draw;
 use crate::console::Command;
 use crate::console::session::{SessionHandle, Snapshot};
 use crossterm::event::{
-    self, Event, KeyEvent, KeyboardEnhancementFlags, PopKeyboardEnhancementFlags,
-    PushKeyboardEnhancementFlags,
+    self, DisableMouseCapture, EnableMouseCapture, Event, KeyEvent, KeyboardEnhancementFlags,
+    MouseEvent, PopKeyboardEnhancementFlags, PushKeyboardEnhancementFlags,
 };
 use crossterm::execute;
 use crossterm::terminal::{
@@ -44,6 +44,8 @@ impl TuiOptions {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Input {
     Key(KeyEvent),
+    /// A click or the wheel, where the terminal reports the mouse.
+    Mouse(MouseEvent),
     Resize,
     /// The terminal is gone (read error, EOF, SIGHUP, SIGTERM): stop and leave.
     Lost(String),
@@ -125,6 +127,13 @@ where
                 Some(Input::Key(k)) => {
                     for cmd in app.on_key(k, &snap) {
                         tracing::debug!(?cmd, "key command");
+                        handle.send(cmd);
+                    }
+                    dirty = true;
+                    urgent = true;
+                }
+                Some(Input::Mouse(m)) => {
+                    for cmd in app.on_mouse(m, &snap) {
                         handle.send(cmd);
                     }
                     dirty = true;
@@ -220,6 +229,9 @@ fn spawn_input_thread(tx: mpsc::UnboundedSender<Input>, stop: Arc<AtomicBool>) {
                     Ok(Event::Key(k)) => {
                         let _ = tx.send(Input::Key(k));
                     }
+                    Ok(Event::Mouse(m)) => {
+                        let _ = tx.send(Input::Mouse(m));
+                    }
                     Ok(Event::Resize(..)) => {
                         let _ = tx.send(Input::Resize);
                     }
@@ -268,12 +280,14 @@ fn spawn_signal_forwarder(tx: mpsc::UnboundedSender<Input>) -> anyhow::Result<()
     Ok(())
 }
 
-/// Raw mode, alternate screen, and key-release reports where the terminal has them (the jog
+/// Raw mode, alternate screen, mouse reports (tabs and scrolling by mouse; a terminal that has
+/// none ignores the request), and key-release reports where the terminal has them (the jog
 /// dead-man then stops on release, not on a timeout). Returns whether those were enabled.
 fn setup_terminal() -> anyhow::Result<bool> {
     enable_raw_mode()?;
     let mut out = std::io::stdout();
-    if let Err(e) = execute!(out, EnterAlternateScreen) {
+    if let Err(e) = execute!(out, EnterAlternateScreen, EnableMouseCapture) {
+        let _ = execute!(out, DisableMouseCapture, LeaveAlternateScreen);
         let _ = disable_raw_mode();
         return Err(e.into());
     }
@@ -292,7 +306,12 @@ fn restore_terminal(enhanced: bool) {
         let _ = execute!(out, PopKeyboardEnhancementFlags);
     }
     let _ = disable_raw_mode();
-    let _ = execute!(out, LeaveAlternateScreen, crossterm::cursor::Show);
+    let _ = execute!(
+        out,
+        DisableMouseCapture,
+        LeaveAlternateScreen,
+        crossterm::cursor::Show
+    );
 }
 
 type Hook = Box<dyn Fn(&std::panic::PanicHookInfo<'_>) + Sync + Send + 'static>;
