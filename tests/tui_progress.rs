@@ -196,3 +196,64 @@ fn during_the_execution_the_torque_view_is_at_the_plan_time_the_rig_is_at() {
     let s = capture(&app, &snap, 80, 24);
     assert!(s.contains("t 0.900 s (900/1000)"), "{s}");
 }
+
+#[test]
+fn after_the_run_scrubbing_shows_what_was_measured_beside_the_prediction_over_the_whole_run() {
+    use pkmctl::console::JointView;
+    let mut snap = ready(true);
+    let c = &mut snap.console;
+    c.command(&pkmctl::console::Command::Execute).unwrap();
+    // The rig's feedback along the run: theta1 measured at 0.1 N.m per 0.1 s of plan time.
+    for i in 0..=10 {
+        let t = i as f64 * 0.1;
+        let mut torque_nm = [0.0; 6];
+        torque_nm[0] = 0.01 * i as f64;
+        torque_nm[3] = -0.005 * i as f64;
+        c.event(Event::Joints(JointView {
+            t_s: 40.0 + t,
+            t_plan_s: Some(t),
+            torque_nm,
+            ..c.joints.clone()
+        }));
+    }
+    let run = c.measured_run.as_ref().unwrap();
+    assert_eq!(run.samples.len(), 11);
+    // Done: the rig stands, its live torque is 0 again.
+    c.state = State::Done;
+    c.joints.torque_nm = [0.0; 6];
+    c.joints.t_plan_s = None;
+    let mut app = app();
+    app.view = View::Torque;
+    let line_of = |s: &str, name: &str| {
+        s.lines()
+            .find(|l| l.contains(name) && l.contains("pred"))
+            .unwrap_or_else(|| panic!("no {name} row:\n{s}"))
+            .to_string()
+    };
+    for (k, theta1, delta1) in [
+        (0, "+0.000", "+0.000"),
+        (300, "+0.030", "-0.015"),
+        (1000, "+0.100", "-0.050"),
+    ] {
+        app.scrub = k;
+        let s = capture(&app, &snap, 100, 30);
+        assert!(s.contains("measured in the last run"), "{s}");
+        assert!(
+            line_of(&s, "theta1").contains(&format!("meas {theta1}")),
+            "{k}: {s}"
+        );
+        assert!(
+            line_of(&s, "delta1").contains(&format!("meas {delta1}")),
+            "{k}: {s}"
+        );
+        assert!(s.contains("tau(t) N.m: plan, dots last run"), "{s}");
+    }
+    // A new plan is not the run's: the live joints again.
+    let mut other = (**snap.console.plan.as_ref().unwrap()).clone();
+    other.x[0] += 1e-6;
+    snap.console.plan = Some(std::sync::Arc::new(other));
+    app.scrub = 1000;
+    let s = capture(&app, &snap, 100, 30);
+    assert!(!s.contains("last run"), "{s}");
+    assert!(line_of(&s, "theta1").contains("meas +0.000"), "{s}");
+}

@@ -430,6 +430,10 @@ impl Console {
                 }),
             )
         })?;
+        self.measured_run = Some(super::MeasuredRun {
+            plan: checked.shared().clone(),
+            samples: Vec::new(),
+        });
         fx.push(Effect::Execute(checked));
         self.go(State::Executing, "executing", fx);
         Ok(())

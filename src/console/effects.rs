@@ -183,6 +183,31 @@ impl ParetoSweep {
     }
 }
 
+/// What the rig measured along an execution of `plan`: (plan time s, torque N.m of theta1..3,
+/// delta1..3), in time order. The Torque view shows it beside the prediction after the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasuredRun {
+    pub plan: Arc<crate::plan::Plan>,
+    pub samples: Vec<(f64, [f64; 6])>,
+}
+
+impl MeasuredRun {
+    /// At most this many samples are kept (minutes of feedback at 100 Hz).
+    pub const MAX_SAMPLES: usize = 60_000;
+
+    /// The measured torques nearest plan time `t_s` (None before the first sample).
+    pub fn at(&self, t_s: f64) -> Option<[f64; 6]> {
+        let i = self.samples.partition_point(|s| s.0 < t_s);
+        let after = self.samples.get(i);
+        let before = i.checked_sub(1).and_then(|b| self.samples.get(b));
+        match (before, after) {
+            (Some(b), Some(a)) => Some(if t_s - b.0 <= a.0 - t_s { b.1 } else { a.1 }),
+            (Some(s), None) | (None, Some(s)) => Some(s.1),
+            (None, None) => None,
+        }
+    }
+}
+
 /// The outcome of an execution: measured peaks beside the predicted ones.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Execution {

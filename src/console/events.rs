@@ -155,7 +155,18 @@ impl Console {
                 }
             }
             Event::Fault(reason) => self.fault(reason, &mut fx),
-            Event::Joints(j) => self.joints = j,
+            Event::Joints(j) => {
+                // Along the execution, on the plan's time axis: measured beside predicted.
+                if let (State::Executing, Some(t), Some(run)) =
+                    (self.state, j.t_plan_s, self.measured_run.as_mut())
+                    && t.is_finite()
+                    && run.samples.last().is_none_or(|s| t > s.0)
+                    && run.samples.len() < super::MeasuredRun::MAX_SAMPLES
+                {
+                    run.samples.push((t, j.torque_nm));
+                }
+                self.joints = j;
+            }
             Event::MotionProgress(m) => {
                 if matches!(self.state, State::Moving | State::Executing) {
                     self.motion = Some(m);

@@ -28,8 +28,8 @@ pub use command::{
     parse_command,
 };
 pub use effects::{
-    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
-    PlatformJogError,
+    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MeasuredRun, MotionProgress,
+    ParetoSweep, PlatformJogError,
 };
 pub use events::move_to_start_text;
 pub use preview::MotionPreview;
@@ -173,6 +173,8 @@ pub struct Console {
     pub rig_unlocked: Option<UnlockSet>,
     pub joints: JointView,
     pub last_execution: Option<Execution>,
+    /// The measured torques along the running or last execution, on the plan's time axis.
+    pub measured_run: Option<MeasuredRun>,
     /// How long the move to the start under way (or the last one) takes (s), known once it
     /// is planned and checked, before it starts.
     pub move_to_start_s: Option<f64>,
@@ -214,6 +216,7 @@ impl Console {
             rig_unlocked: None,
             joints: JointView::default(),
             last_execution: None,
+            measured_run: None,
             move_to_start_s: None,
             motion: None,
             faults: Vec::new(),

@@ -2,8 +2,8 @@
 //! ticks) and the plan's tau(t) and kappa(t) with their limits.
 
 use super::{axis_labels, block, bounds, joint_color, num, thin};
-use crate::console::State;
 use crate::console::session::Snapshot;
+use crate::console::{MeasuredRun, State};
 use crate::plan::Plan;
 use crate::tui::app::App;
 use crate::tui::theme::Theme;
@@ -41,9 +41,20 @@ pub(crate) fn sample_index(app: &App, snap: &Snapshot, plan: &Plan) -> usize {
     app.scrub_index(n)
 }
 
+/// The measured run of this plan, once it is over (during it the live joints are measured).
+fn finished_run<'a>(
+    c: &'a crate::console::Console,
+    plan: Option<&Plan>,
+) -> Option<&'a MeasuredRun> {
+    let run = c.measured_run.as_ref()?;
+    let same = plan.is_some_and(|p| std::ptr::eq(p, run.plan.as_ref()));
+    (same && c.state != State::Executing && !run.samples.is_empty()).then_some(run)
+}
+
 pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: &Theme) {
     let c = &snap.console;
     let plan = c.plan.as_deref();
+    let run = finished_run(c, plan);
     let names: Vec<String> = match plan {
         Some(p) => p.joint_names.clone(),
         None => (1..=3)
@@ -62,7 +73,14 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     let gauges_h = (names.len() as u16 + 3).min(area.height);
     let [gauges_area, charts_area] =
         Layout::vertical([Constraint::Length(gauges_h), Constraint::Min(0)]).areas(area);
-    let gb = block("torque per joint: bar predicted, ◆ measured", theme);
+    let gb = block(
+        if run.is_some() {
+            "torque per joint: bar predicted, ◆ measured in the last run"
+        } else {
+            "torque per joint: bar predicted, ◆ measured"
+        },
+        theme,
+    );
     let inner = gb.inner(gauges_area);
     frame.render_widget(gb, gauges_area);
     if inner.height > 0 {
@@ -99,9 +117,11 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                     .unwrap_or(f64::NAN),
                 _ => f64::NAN,
             };
-            let measured = joint_index(name)
-                .filter(|_| c.connected)
-                .map(|j| c.joints.torque_nm[j]);
+            // After the run: what it measured at this plan time; else the live joints.
+            let measured = joint_index(name).and_then(|j| match (run, plan, k) {
+                (Some(r), Some(p), Some(k)) => r.at(p.t_s(k)).map(|m| m[j]),
+                _ => c.connected.then(|| c.joints.torque_nm[j]),
+            });
             let text_w = 28.min(inner.width / 2);
             let [label_a, gauge_a, text_a] = Layout::horizontal([
                 Constraint::Length(8.min(inner.width / 4)),
@@ -131,7 +151,8 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 },
                 gauge_a,
             );
-            let meas = measured.map_or_else(|| "—".to_string(), |m| format!("{m:+.3}"));
+            // + 0.0: a measured -0.0 reads +0.000.
+            let meas = measured.map_or_else(|| "—".to_string(), |m| format!("{:+.3}", m + 0.0));
             let pred = if predicted.is_finite() {
                 format!("{predicted:+.3}")
             } else {
@@ -200,6 +221,30 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 .data(s)
         })
         .collect();
+    // The last run's measured torques, as dots in each joint's colour.
+    let measured: Vec<Vec<(f64, f64)>> = match run {
+        Some(r) => names
+            .iter()
+            .map(|name| match joint_index(name) {
+                Some(j) => thin(
+                    r.samples.iter().map(|(t, m)| (*t, m[j])),
+                    r.samples.len(),
+                    200,
+                ),
+                None => Vec::new(),
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    for (j, m) in measured.iter().enumerate() {
+        ds.push(
+            Dataset::default()
+                .marker(Marker::Dot)
+                .graph_type(GraphType::Scatter)
+                .style(joint_color(theme, j))
+                .data(m),
+        );
+    }
     for (i, l) in lines_data.iter().enumerate() {
         ds.push(
             Dataset::default()
@@ -220,7 +265,14 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     }
     if tau_area.width >= 16 && tau_area.height >= 5 {
         let chart = Chart::new(ds)
-            .block(block("tau(t) N.m, limits nominal and tau_max", theme))
+            .block(block(
+                if run.is_some() {
+                    "tau(t) N.m: plan, dots last run"
+                } else {
+                    "tau(t) N.m, limits nominal and tau_max"
+                },
+                theme,
+            ))
             .x_axis(
                 Axis::default()
                     .title("s")
