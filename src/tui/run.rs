@@ -331,8 +331,10 @@ fn install_panic_hook(handle: SessionHandle, enhanced: bool) -> Arc<Hook> {
 }
 
 /// tracing to logs/pkmctl-tui.log: the terminal belongs to ratatui, so nothing goes to stderr.
+/// The level from RUST_LOG (one level: error, warn, info, debug, trace, off), info without it:
+/// a level, not tracing's directive filter, which would pull a regex engine into the binary.
 fn init_tracing(dir: &Path) {
-    use tracing_subscriber::EnvFilter;
+    use tracing_subscriber::filter::LevelFilter;
     if std::fs::create_dir_all(dir).is_err() {
         return;
     }
@@ -343,11 +345,14 @@ fn init_tracing(dir: &Path) {
     else {
         return;
     };
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter = std::env::var("RUST_LOG")
+        .ok()
+        .and_then(|v| v.trim().parse::<LevelFilter>().ok())
+        .unwrap_or(LevelFilter::INFO);
     // try_init: a subscriber set earlier (tests, the binary) stays.
     let _ = tracing_subscriber::fmt()
         .with_writer(std::sync::Mutex::new(file))
         .with_ansi(false)
-        .with_env_filter(filter)
+        .with_max_level(filter)
         .try_init();
 }
