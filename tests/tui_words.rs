@@ -121,3 +121,34 @@ fn below_the_smallest_layout_the_body_says_the_terminal_is_too_small() {
     let fits = capture(&app, &snap, 40, 12);
     assert!(!fits.contains("terminal too small"), "{fits}");
 }
+
+#[test]
+fn the_axes_table_gives_the_prismatic_axes_force_in_newton_beside_the_motor_torque() {
+    let p = profile();
+    let mut snap = bench::demo_snapshot(&p, Path::new("profiles/tasks")).unwrap();
+    let c = &mut snap.console;
+    c.connected = true;
+    c.rig_unlocked = Some(pkmctl::model::UnlockSet::ALL);
+    c.joints.torque_nm = [0.05, 0.0, 0.0, 0.02, -0.01, 0.0];
+    let mut app = app(true);
+    app.view = View::Execution;
+    let s = capture(&app, &snap, 160, 48);
+    let head = s.lines().find(|l| l.contains("tau N.m")).unwrap();
+    assert!(head.contains("F N"), "{head}");
+    let force = |tau: f64| tau * 2.0 * std::f64::consts::PI / p.transmission.screw_lead_m;
+    let row = |name: &str| s.lines().find(|l| l.contains(name)).unwrap().to_string();
+    assert!(
+        row("delta1").contains(&format!("{:.1}", force(0.02))),
+        "{}",
+        row("delta1")
+    );
+    assert!(
+        row("delta2").contains(&format!("{:.1}", force(-0.01))),
+        "{}",
+        row("delta2")
+    );
+    // The revolute rows have a torque and no force.
+    let theta1 = row("theta1");
+    let after_tau = &theta1[theta1.find("0.050").unwrap() + 5..];
+    assert!(after_tau.trim_start().starts_with("rad"), "{theta1}");
+}

@@ -31,9 +31,14 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         head.insert(5, "set");
         head.insert(7, "vel /s");
     }
+    // The prismatic motors' torque is also the screw's axial force (eq. 22): in N.
+    if wide {
+        head.push("F N");
+    }
     if units {
         head.push("units");
     }
+    let to_force = 2.0 * std::f64::consts::PI / c.profile.transmission.screw_lead_m;
     let header = Row::new(head).style(theme.title());
     let mut rows = Vec::new();
     for (ti, target) in JOG_TARGETS.iter().enumerate() {
@@ -82,6 +87,13 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                     cells.insert(5, Cell::from(show(j.setpoint[i])));
                     cells.insert(7, Cell::from(show(j.velocity[i])));
                 }
+                if wide {
+                    cells.push(Cell::from(if i >= 3 && live {
+                        num(j.torque_nm[i] * to_force, 1)
+                    } else {
+                        String::new()
+                    }));
+                }
                 if units {
                     cells.push(Cell::from(if i < 3 { "rad" } else { "m" }).style(theme.dim()));
                 }
@@ -115,6 +127,9 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     if wide {
         widths.insert(5, Constraint::Length(7));
         widths.insert(7, Constraint::Length(7));
+    }
+    if wide {
+        widths.push(Constraint::Length(6));
     }
     if units {
         widths.push(Constraint::Length(5));
