@@ -213,7 +213,7 @@ fn after_the_run_scrubbing_shows_what_was_measured_beside_the_prediction_over_th
             t_s: 40.0 + t,
             t_plan_s: Some(t),
             torque_nm,
-            ..c.joints.clone()
+            ..c.joints
         }));
     }
     let run = c.measured_run.as_ref().unwrap();
