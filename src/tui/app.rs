@@ -683,7 +683,7 @@ impl App {
                         self.command_line = None;
                         return cmds;
                     }
-                    Err(e) => cl.error = Some(e),
+                    Err(e) => cl.error = Some(super::line::short_error(e)),
                 }
             }
             KeyCode::Tab => {

@@ -43,6 +43,19 @@ pub fn help_request(line: &str) -> Option<Result<Option<String>, ParseError>> {
     })
 }
 
+/// The console's error for an unknown command lists every command, which no footer holds:
+/// on the `:` line it points to `:help` and Tab instead.
+pub fn short_error(mut e: ParseError) -> ParseError {
+    if let Some(i) = e.message.find("; expected one of: ") {
+        e.message.truncate(i);
+        e.message
+            .push_str("; :help lists the commands, Tab completes");
+    } else if e.message.starts_with("expected a command: ") {
+        e.message = "expected a command; :help lists them, Tab completes".into();
+    }
+    e
+}
+
 /// The fixed words that may follow `word` (the lower-case alternatives of its forms: `x`,
 /// `y`, `alpha` and `stop` after `jog`), then the tasks after `task`, the commands after
 /// `help`.
@@ -155,6 +168,16 @@ mod tests {
         );
         assert_eq!(complete("help jo", &[]).0, "help jog ");
         assert!(complete("zz", &[]).1.unwrap().starts_with("no match"));
+    }
+
+    #[test]
+    fn an_unknown_command_points_to_help_on_the_command_line() {
+        let e = short_error(crate::console::parse_command("teleport").unwrap_err());
+        assert_eq!(e.column, 1);
+        assert_eq!(
+            e.message,
+            "unknown command `teleport`; :help lists the commands, Tab completes"
+        );
     }
 
     #[test]
