@@ -24,6 +24,12 @@ pub enum Effect {
         points: usize,
     },
     CancelOptimiser,
+    /// Sample decision variables `x` of the selection's problem into a plan (a Pareto
+    /// optimum chosen): `Event::Planned` reports it as an optimisation's plan.
+    BuildPlan {
+        selection: Selection,
+        x: Vec<f64>,
+    },
     /// Connect the rig with this lock pattern.
     Connect(UnlockSet),
     Home,
@@ -166,12 +172,39 @@ pub struct ParetoSweep {
     /// The optimima so far, in weight order (w1 = 0 first).
     pub points: Vec<ParetoPoint>,
     pub running: bool,
+    /// The selection swept (its weights aside): an optimum is a plan of this selection only.
+    pub selection: Option<Selection>,
 }
 
 impl ParetoSweep {
     /// Which points are on the front (`resolve::pareto::on_front`).
     pub fn front(&self) -> Vec<bool> {
         crate::resolve::pareto::on_front(&self.points)
+    }
+}
+
+/// What the rig measured along an execution of `plan`: (plan time s, torque N.m of theta1..3,
+/// delta1..3), in time order. The Torque view shows it beside the prediction after the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasuredRun {
+    pub plan: Arc<crate::plan::Plan>,
+    pub samples: Vec<(f64, [f64; 6])>,
+}
+
+impl MeasuredRun {
+    /// At most this many samples are kept (minutes of feedback at 100 Hz).
+    pub const MAX_SAMPLES: usize = 60_000;
+
+    /// The measured torques nearest plan time `t_s` (None before the first sample).
+    pub fn at(&self, t_s: f64) -> Option<[f64; 6]> {
+        let i = self.samples.partition_point(|s| s.0 < t_s);
+        let after = self.samples.get(i);
+        let before = i.checked_sub(1).and_then(|b| self.samples.get(b));
+        match (before, after) {
+            (Some(b), Some(a)) => Some(if t_s - b.0 <= a.0 - t_s { b.1 } else { a.1 }),
+            (Some(s), None) | (None, Some(s)) => Some(s.1),
+            (None, None) => None,
+        }
     }
 }
 

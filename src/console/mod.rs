@@ -24,10 +24,13 @@ pub mod recording;
 pub mod scene;
 pub mod session;
 
-pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
+pub use command::{
+    COMMAND_USAGE, Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, command_words,
+    parse_command,
+};
 pub use effects::{
-    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
-    PlatformJogError,
+    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MeasuredRun, MotionProgress,
+    ParetoSweep, PlatformJogError,
 };
 pub use events::move_to_start_text;
 pub use preview::MotionPreview;
@@ -171,6 +174,8 @@ pub struct Console {
     pub rig_unlocked: Option<UnlockSet>,
     pub joints: JointView,
     pub last_execution: Option<Execution>,
+    /// The measured torques along the running or last execution, on the plan's time axis.
+    pub measured_run: Option<MeasuredRun>,
     /// How long the move to the start under way (or the last one) takes (s), known once it
     /// is planned and checked, before it starts.
     pub move_to_start_s: Option<f64>,
@@ -212,6 +217,7 @@ impl Console {
             rig_unlocked: None,
             joints: JointView::default(),
             last_execution: None,
+            measured_run: None,
             move_to_start_s: None,
             motion: None,
             faults: Vec::new(),
