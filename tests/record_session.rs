@@ -189,6 +189,7 @@ fn record_session(h: &RecorderHandle) {
             t,
             JointStateMsg {
                 timestamp: ts(t),
+                t_s: 0.0,
                 name: names.clone(),
                 position: vec![x; 4],
                 velocity: vec![1.0; 4],
@@ -231,6 +232,7 @@ fn record_session(h: &RecorderHandle) {
         t6,
         JointStateMsg {
             timestamp: ts(t6),
+            t_s: 0.0,
             name: names.clone(),
             position: vec![0.0; 4],
             velocity: vec![0.0; 4],

@@ -4,6 +4,7 @@
 mod out;
 mod bench;
 mod compute;
+mod identify;
 mod run;
 mod sim;
 
@@ -31,6 +32,8 @@ enum Command {
     Plan(compute::PlanArgs),
     /// The paper's Table 5 study: every machine and scheme, beside the paper's numbers.
     Study(compute::StudyArgs),
+    /// Fit the model's dynamic parameters to the measured joint states of session logs.
+    Identify(identify::IdentifyArgs),
     /// Sweep w1/w2: the front of max torque against max kappa.
     Pareto(compute::ParetoArgs),
     /// Benchmarks: model, study, bus, tui, faults.
@@ -190,6 +193,7 @@ pub fn main() -> i32 {
         Some(Command::Plan(a)) => compute::plan(a),
         Some(Command::Study(a)) => compute::study(a),
         Some(Command::Pareto(a)) => compute::pareto(a),
+        Some(Command::Identify(a)) => identify::identify_cmd(a),
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Run(a)) => run::run(a),
         Some(Command::Log(a)) => run::log(a),

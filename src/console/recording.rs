@@ -54,6 +54,7 @@ pub fn plan_msg(plan: &Plan, plan_id: &str, now_ns: u64) -> PlanMsg {
 pub fn joint_state_msg(j: &JointView, now_ns: u64) -> JointStateMsg {
     JointStateMsg {
         timestamp: Time::from_ns(now_ns),
+        t_s: j.t_s,
         name: AXIS_NAMES.iter().map(|s| s.to_string()).collect(),
         position: j.position.to_vec(),
         velocity: j.velocity.to_vec(),

@@ -9,6 +9,7 @@ mod dual;
 mod dynamics;
 mod evaluate;
 mod forward;
+pub mod identify;
 mod joint_motion;
 mod kinematics;
 mod real;

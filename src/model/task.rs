@@ -74,6 +74,12 @@ enum Segment {
         sweep_rad: f64,
         alpha: [f64; 2],
     },
+    /// centre + sum_k s_k sin(2 pi k p) + c_k (1 - cos(2 pi k p)).
+    Fourier {
+        centre: [f64; 3],
+        sine: Vec<[f64; 3]>,
+        cosine: Vec<[f64; 3]>,
+    },
 }
 
 impl Segment {
@@ -102,6 +108,26 @@ impl Segment {
                     [-r * w * s, r * w * c, da],
                     [-r * w * w * c, -r * w * w * s, 0.0],
                 )
+            }
+            Segment::Fourier {
+                centre,
+                sine,
+                cosine,
+            } => {
+                let (mut x, mut dx, mut ddx) = (*centre, [0.0; 3], [0.0; 3]);
+                let zero = [0.0; 3];
+                for k in 0..sine.len().max(cosine.len()) {
+                    let w = std::f64::consts::TAU * (k + 1) as f64;
+                    let (sn, cs) = (w * p).sin_cos();
+                    let a = sine.get(k).unwrap_or(&zero);
+                    let b = cosine.get(k).unwrap_or(&zero);
+                    for j in 0..3 {
+                        x[j] += a[j] * sn + b[j] * (1.0 - cs);
+                        dx[j] += w * (a[j] * cs + b[j] * sn);
+                        ddx[j] += w * w * (-a[j] * sn + b[j] * cs);
+                    }
+                }
+                (x, dx, ddx)
             }
         }
     }
@@ -157,6 +183,19 @@ impl Task {
                     start_rad: *start_rad,
                     sweep_rad: *sweep_rad,
                     alpha: alpha_rad.ends(),
+                },
+            )],
+            PathSpec::Fourier {
+                centre,
+                sine,
+                cosine,
+            } => vec![(
+                0.0,
+                f.duration_s,
+                Segment::Fourier {
+                    centre: *centre,
+                    sine: sine.clone(),
+                    cosine: cosine.clone(),
                 },
             )],
             PathSpec::Waypoints { poses, rest_s } => {
@@ -301,6 +340,37 @@ mod tests {
                 let fd_a = (law.eval(u + e).1 - law.eval(u - e).1) / (2.0 * e);
                 assert!((v - fd_v).abs() < 1e-6, "{law:?} rate at {u}");
                 assert!((a - fd_a).abs() < 1e-4, "{law:?} accel at {u}");
+            }
+        }
+    }
+
+    #[test]
+    fn fourier_path_rates_match_central_differences_and_it_ends_where_it_starts() {
+        let task = Task {
+            name: "fourier".into(),
+            duration_s: 3.0,
+            time_law: TimeLaw::Quintic,
+            segments: vec![(
+                0.0,
+                3.0,
+                Segment::Fourier {
+                    centre: [0.0, 0.03, 0.0],
+                    sine: vec![[0.02, 0.01, 0.1], [0.0, -0.01, 0.05]],
+                    cosine: vec![[0.01, 0.0, -0.05]],
+                },
+            )],
+        };
+        let (a, b) = (task.at(0.0), task.at(3.0));
+        for k in 0..3 {
+            assert!((a.x[k] - b.x[k]).abs() < 1e-12 && b.x_dot[k].abs() < 1e-12);
+        }
+        let e = 1e-6;
+        for t in [0.3, 1.1, 2.4] {
+            let p = task.at(t);
+            let (a, b) = (task.at(t + e), task.at(t - e));
+            for k in 0..3 {
+                assert!((p.x_dot[k] - (a.x[k] - b.x[k]) / (2.0 * e)).abs() < 1e-6);
+                assert!((p.x_ddot[k] - (a.x_dot[k] - b.x_dot[k]) / (2.0 * e)).abs() < 1e-4);
             }
         }
     }

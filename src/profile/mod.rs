@@ -3,6 +3,7 @@
 //! Loading rejects unknown keys and checks ranges after parsing. Every error names the
 //! file, line, column and field, and says what was expected.
 
+pub mod edit;
 mod locate;
 mod rig;
 mod task;

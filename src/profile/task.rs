@@ -60,6 +60,16 @@ pub enum PathSpec {
         sweep_rad: f64,
         alpha_rad: AlphaSpec,
     },
+    /// An excitation path for identification: a finite Fourier series in the path parameter
+    /// p in [0, 1] run by the time law, pose(p) = centre + sum_k sine[k] sin(2 pi k p) +
+    /// cosine[k] (1 - cos(2 pi k p)) ([x, y, alpha] each, harmonic k = 1, 2, ...): it starts
+    /// and ends at `centre`, at rest by the rest-to-rest time law.
+    Fourier {
+        centre: [f64; 3],
+        sine: Vec<[f64; 3]>,
+        #[serde(default)]
+        cosine: Vec<[f64; 3]>,
+    },
     /// Rest-to-rest segments through `poses` ([x, y, alpha]), resting `rest_s` at each inner pose.
     Waypoints {
         poses: Vec<[f64; 3]>,
@@ -151,6 +161,32 @@ impl TaskFile {
                 finite("path.start_rad", *start_rad)?;
                 finite("path.sweep_rad", *sweep_rad)?;
                 alpha(alpha_rad)?;
+            }
+            PathSpec::Fourier {
+                centre,
+                sine,
+                cosine,
+            } => {
+                for (j, v) in centre.iter().enumerate() {
+                    finite(&format!("path.centre[{j}]"), *v)?;
+                }
+                if sine.is_empty() || sine.len() > 8 || cosine.len() > 8 {
+                    return Err(invalid(
+                        "path.sine",
+                        format!(
+                            "expected 1 to 8 harmonics (and at most 8 cosine ones), got {} and {}",
+                            sine.len(),
+                            cosine.len()
+                        ),
+                    ));
+                }
+                for (name, rows) in [("path.sine", sine), ("path.cosine", cosine)] {
+                    for (k, r) in rows.iter().enumerate() {
+                        for (j, v) in r.iter().enumerate() {
+                            finite(&format!("{name}[{k}][{j}]"), *v)?;
+                        }
+                    }
+                }
             }
             PathSpec::Waypoints { poses, rest_s } => {
                 if poses.len() < 2 {

@@ -122,6 +122,10 @@ pub struct PlanSampleMsg {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JointStateMsg {
     pub timestamp: Time,
+    /// Rig clock: s since the connect began, at the SYNC this state answers (the drives'
+    /// own sampling instant; `timestamp` is when the console logged it). 0 in older logs.
+    #[serde(default)]
+    pub t_s: f64,
     pub name: Vec<String>,
     /// rad or m.
     pub position: Vec<f64>,
@@ -549,6 +553,7 @@ mod tests {
             .into(),
             Topic::JointState => JointStateMsg {
                 timestamp: t,
+                t_s: 0.0,
                 name: vec!["theta1".into()],
                 position: vec![0.1],
                 velocity: vec![0.2],

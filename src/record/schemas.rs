@@ -116,7 +116,8 @@ pub const PLAN_SAMPLE_SCHEMA: &str = concat!(
 pub const JOINT_STATE_SCHEMA: &str = concat!(
     r#"{"title":"pkmctl.JointState","description":"Measured joint state per axis (sensor_msgs/JointState fields plus current)","type":"object","properties":{"#,
     r#""timestamp":"#,
-    time_schema!("When the state was measured"),
+    time_schema!("When the state was logged"),
+    r#","t_s":{"type":"number","description":"Rig clock at the SYNC this state answers (s since the connect)"}"#,
     r#","name":"#,
     strings!("Axis names"),
     r#","position":"#,
