@@ -62,3 +62,112 @@ async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_with
         );
     }
 }
+
+/// A plan of `task` on `unlock` with the scheme's decision variables `x` (no optimiser:
+/// fixed values that move the carriages on the ongoing rows).
+fn fixed_plan(
+    profile: &Profile,
+    task: &str,
+    unlock: &str,
+    scheme: pkmctl::resolve::SchemeKind,
+    x: &[f64],
+) -> pkmctl::plan::Plan {
+    use pkmctl::model::{Task, UnlockSet};
+    use pkmctl::profile::TaskFile;
+    use pkmctl::resolve::{FINE_SAMPLES, Objective, ProblemSpec, Weights};
+    let path = PathBuf::from(format!("profiles/tasks/{task}.toml"));
+    let task = Task::from_file(&TaskFile::load(&path).unwrap());
+    let unlocked: UnlockSet = if unlock.is_empty() {
+        UnlockSet::NONE
+    } else {
+        unlock.parse().unwrap()
+    };
+    let problem = ProblemSpec {
+        profile,
+        task: &task,
+        unlocked,
+        scheme,
+        objective: Objective::Weighted,
+        weights: Weights::from(&profile.cost),
+    }
+    .problem(FINE_SAMPLES);
+    pkmctl::plan::Plan::build(&problem, &task, x).unwrap()
+}
+
+/// Issue 14 point 1 on the other shipped tasks: the streamed motion (the model along the PVT
+/// splines the rig will stream) keeps the plan's peak and RMS torque within 2 %, on the 3RRR
+/// and with a carriage moving (PRRR+2RRR ongoing, delta1 from -0.05 to +0.05 m).
+#[test]
+fn the_streamed_motion_of_every_shipped_task_has_the_plans_torques_within_2_percent() {
+    use pkmctl::resolve::SchemeKind;
+    let profile = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+    for task in [
+        "paper-line",
+        "paper-line-back",
+        "arc-demo",
+        "square-waypoints",
+        "excitation",
+    ] {
+        for (unlock, scheme, x) in [
+            ("", SchemeKind::None, vec![]),
+            ("1", SchemeKind::Ongoing, vec![-0.05, 0.05]),
+        ] {
+            let plan = fixed_plan(&profile, task, unlock, scheme, &x);
+            let (p, refusal) = pkmctl::rig::preflight_prediction(&profile, &plan).unwrap();
+            eprintln!(
+                "{task:18} {:10} {scheme:10} plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
+                plan.machine_name(),
+                p.plan.peak_nm,
+                p.plan.rms_nm,
+                p.streamed.peak_nm,
+                p.streamed.rms_nm,
+                p.peak_ratio,
+                p.rms_ratio
+            );
+            assert!(refusal.is_none(), "{task}: {refusal:?}");
+            assert!((p.peak_ratio - 1.0).abs() < 0.02, "{task} {scheme}: {p:?}");
+            assert!((p.rms_ratio - 1.0).abs() < 0.02, "{task} {scheme}: {p:?}");
+        }
+    }
+}
+
+/// Issue 14 point 2: before anything moves, script mode says the plan's peak torque, the
+/// streamed motion's and their ratio, right after `optimise`; the numbers are the plan's own
+/// and the rig's prediction of its records.
+#[tokio::test(start_paused = true)]
+async fn the_preflight_line_says_the_plans_and_the_streamed_peak_torque_before_moving() {
+    let path = Path::new("preflight.pkm");
+    let lines = parse_script("scheme none\noptimise\n", path).unwrap();
+    let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
+    let profile = Profile::load(&profile_path).unwrap();
+    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
+        profile: profile.clone(),
+        profile_path,
+        bus_uri: "sim".into(),
+        log_dir: None,
+    });
+    let mut rep = Collect(Vec::new());
+    let r = run_script(&lines, path, &handle, &mut rep).await;
+    let snap = handle.snapshot();
+    let _ = handle.submit(Command::Quit).await;
+    join.await.unwrap();
+    assert!(r.is_ok(), "{r:?}");
+    let line = rep
+        .0
+        .iter()
+        .find(|l| l.starts_with("preflight: peak torque"))
+        .unwrap_or_else(|| panic!("no preflight line in {:?}", rep.0));
+    let plan = snap.console.plan.as_ref().unwrap();
+    let (p, _) = pkmctl::rig::preflight_prediction(&profile, plan).unwrap();
+    assert_eq!(
+        line,
+        &format!(
+            "preflight: peak torque: plan {:.4} N.m, streamed {:.4} N.m, ratio {:.3} (limit {})",
+            plan.evaluation.max_torque_nm,
+            p.streamed.peak_nm,
+            p.peak_ratio,
+            profile.limits.streamed_torque_ratio_limit
+        )
+    );
+    assert!(snap.console.state == pkmctl::console::State::Planned);
+}

@@ -65,6 +65,9 @@ pub enum Effect {
 pub enum Event {
     Progress(Progress),
     Planned(Result<Box<Plan>, PlanningError>),
+    /// The streamed motion's torques beside the plan's, for the plan of this cost (the
+    /// preflight said before anything moves).
+    Preflight(f64, Result<Preflight, String>),
     /// One optimum of Pareto sweep `id`, in weight order.
     ParetoPoint(u64, ParetoPoint),
     /// Sweep `id` has ended (Err: cancelled or failed).
@@ -89,6 +92,31 @@ pub enum Event {
     Disconnected(String),
     /// Something the operator should know that changes no state (a warning).
     Notice(String),
+}
+
+/// The plan's peak torque beside the streamed motion's (`rig::preflight_prediction`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Preflight {
+    pub plan_peak_nm: f64,
+    pub streamed_peak_nm: f64,
+    pub ratio: f64,
+    pub limit: f64,
+    /// The rig will refuse it: why.
+    pub refusal: Option<String>,
+}
+
+impl Preflight {
+    /// "peak torque: plan 0.1785 N.m, streamed 0.1786 N.m, ratio 1.001 (limit 1.05)".
+    pub fn text(&self) -> String {
+        let mut s = format!(
+            "peak torque: plan {:.4} N.m, streamed {:.4} N.m, ratio {:.3} (limit {})",
+            self.plan_peak_nm, self.streamed_peak_nm, self.ratio, self.limit
+        );
+        if self.refusal.is_some() {
+            s.push_str(": the rig will refuse it");
+        }
+        s
+    }
 }
 
 /// Why a jog ended.

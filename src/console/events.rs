@@ -45,6 +45,7 @@ impl Console {
                     }
                 }
             }
+            Event::Preflight(cost, p) => self.preflight = Some((cost, p)),
             Event::ParetoPoint(id, p) => {
                 if id == self.pareto.id && self.pareto.running {
                     self.pareto.points.push(p);

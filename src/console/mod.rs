@@ -26,7 +26,7 @@ pub mod session;
 pub use command::{Command, PARETO_POINTS, PARETO_RANGE, ParseError, PlatformDof, parse_command};
 pub use effects::{
     DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
-    PlatformJogError,
+    PlatformJogError, Preflight,
 };
 pub use events::move_to_start_text;
 pub use preview::MotionPreview;
@@ -173,6 +173,9 @@ pub struct Console {
     /// How long the move to the start under way (or the last one) takes (s), known once it
     /// is planned and checked, before it starts.
     pub move_to_start_s: Option<f64>,
+    /// The streamed motion's peak torque beside the plan's, for the plan of this cost
+    /// (`Console::preflight` gives it only while that plan is the console's).
+    pub preflight: Option<(f64, Result<Preflight, String>)>,
     /// The running move to the start or execution: where the rig is in its plan (None
     /// outside those motions).
     pub motion: Option<MotionProgress>,
@@ -212,6 +215,7 @@ impl Console {
             joints: JointView::default(),
             last_execution: None,
             move_to_start_s: None,
+            preflight: None,
             motion: None,
             faults: Vec::new(),
             cleared_faults: Vec::new(),
@@ -235,6 +239,16 @@ impl Console {
     }
 
     /// The measured peak torque of the last execution over the active joints.
+    /// The preflight of the console's plan: its peak torque beside the streamed motion's
+    /// (Err: why the streamed motion could not be predicted); None until it is known.
+    pub fn preflight(&self) -> Option<&Result<Preflight, String>> {
+        let plan = self.plan.as_ref()?;
+        match &self.preflight {
+            Some((cost, p)) if cost.to_bits() == plan.cost.cost.to_bits() => Some(p),
+            _ => None,
+        }
+    }
+
     pub fn measured_peak_nm(&self) -> Option<f64> {
         self.last_execution
             .as_ref()

@@ -29,7 +29,13 @@ impl Console {
         let fx = probe.command(cmd)?;
         let p = &self.profile;
         Ok(fx.iter().find_map(|e| match e {
-            Effect::Execute(checked) => Some(plan_preview("execute the plan", checked.plan(), p)),
+            Effect::Execute(checked) => {
+                let mut pv = plan_preview("execute the plan", checked.plan(), p);
+                if let Some(Ok(pf)) = self.preflight() {
+                    pv.summary.push(pf.text());
+                }
+                Some(pv)
+            }
             Effect::PlanMoveToStart { target, from } => {
                 Some(match transfer_plan(p, target, from) {
                     Ok(t) => {

@@ -11,7 +11,7 @@ use super::platform_jog::PlatformJog;
 use super::recording::SessionLog;
 use super::{
     Command, Console, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress,
-    PlatformDof, Refusal, Selection, State,
+    PlatformDof, Preflight, Refusal, Selection, State,
 };
 use crate::model::{Manipulator, UnlockSet, pose_of_joints};
 use crate::plan::transfer::transfer_plan;
@@ -608,6 +608,22 @@ impl Driver {
                 Some(p) => p(&sel),
                 None => super::optimiser::plan_selection(&profile, &tasks_dir, &sel, &cancel, &ev),
             };
+            let preflight = result.as_ref().ok().map(|plan| {
+                let p = crate::rig::preflight_prediction(&profile, plan).map(|(p, refusal)| {
+                    Preflight {
+                        plan_peak_nm: p.plan.peak_nm,
+                        streamed_peak_nm: p.streamed.peak_nm,
+                        ratio: p.peak_ratio,
+                        limit: profile.limits.streamed_torque_ratio_limit,
+                        refusal,
+                    }
+                });
+                (plan.cost.cost, p)
+            });
+            // First, so the console has it when it shows the plan.
+            if let Some((cost, p)) = preflight {
+                let _ = ev.send(Event::Preflight(cost, p));
+            }
             let _ = ev.send(Event::Planned(result.map(Box::new)));
         });
     }
@@ -623,6 +639,8 @@ fn event_line(ev: &Event) -> Option<(LogLevel, String)> {
         Event::Progress(_) | Event::Joints(_) | Event::MotionProgress(_) => None,
         Event::Planned(Ok(p)) => info(format!("planned: cost {:.4}", p.cost.cost)),
         Event::Planned(Err(e)) => info(format!("planning: {e}")),
+        Event::Preflight(_, Ok(p)) => info(format!("preflight: {}", p.text())),
+        Event::Preflight(_, Err(e)) => info(format!("preflight: the streamed motion: {e}")),
         Event::ParetoPoint(_, p) => info(format!(
             "pareto w1 {:.2} w2 {:.2}: max tau {:.4} N.m, max kappa {:.3}",
             p.w_torque, p.w_kappa, p.max_torque_nm, p.max_kappa

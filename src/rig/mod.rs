@@ -641,3 +641,17 @@ impl Rig {
         }
     }
 }
+
+/// What `Rig::predict` will find for `plan` on a rig of `profile`, before connecting: the
+/// plan's torques beside the streamed motion's, and the refusal it would meet (the records
+/// depend only on the plan and the profile, so the preflight is the prediction the run gets).
+pub fn preflight_prediction(
+    profile: &Profile,
+    plan: &crate::plan::Plan,
+) -> Result<(StreamedPrediction, Option<String>), String> {
+    let c = RigConfig::new(profile, plan.unlocked).map_err(|e| e.to_string())?;
+    let spec = plan_trajectories(&c, plan).map_err(|e| RigError::from(e).to_string())?;
+    let p = streamed_prediction(&c.manipulator, &c, plan, &spec).map_err(|e| e.to_string())?;
+    let why = streamed::refusal(&p, c.streamed_torque_ratio_limit, c.torque_limit_nm);
+    Ok((p, why))
+}

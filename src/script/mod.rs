@@ -498,6 +498,12 @@ pub async fn run_script(
                         "cost {:.4}, max |tau| {:.4} N.m, max kappa {:.4}",
                         p.cost.cost, p.evaluation.max_torque_nm, p.evaluation.max_kappa
                     );
+                    // Before anything moves: the torques the streamed records will make.
+                    match snap.console.preflight() {
+                        Some(Ok(pf)) => rep.event(l, &format!("preflight: {}", pf.text())),
+                        Some(Err(e)) => rep.event(l, &format!("preflight: {e}")),
+                        None => {}
+                    }
                 }
                 if let Some(Command::Pareto { .. }) = cmds.last() {
                     let sweep = &snap.console.pareto;
