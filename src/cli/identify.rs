@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 #[derive(Args, Debug)]
 pub struct IdentifyArgs {
     /// MCAP session logs (their /joint_state: measured positions and motor currents).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "design_excitation")]
     pub logs: Vec<PathBuf>,
     #[command(flatten)]
     pub profile: ProfileArg,
@@ -30,6 +30,18 @@ pub struct IdentifyArgs {
     /// the rotors and the carriage (link 1 and the platform held: see model::identify).
     #[arg(long, value_delimiter = ',')]
     pub fit: Vec<String>,
+    /// Instead of fitting: improve the Fourier task --task (default the shipped excitation)
+    /// for the regressor's condition number on the 3RRR, and write it here.
+    #[arg(long, value_name = "OUT")]
+    pub design_excitation: Option<PathBuf>,
+    /// The Fourier task the design starts from.
+    #[arg(long, default_value = "profiles/tasks/excitation.toml")]
+    pub task: PathBuf,
+    /// Random-search steps of the design.
+    #[arg(long, default_value_t = 60)]
+    pub iterations: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// `--fit`'s keys as the model names them.
@@ -113,8 +125,145 @@ fn series_of(path: &Path, profile: &Profile) -> anyhow::Result<Vec<JointSeries>>
     Ok(runs)
 }
 
+/// The joints of `task` on the 3RRR (carriages at the locked delta) every SYNC, as a log
+/// would hold them; None where a pose is out of reach.
+fn task_series(profile: &Profile, tf: &pkmctl::profile::TaskFile) -> Option<JointSeries> {
+    use pkmctl::model::{DeltaRates, Manipulator, Task, UnlockSet, Workspace, inverse_kinematics};
+    let m = Manipulator::new(profile, UnlockSet::NONE);
+    let task = Task::from_file(tf);
+    let dt = f64::from(profile.bus.sync_period_ms) / 1000.0;
+    let n = (task.duration_s / dt).round() as usize + 1;
+    let d = DeltaRates {
+        delta_m: m.locked_delta_m(),
+        ..DeltaRates::default()
+    };
+    let mut ws = Workspace::new();
+    let mut s = JointSeries::default();
+    let mut last = [0.0; 3];
+    for k in 0..n {
+        let t = k as f64 * dt;
+        inverse_kinematics(&m, &task.at(t), &d, &mut ws).ok()?;
+        let mut q = [0.0; 6];
+        for i in 0..3 {
+            // Continuous angles: no jump at +-pi.
+            let mut th = ws.chains[i].theta_rad();
+            if k > 0 {
+                th += std::f64::consts::TAU * ((last[i] - th) / std::f64::consts::TAU).round();
+            }
+            last[i] = th;
+            q[i] = th;
+        }
+        q[3..].copy_from_slice(&d.delta_m);
+        s.t_s.push(t);
+        s.position.push(q);
+        s.torque_nm.push([0.0; 6]);
+    }
+    Some(s)
+}
+
+/// Random search on the Fourier coefficients for the smallest condition number of the
+/// regressor, the nominal peak torque kept below 80 % of limits.torque_limit_nm and every
+/// pose in reach.
+fn design_excitation(a: &IdentifyArgs, profile: &Profile, out: &Path) -> anyhow::Result<i32> {
+    use pkmctl::model::identify::regressor_condition;
+    use pkmctl::profile::{PathSpec, TaskFile};
+    let mut tf = TaskFile::load(&a.task)?;
+    if !matches!(tf.path, PathSpec::Fourier { .. }) {
+        return Err(BadInput(format!(
+            "{}: expected a task of kind fourier",
+            a.task.display()
+        ))
+        .into());
+    }
+    let options = IdentifyOptions {
+        fit: fit_keys(&a.fit)?,
+        ..IdentifyOptions::default()
+    };
+    let bound = 0.8 * profile.limits.torque_limit_nm;
+    let score = |tf: &TaskFile| -> Option<f64> {
+        let s = task_series(profile, tf)?;
+        let (cond, peak) = regressor_condition(profile, &[s], &options).ok()?;
+        (peak <= bound && cond.is_finite()).then_some(cond)
+    };
+    let Some(mut best) = score(&tf) else {
+        return Err(BadInput(format!(
+            "{}: the starting task is out of reach or above the torque bound {bound} N.m",
+            a.task.display()
+        ))
+        .into());
+    };
+    let start = best;
+    // xorshift64*: a fixed seed gives the same design.
+    let mut state = a.seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut unit = move || {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    for _ in 0..a.iterations {
+        let mut trial = tf.clone();
+        if let PathSpec::Fourier { sine, cosine, .. } = &mut trial.path {
+            for row in sine.iter_mut().chain(cosine.iter_mut()) {
+                // 5 mm in x, y and 0.03 rad in alpha per step.
+                row[0] += 0.005 * unit();
+                row[1] += 0.005 * unit();
+                row[2] += 0.03 * unit();
+            }
+        }
+        if let Some(c) = score(&trial)
+            && c < best
+        {
+            best = c;
+            tf = trial;
+        }
+    }
+    let PathSpec::Fourier {
+        centre,
+        sine,
+        cosine,
+    } = &tf.path
+    else {
+        unreachable!("checked above")
+    };
+    let rows = |r: &[[f64; 3]]| {
+        r.iter()
+            .map(|v| format!("[{:.4}, {:.4}, {:.4}]", v[0], v[1], v[2]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let text = format!(
+        "# Excitation for `pkmctl identify`: a Fourier series in the path parameter, run rest-to-rest\n\
+         # by the {law} law. Designed by `pkmctl identify --design-excitation` (seed {seed}, {it}\n\
+         # steps) for the condition number of the regressor's base columns on the 3RRR: {start:.2} -> {best:.2}.\n\
+         name = \"{name}\"\nduration_s = {dur}\ntime_law = \"{law}\"\n[path]\nkind = \"fourier\"\n\
+         centre = [{:.4}, {:.4}, {:.4}]\nsine = [{}]\ncosine = [{}]\n",
+        centre[0],
+        centre[1],
+        centre[2],
+        rows(sine),
+        rows(cosine),
+        law = format!("{:?}", tf.time_law).to_lowercase(),
+        seed = a.seed,
+        it = a.iterations,
+        name = tf.name,
+        dur = tf.duration_s,
+    );
+    TaskFile::parse(&text, out)?;
+    std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+    outln!(
+        "condition number {start:.2} -> {best:.2} in {} steps; wrote {}",
+        a.iterations,
+        out.display()
+    )?;
+    Ok(exit::OK)
+}
+
 pub fn identify_cmd(a: IdentifyArgs) -> anyhow::Result<i32> {
     let profile = load_profile(&a.profile.profile)?;
+    if let Some(out) = &a.design_excitation {
+        return design_excitation(&a, &profile, out);
+    }
     let mut series = Vec::new();
     for log in &a.logs {
         series.extend(series_of(log, &profile)?);

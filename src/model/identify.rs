@@ -356,8 +356,8 @@ fn build_rows(profile: &Profile, series: &[JointSeries], o: &IdentifyOptions) ->
                 if let Some(minus) = minus {
                     match t(minus, &mut ws) {
                         Ok(b) => {
-                            for j in 0..6 {
-                                col[j] -= b.torque_nm[j];
+                            for (c, bj) in col.iter_mut().zip(b.torque_nm) {
+                                *c -= bj;
                             }
                         }
                         Err(_) => {
@@ -386,28 +386,56 @@ fn build_rows(profile: &Profile, series: &[JointSeries], o: &IdentifyOptions) ->
     rows
 }
 
-/// Fit the profile's parameters to the measured runs.
-pub fn identify(
+/// How well a motion excites the fitted parameters: the condition number of the base columns
+/// of the regressor (unit-norm columns, as fitted) and the peak nominal torque of the motion
+/// (N.m), from joint positions as a log would hold them (`JointSeries`, torques unused).
+/// The excitation design minimises the first under a bound on the second.
+pub fn regressor_condition(
     profile: &Profile,
     series: &[JointSeries],
     o: &IdentifyOptions,
-) -> Result<Identification, IdentifyError> {
+) -> Result<(f64, f64), IdentifyError> {
     let rows = build_rows(profile, series, o);
     let r = rows.y.len();
     if r < 2 * P {
         return Err(IdentifyError::TooFewSamples { got: r, params: P });
     }
     let nominal = linear_parameters(profile);
+    let peak = rows
+        .y
+        .iter()
+        .map(|row| {
+            row.iter()
+                .zip(&nominal)
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                .abs()
+        })
+        .fold(0.0, f64::max);
     let y = DMatrix::from_fn(r, P, |i, k| rows.y[i][k]);
-    let tau = DVector::from_vec(rows.tau.clone());
-    let rms = |e: &DVector<f64>| (e.norm_squared() / e.len() as f64).sqrt();
-    let p_nom = DVector::from_row_slice(&nominal);
-    let before = rms(&(&tau - &y * &p_nom));
-
-    // Column selection on the unit-norm columns, in the order of PREFERENCE: a column is
-    // a base parameter if what the columns taken before it do not explain of it is more
-    // than `rank_tolerance` of its norm (modified Gram-Schmidt).
     let norms: Vec<f64> = (0..P).map(|k| y.column(k).norm()).collect();
+    let selected = base_columns(&y, &norms, o);
+    if selected.is_empty() {
+        return Err(IdentifyError::NothingIdentifiable);
+    }
+    let ys = DMatrix::from_fn(r, selected.len(), |i, j| {
+        y[(i, selected[j])] / norms[selected[j]]
+    });
+    let sv = ys.singular_values();
+    let (smax, smin) = (sv.max(), sv.min());
+    Ok((
+        if smin > 0.0 {
+            smax / smin
+        } else {
+            f64::INFINITY
+        },
+        peak,
+    ))
+}
+
+/// The base columns: in the order of PREFERENCE, a column of `o.fit` whose part outside the
+/// span of those taken before it is more than `rank_tolerance` of its norm (Gram-Schmidt).
+fn base_columns(y: &DMatrix<f64>, norms: &[f64], o: &IdentifyOptions) -> Vec<usize> {
     let mut basis: Vec<DVector<f64>> = Vec::new();
     let mut selected: Vec<usize> = Vec::new();
     for &k in &PREFERENCE {
@@ -426,6 +454,30 @@ pub fn identify(
         }
     }
     selected.sort_unstable();
+    selected
+}
+
+/// Fit the profile's parameters to the measured runs.
+pub fn identify(
+    profile: &Profile,
+    series: &[JointSeries],
+    o: &IdentifyOptions,
+) -> Result<Identification, IdentifyError> {
+    let rows = build_rows(profile, series, o);
+    let r = rows.y.len();
+    if r < 2 * P {
+        return Err(IdentifyError::TooFewSamples { got: r, params: P });
+    }
+    let nominal = linear_parameters(profile);
+    let y = DMatrix::from_fn(r, P, |i, k| rows.y[i][k]);
+    let tau = DVector::from_vec(rows.tau.clone());
+    let rms = |e: &DVector<f64>| (e.norm_squared() / e.len() as f64).sqrt();
+    let p_nom = DVector::from_row_slice(&nominal);
+    let before = rms(&(&tau - &y * &p_nom));
+
+    // Column selection on the unit-norm columns (`base_columns`).
+    let norms: Vec<f64> = (0..P).map(|k| y.column(k).norm()).collect();
+    let mut selected = base_columns(&y, &norms, o);
     let scaled = DMatrix::from_fn(r, P, |i, k| {
         if norms[k] > 0.0 {
             y[(i, k)] / norms[k]
@@ -517,9 +569,9 @@ fn fit(
     let ns = selected.len();
     // The held parameters' share moves to the right-hand side.
     let mut rhs = tau.clone();
-    for k in 0..P {
+    for (k, &v) in nominal.iter().enumerate() {
         if !selected.contains(&k) {
-            rhs -= y.column(k) * nominal[k];
+            rhs -= y.column(k) * v;
         }
     }
     let ys = DMatrix::from_fn(r, ns, |i, j| scaled[(i, selected[j])]);
@@ -617,8 +669,8 @@ mod tests {
                 let b = joint_motion_torques(minus, &q, pose, &mut ws)
                     .unwrap()
                     .torque_nm;
-                for j in 0..6 {
-                    col[j] -= b[j];
+                for (c, bj) in col.iter_mut().zip(b) {
+                    *c -= bj;
                 }
             }
             for j in 0..6 {
