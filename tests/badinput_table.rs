@@ -160,7 +160,7 @@ const CASES: &[Case] = &[
         T,
         "task-unknown-kind.toml",
         "an unknown path kind (`spiral`)",
-        "tests/badinput/task-unknown-kind.toml:7:8: field `path.kind`: unknown variant `spiral`, expected one of `line`, `arc`, `waypoints`",
+        "tests/badinput/task-unknown-kind.toml:7:8: field `path.kind`: unknown variant `spiral`, expected one of `line`, `arc`, `fourier`, `waypoints`",
     ),
     case(
         T,
