@@ -200,17 +200,6 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
     join.await.unwrap();
     println!("{done} executions done, {faults} faulted and recovered; {marks:?}; log {status}");
     assert!(faults >= 20, "{faults} faults");
-    let (_, heap0, tasks0) = marks[0];
-    let (_, heap1, tasks1) = marks[1];
-    assert_eq!(tasks1, tasks0, "tokio tasks grew: {marks:?}");
-    // The MCAP writer keeps a chunk index per flush (4 a second) for the summary it writes at
-    // the end: that grows with the log, about 400 KiB here; a leak of a few kB per run would not fit.
-    assert!(
-        heap1 - heap0 < 1 << 20,
-        "live heap grew by {} bytes over {} runs: {marks:?}",
-        heap1 - heap0,
-        RUNS - 20
-    );
     assert!(status.contains(" 0 dropped"), "{status}");
     let log = h.snapshot().log_path.clone().unwrap();
     let s = pkmctl::record::read_log(&log).unwrap();
@@ -229,5 +218,30 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
     );
     let plans = s.topics.iter().find(|t| t.topic == "/plan").unwrap().count;
     assert!(plans >= RUNS as u64, "{plans} plans");
+    let (_, heap0, tasks0) = marks[0];
+    let (_, heap1, tasks1) = marks[1];
+    assert_eq!(tasks1, tasks0, "tokio tasks grew: {marks:?}");
+    // The MCAP writer keeps an index entry per chunk (a chunk per flush: each transition and
+    // each second of wall time, so more on a slow machine), metadata record and attachment for
+    // the summary it writes at the end: up to 512 bytes each. Beyond those, a leak of a few
+    // kB per run would not fit in the 1 MiB left.
+    let indexed = s.chunks + (s.metadata.len() + s.attachments.len()) as u64;
+    let budget = (1 << 20) + 512 * indexed as isize;
+    assert!(
+        heap1 - heap0 < budget,
+        "live heap grew by {} bytes over {} runs (budget {budget}: {} chunks, {} metadata, {} attachments): {marks:?}",
+        heap1 - heap0,
+        RUNS - 20,
+        s.chunks,
+        s.metadata.len(),
+        s.attachments.len()
+    );
+    eprintln!(
+        "heap grew by {} bytes; budget {budget} ({} chunks, {} metadata, {} attachments)",
+        heap1 - heap0,
+        s.chunks,
+        s.metadata.len(),
+        s.attachments.len()
+    );
     let _ = std::fs::remove_dir_all(&logs);
 }

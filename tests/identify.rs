@@ -64,6 +64,8 @@ async fn session(script: &str, profile_path: &Path, log_dir: &Path) -> (Vec<Stri
         profile_path: profile_path.to_path_buf(),
         bus_uri: "sim".into(),
         log_dir: Some(log_dir.to_path_buf()),
+        script_path: None,
+        live: None,
     });
     let mut rep = Collect(Vec::new());
     let r = run_script(&lines, path, &handle, &mut rep).await;

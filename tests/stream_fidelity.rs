@@ -147,6 +147,8 @@ async fn the_preflight_line_says_the_plans_and_the_streamed_peak_torque_before_m
         profile_path,
         bus_uri: "sim".into(),
         log_dir: None,
+        script_path: None,
+        live: None,
     });
     let mut rep = Collect(Vec::new());
     let r = run_script(&lines, path, &handle, &mut rep).await;
