@@ -223,10 +223,10 @@ async fn two_hundred_executions_with_random_faults_leak_nothing_and_lose_no_log_
     assert_eq!(tasks1, tasks0, "tokio tasks grew: {marks:?}");
     // The MCAP writer keeps an index entry per chunk (a chunk per flush: each transition and
     // each second of wall time, so more on a slow machine), metadata record and attachment for
-    // the summary it writes at the end: up to 512 bytes each. Beyond those, a leak of a few
+    // the summary it writes at the end: about 256 bytes each (measured), 320 allowed. Beyond those, a leak of a few
     // kB per run would not fit in the 1 MiB left.
     let indexed = s.chunks + (s.metadata.len() + s.attachments.len()) as u64;
-    let budget = (1 << 20) + 512 * indexed as isize;
+    let budget = (1 << 20) + 320 * indexed as isize;
     assert!(
         heap1 - heap0 < budget,
         "live heap grew by {} bytes over {} runs (budget {budget}: {} chunks, {} metadata, {} attachments): {marks:?}",
