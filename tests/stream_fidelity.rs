@@ -65,37 +65,6 @@ async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_with
     }
 }
 
-/// A plan of `task` on `unlock` with the scheme's decision variables `x` (no optimiser:
-/// fixed values that move the carriages on the ongoing rows).
-fn fixed_plan(
-    profile: &Profile,
-    task: &str,
-    unlock: &str,
-    scheme: pkmctl::resolve::SchemeKind,
-    x: &[f64],
-) -> pkmctl::plan::Plan {
-    use pkmctl::model::{Task, UnlockSet};
-    use pkmctl::profile::TaskFile;
-    use pkmctl::resolve::{FINE_SAMPLES, Objective, ProblemSpec, Weights};
-    let path = PathBuf::from(format!("profiles/tasks/{task}.toml"));
-    let task = Task::from_file(&TaskFile::load(&path).unwrap());
-    let unlocked: UnlockSet = if unlock.is_empty() {
-        UnlockSet::NONE
-    } else {
-        unlock.parse().unwrap()
-    };
-    let problem = ProblemSpec {
-        profile,
-        task: &task,
-        unlocked,
-        scheme,
-        objective: Objective::Weighted,
-        weights: Weights::from(&profile.cost),
-    }
-    .problem(FINE_SAMPLES);
-    pkmctl::plan::Plan::build(&problem, &task, x).unwrap()
-}
-
 /// Issue 14 point 1 on the other shipped tasks: the streamed motion (the model along the PVT
 /// splines the rig will stream) keeps the plan's peak and RMS torque within 2 %, on the 3RRR
 /// and with a carriage moving (PRRR+2RRR ongoing, delta1 from -0.05 to +0.05 m).
@@ -114,7 +83,20 @@ fn the_streamed_motion_of_every_shipped_task_has_the_plans_torques_within_2_perc
             ("", SchemeKind::None, vec![]),
             ("1", SchemeKind::Ongoing, vec![-0.05, 0.05]),
         ] {
-            let plan = fixed_plan(&profile, task, unlock, scheme, &x);
+            let unlocked = if unlock.is_empty() {
+                pkmctl::model::UnlockSet::NONE
+            } else {
+                unlock.parse().unwrap()
+            };
+            let plan = pkmctl::bench::fixtures::fixed_plan(
+                &profile,
+                Path::new("profiles/tasks"),
+                task,
+                unlocked,
+                scheme,
+                &x,
+            )
+            .unwrap();
             let (p, refusal) = pkmctl::rig::preflight_prediction(&profile, &plan).unwrap();
             eprintln!(
                 "{task:18} {:10} {scheme:10} plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",

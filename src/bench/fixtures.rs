@@ -15,13 +15,33 @@ pub const PAPER_3PRRR_ONGOING: [f64; 6] = [0.036, 0.142, 0.29, 0.088, 0.091, 0.2
 /// The 3PRRR ongoing plan on the paper line (`tasks_dir`/paper-line.toml) at the decision
 /// variables `x` (delta0 then deltaf), sampled as a plan is.
 pub fn paper_line_plan(profile: &Profile, tasks_dir: &Path, x: &[f64]) -> anyhow::Result<Plan> {
-    let path = TaskFile::resolve_path("paper-line", tasks_dir);
+    fixed_plan(
+        profile,
+        tasks_dir,
+        "paper-line",
+        UnlockSet::ALL,
+        SchemeKind::Ongoing,
+        x,
+    )
+}
+
+/// The plan of `task` (a name in `tasks_dir`) on the machine `unlocked` with `scheme` at the
+/// decision variables `x`, weighted objective, sampled as a plan is: no optimiser run.
+pub fn fixed_plan(
+    profile: &Profile,
+    tasks_dir: &Path,
+    task: &str,
+    unlocked: UnlockSet,
+    scheme: SchemeKind,
+    x: &[f64],
+) -> anyhow::Result<Plan> {
+    let path = TaskFile::resolve_path(task, tasks_dir);
     let task = Task::from_file(&TaskFile::load(&path)?);
     let problem = ProblemSpec {
         profile,
         task: &task,
-        unlocked: UnlockSet::ALL,
-        scheme: SchemeKind::Ongoing,
+        unlocked,
+        scheme,
         objective: Objective::Weighted,
         weights: Weights::from(&profile.cost),
     }
