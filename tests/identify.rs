@@ -5,20 +5,10 @@
 //! within 2 % of what the plant then measures (the nominal profile misses it by more).
 //! Paused tokio time for the sessions; the fit runs in the binary.
 
-use pkmctl::console::Command;
-use pkmctl::console::session::{SessionOptions, Snapshot};
+use pkmctl::bench::fixtures;
 use pkmctl::profile::Profile;
-use pkmctl::script::{Reporter, ScriptLine, parse_script, run_script};
+use pkmctl::script::parse_script;
 use std::path::{Path, PathBuf};
-
-struct Collect(Vec<String>);
-
-impl Reporter for Collect {
-    fn step(&mut self, _: &ScriptLine, _: bool, _: &str, _: &Snapshot) {}
-    fn text(&mut self, text: &str) {
-        self.0.push(text.to_string());
-    }
-}
 
 fn figure(row: &str, key: &str) -> f64 {
     let rest = &row[row.find(key).unwrap_or_else(|| panic!("{key} in {row}")) + key.len()..];
@@ -59,26 +49,20 @@ async fn session(script: &str, profile_path: &Path, log_dir: &Path) -> (Vec<Stri
     let path = Path::new("identify.pkm");
     let lines = parse_script(script, path).unwrap();
     let profile = Profile::load(profile_path).unwrap();
-    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
-        profile,
-        profile_path: profile_path.to_path_buf(),
-        bus_uri: "sim".into(),
-        log_dir: Some(log_dir.to_path_buf()),
-        script_path: None,
-        live: None,
-    });
-    let mut rep = Collect(Vec::new());
-    let r = run_script(&lines, path, &handle, &mut rep).await;
-    let _ = handle.submit(Command::Quit).await;
-    join.await.unwrap();
-    assert!(r.is_ok(), "{r:?}\n{}", rep.0.join("\n"));
+    let run = fixtures::run_script_on_sim(profile, profile_path, path, &lines, log_dir).await;
+    assert!(
+        run.result.is_ok(),
+        "{:?}\n{}",
+        run.result,
+        run.text.join("\n")
+    );
     let logs = std::fs::read_dir(log_dir)
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
-    let rows = rep
-        .0
+    let rows = run
+        .text
         .into_iter()
         .filter(|l| l.contains("measured"))
         .collect();

@@ -4,6 +4,7 @@
 //! motion's predicted peak beside both. Paused tokio time; the simulated plant is the
 //! planning profile's.
 
+use pkmctl::bench::fixtures;
 use pkmctl::console::Command;
 use pkmctl::console::session::{SessionOptions, Snapshot};
 use pkmctl::profile::Profile;
@@ -33,22 +34,16 @@ async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_with
     let mut profile = Profile::load(&profile_path).unwrap();
     profile.sim.current_noise = 0.0;
     let log_dir = std::env::temp_dir().join(format!("pkmctl-fidelity-{}", std::process::id()));
-    let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
-        profile,
-        profile_path,
-        bus_uri: "sim".into(),
-        log_dir: Some(log_dir.clone()),
-        script_path: None,
-        live: None,
-    });
-    let mut rep = Collect(Vec::new());
-    let r = run_script(&lines, path, &handle, &mut rep).await;
-    let _ = handle.submit(Command::Quit).await;
-    join.await.unwrap();
+    let run = fixtures::run_script_on_sim(profile, &profile_path, path, &lines, &log_dir).await;
     let _ = std::fs::remove_dir_all(&log_dir);
-    assert!(r.is_ok(), "{r:?}\n{}", rep.0.join("\n"));
-    let rows: Vec<&String> = rep.0.iter().filter(|l| l.contains("measured")).collect();
-    assert_eq!(rows.len(), 7, "{}", rep.0.join("\n"));
+    assert!(
+        run.result.is_ok(),
+        "{:?}\n{}",
+        run.result,
+        run.text.join("\n")
+    );
+    let rows: Vec<&String> = run.text.iter().filter(|l| l.contains("measured")).collect();
+    assert_eq!(rows.len(), 7, "{}", run.text.join("\n"));
     for row in rows {
         eprintln!("{row}");
         let predicted = figure(row, "predicted ");

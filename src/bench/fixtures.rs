@@ -80,3 +80,53 @@ pub async fn quick_stops(
     .unwrap_or_else(|_| panic!("quick stop on every axis within {within:?}: {seen:?}"));
     last
 }
+
+/// What a script said on the simulated rig: its result, every text line it reported, and the
+/// session's log.
+pub struct ScriptRun {
+    pub result: Result<(), crate::script::ScriptError>,
+    pub text: Vec<String>,
+    pub log_path: Option<std::path::PathBuf>,
+}
+
+/// Runs `lines` (parsed from `file`) in a session on the simulated rig with `profile`, logging
+/// under `log_dir`, and quits the session after.
+pub async fn run_script_on_sim(
+    profile: Profile,
+    profile_path: &Path,
+    file: &Path,
+    lines: &[crate::script::ScriptLine],
+    log_dir: &Path,
+) -> ScriptRun {
+    struct Collect(Vec<String>);
+    impl crate::script::Reporter for Collect {
+        fn step(
+            &mut self,
+            _: &crate::script::ScriptLine,
+            _: bool,
+            _: &str,
+            _: &crate::console::session::Snapshot,
+        ) {
+        }
+        fn text(&mut self, text: &str) {
+            self.0.push(text.to_string());
+        }
+    }
+    let (handle, join) = crate::wiring::spawn_session(crate::console::session::SessionOptions {
+        profile,
+        profile_path: profile_path.to_path_buf(),
+        bus_uri: "sim".into(),
+        log_dir: Some(log_dir.to_path_buf()),
+        script_path: None,
+        live: None,
+    });
+    let mut rep = Collect(Vec::new());
+    let result = crate::script::run_script(lines, file, &handle, &mut rep).await;
+    let _ = handle.submit(crate::console::Command::Quit).await;
+    let _ = join.await;
+    ScriptRun {
+        result,
+        text: rep.0,
+        log_path: handle.snapshot().log_path.clone(),
+    }
+}
