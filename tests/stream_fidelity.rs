@@ -92,7 +92,8 @@ fn the_streamed_motion_of_every_shipped_task_has_the_plans_torques_within_2_perc
                 &x,
             )
             .unwrap();
-            let (p, refusal) = pkmctl::rig::preflight_prediction(&profile, &plan).unwrap();
+            let prepared = pkmctl::rig::PreparedMotion::new(&profile, &plan).unwrap();
+            let (p, refusal) = (prepared.prediction(), prepared.refusal());
             eprintln!(
                 "{task:18} {:10} {scheme:10} plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
                 plan.machine_name(),
@@ -139,7 +140,8 @@ async fn the_preflight_line_says_the_plans_and_the_streamed_peak_torque_before_m
         .find(|l| l.starts_with("preflight: peak torque"))
         .unwrap_or_else(|| panic!("no preflight line in {:?}", rep.0));
     let plan = snap.console.plan.as_ref().unwrap();
-    let (p, _) = pkmctl::rig::preflight_prediction(&profile, plan).unwrap();
+    let prepared = pkmctl::rig::PreparedMotion::new(&profile, plan).unwrap();
+    let p = prepared.prediction();
     assert_eq!(
         line,
         &format!(

@@ -437,15 +437,9 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<i32> {
             print_plan(&plan, a.machine.json, false)?;
             if !a.machine.json {
                 // The preflight: what the rig's streamed records will make of it.
-                match pkmctl::rig::preflight_prediction(&s.profile, &plan) {
-                    Ok((p, refusal)) => {
-                        let pf = pkmctl::console::Preflight {
-                            plan_peak_nm: p.plan.peak_nm,
-                            streamed_peak_nm: p.streamed.peak_nm,
-                            ratio: p.peak_ratio,
-                            limit: s.profile.limits.streamed_torque_ratio_limit,
-                            refusal,
-                        };
+                match pkmctl::rig::PreparedMotion::new(&s.profile, &plan) {
+                    Ok(p) => {
+                        let pf = pkmctl::console::Preflight::of(&p);
                         outln!("streamed   {}", pf.text())?;
                     }
                     Err(e) => outln!("streamed   cannot be predicted: {e}")?,

@@ -100,7 +100,7 @@ pub enum Event {
     Notice(String),
 }
 
-/// The plan's peak torque beside the streamed motion's (`rig::preflight_prediction`).
+/// The plan's peak torque beside the streamed motion's (`rig::PreparedMotion`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Preflight {
     pub plan_peak_nm: f64,
@@ -112,6 +112,17 @@ pub struct Preflight {
 }
 
 impl Preflight {
+    pub fn of(p: &crate::rig::PreparedMotion) -> Preflight {
+        let s = p.prediction();
+        Preflight {
+            plan_peak_nm: s.plan.peak_nm,
+            streamed_peak_nm: s.streamed.peak_nm,
+            ratio: s.peak_ratio,
+            limit: p.ratio_limit(),
+            refusal: p.refusal().map(str::to_owned),
+        }
+    }
+
     /// "peak torque: plan 0.1785 N.m, streamed 0.1786 N.m, ratio 1.001 (limit 1.05)".
     pub fn text(&self) -> String {
         let mut s = format!(

@@ -18,7 +18,7 @@ use crate::plan::transfer::transfer_plan;
 use crate::plan::{Plan, PlanningError};
 use crate::profile::{Profile, TaskFile};
 use crate::record::{LogLevel, RecorderOptions};
-use crate::rig::{Rig, RigEvent, RigState};
+use crate::rig::{PreparedMotion, Rig, RigEvent, RigState};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -71,6 +71,8 @@ enum Link {
     Connected(Result<Opened, ConnectError>),
     /// An event of the rig of connection `generation` (older ones are stale).
     RigEvent(u64, RigEvent),
+    /// The records a plan will be streamed as (its preflight): the execution streams them.
+    Prepared(Arc<PreparedMotion>),
 }
 
 /// How often the session log's health is checked while connected.
@@ -126,6 +128,7 @@ pub fn spawn(
         last_refusal: None,
         next_log_check: tokio::time::Instant::now(),
         generation: 0,
+        prepared: None,
     };
     let handle = SessionHandle {
         tx,
@@ -157,6 +160,8 @@ struct Driver {
     next_log_check: tokio::time::Instant,
     /// Bumped at every connect and disconnect: events of older rigs are ignored.
     generation: u64,
+    /// The latest plan's preflight records (`Rig::execute_prepared` checks they are its).
+    prepared: Option<Arc<PreparedMotion>>,
 }
 
 impl Driver {
@@ -316,6 +321,7 @@ impl Driver {
                 self.feed(Event::Connected(Ok(held)));
             }
             Link::Connected(Err(e)) => self.feed(Event::Connected(Err(e))),
+            Link::Prepared(p) => self.prepared = Some(p),
             // The frames of a rig being let go (the disconnect's) are logged all the same.
             Link::RigEvent(_, RigEvent::Frame { tx, frame, at_s }) => {
                 self.log.frame(tx, &frame, at_s)
@@ -572,8 +578,9 @@ impl Driver {
                 Effect::Execute(plan) => {
                     self.log.execution_started(plan.plan());
                     let m = Manipulator::new(&self.opts.profile, plan.unlocked());
+                    let prepared = self.prepared.clone();
                     self.with_rig(move |rig| async move {
-                        let r = rig.execute(&plan).await;
+                        let r = rig.execute_prepared(&plan, prepared.as_deref()).await;
                         Event::Executed(r.map(|rep| Execution {
                             duration_s: rep.duration_s,
                             measured_peak_nm: rep.peak_measured_torque_nm,
@@ -626,26 +633,23 @@ impl Driver {
         let profile = self.opts.profile.clone();
         let tasks_dir = TaskFile::tasks_dir_of(&self.opts.profile_path);
         let planner = self.planner.clone();
+        let link = self.link_tx.clone();
         std::thread::spawn(move || {
             let result = match planner {
                 Some(p) => p(&sel),
                 None => super::optimiser::plan_selection(&profile, &tasks_dir, &sel, &cancel, &ev),
             };
-            let preflight = result.as_ref().ok().map(|plan| {
-                let p = crate::rig::preflight_prediction(&profile, plan).map(|(p, refusal)| {
-                    Preflight {
-                        plan_peak_nm: p.plan.peak_nm,
-                        streamed_peak_nm: p.streamed.peak_nm,
-                        ratio: p.peak_ratio,
-                        limit: profile.limits.streamed_torque_ratio_limit,
-                        refusal,
-                    }
-                });
-                (plan.cost.cost, p)
-            });
-            // First, so the console has it when it shows the plan.
-            if let Some((cost, p)) = preflight {
-                let _ = ev.send(Event::Preflight(cost, p));
+            if let Ok(plan) = &result {
+                let p = crate::rig::PreparedMotion::new(&profile, plan).map(Arc::new);
+                // First, so the console has it when it shows the plan; the driver keeps the
+                // records for the execution.
+                if let Ok(p) = &p {
+                    let _ = link.send(Link::Prepared(p.clone()));
+                }
+                let _ = ev.send(Event::Preflight(
+                    plan.cost.cost,
+                    p.map(|p| Preflight::of(&p)),
+                ));
             }
             let _ = ev.send(Event::Planned(result.map(Box::new)));
         });

@@ -76,7 +76,7 @@ pub struct Unreachable {
 }
 
 /// The geometry of one chain (fixed by the profile).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct ChainGeometry {
     /// a e(lambda_i): where guide i passes at delta = 0.
     pub guide_origin: [f64; 2],
@@ -90,7 +90,7 @@ pub(crate) struct ChainGeometry {
 }
 
 /// The manipulator: geometry, inertias and which prismatic axes are unlocked. Immutable.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Manipulator {
     pub(crate) chains: [ChainGeometry; CHAINS],
     unlocked: UnlockSet,

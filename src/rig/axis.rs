@@ -58,7 +58,7 @@ impl AxisUnits {
 }
 
 /// One axis of the rig.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct AxisConfig {
     pub name: String,
     pub node: NodeId,

@@ -323,7 +323,7 @@ pub struct Rig {
 }
 
 /// What the rig knows from the profile: axes, units, bus settings.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RigConfig {
     pub axes: [AxisConfig; 6],
     pub unlocked: UnlockSet,
@@ -557,6 +557,16 @@ impl Rig {
     /// motion is done or failed. Only a checked plan runs, and only on the lock pattern it
     /// was checked against.
     pub async fn execute(&self, plan: &CheckedPlan) -> Result<ExecutionReport, RigError> {
+        self.execute_prepared(plan, None).await
+    }
+
+    /// [`execute`](Self::execute) with the records `prepared` computed for it, where they
+    /// were prepared for this very plan on a rig configured as this one (else computed anew).
+    pub async fn execute_prepared(
+        &self,
+        plan: &CheckedPlan,
+        prepared: Option<&PreparedMotion>,
+    ) -> Result<ExecutionReport, RigError> {
         if plan.unlocked() != self.config.unlocked {
             let p = plan.plan();
             return Err(RigError::Refused(format!(
@@ -567,7 +577,13 @@ impl Rig {
                 self.config.unlocked
             )));
         }
-        let (spec, streamed) = self.predict(plan)?;
+        let (spec, streamed) = match prepared {
+            Some(p) if p.serves(plan.plan(), &self.config) => match &p.refusal {
+                Some(why) => return Err(RigError::Refused(format!("{}: {why}", p.spec.what))),
+                None => (p.spec.clone(), p.prediction),
+            },
+            _ => self.predict(plan)?,
+        };
         let start = plan.plan().start_position();
         let mut report = self
             .call(|reply| Cmd::Execute {
@@ -642,16 +658,57 @@ impl Rig {
     }
 }
 
-/// What `Rig::predict` will find for `plan` on a rig of `profile`, before connecting: the
-/// plan's torques beside the streamed motion's, and the refusal it would meet (the records
-/// depend only on the plan and the profile, so the preflight is the prediction the run gets).
-pub fn preflight_prediction(
-    profile: &Profile,
-    plan: &crate::plan::Plan,
-) -> Result<(StreamedPrediction, Option<String>), String> {
-    let c = RigConfig::new(profile, plan.unlocked).map_err(|e| e.to_string())?;
-    let spec = plan_trajectories(&c, plan).map_err(|e| RigError::from(e).to_string())?;
-    let p = streamed_prediction(&c.manipulator, &c, plan, &spec).map_err(|e| e.to_string())?;
-    let why = streamed::refusal(&p, c.streamed_torque_ratio_limit, c.torque_limit_nm);
-    Ok((p, why))
+/// A plan's motion computed once, before connecting: the records `plan` will be streamed as
+/// on a rig of the profile it was prepared with, the torques of the motion they make beside
+/// the plan's, and the refusal it will meet. The records depend only on the plan and the
+/// rig's configuration, so the preflight is the prediction the run gets, and
+/// [`Rig::execute_prepared`] streams these very records instead of computing them again.
+#[derive(Debug, Clone)]
+pub struct PreparedMotion {
+    config: RigConfig,
+    plan: crate::plan::Plan,
+    spec: MotionSpec,
+    prediction: StreamedPrediction,
+    refusal: Option<String>,
+}
+
+impl PreparedMotion {
+    /// What `Rig::predict` will find for `plan` on a rig of `profile`.
+    pub fn new(profile: &Profile, plan: &crate::plan::Plan) -> Result<PreparedMotion, String> {
+        let config = RigConfig::new(profile, plan.unlocked).map_err(|e| e.to_string())?;
+        let spec = plan_trajectories(&config, plan).map_err(|e| RigError::from(e).to_string())?;
+        let prediction = streamed_prediction(&config.manipulator, &config, plan, &spec)
+            .map_err(|e| e.to_string())?;
+        let refusal = streamed::refusal(
+            &prediction,
+            config.streamed_torque_ratio_limit,
+            config.torque_limit_nm,
+        );
+        Ok(PreparedMotion {
+            config,
+            plan: plan.clone(),
+            spec,
+            prediction,
+            refusal,
+        })
+    }
+
+    pub fn prediction(&self) -> &StreamedPrediction {
+        &self.prediction
+    }
+
+    /// The rig will refuse it: why.
+    pub fn refusal(&self) -> Option<&str> {
+        self.refusal.as_deref()
+    }
+
+    /// `limits.streamed_torque_ratio_limit` it was judged by.
+    pub fn ratio_limit(&self) -> f64 {
+        self.config.streamed_torque_ratio_limit
+    }
+
+    /// Prepared for this plan on a rig configured as `config`.
+    fn serves(&self, plan: &crate::plan::Plan, config: &RigConfig) -> bool {
+        self.plan == *plan && self.config == *config
+    }
 }

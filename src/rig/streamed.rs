@@ -307,4 +307,22 @@ mod tests {
             );
         }
     }
+
+    /// The execution streams the preflight's records only for the plan and rig configuration
+    /// they were computed for; for any other it computes its own.
+    #[test]
+    fn prepared_records_serve_only_their_plan_on_their_rig_configuration() {
+        let profile = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
+        let plans = table5_plans(&profile);
+        let (a, b) = (&plans[0].1, &plans[1].1);
+        let prepared = crate::rig::PreparedMotion::new(&profile, a).unwrap();
+        let cfg = RigConfig::new(&profile, a.unlocked).unwrap();
+        let spec = plan_trajectories(&cfg, a).unwrap();
+        assert_eq!(prepared.spec.axes, spec.axes);
+        assert!(prepared.serves(a, &cfg));
+        assert!(!prepared.serves(b, &RigConfig::new(&profile, b.unlocked).unwrap()));
+        let mut other = profile.clone();
+        other.limits.streamed_torque_ratio_limit = 1.2;
+        assert!(!prepared.serves(a, &RigConfig::new(&other, a.unlocked).unwrap()));
+    }
 }
