@@ -9,6 +9,7 @@ use crate::model::{
     JointMotionError, Manipulator, Workspace, joint_motion_torques, pose_of_joints,
 };
 use crate::plan::{Plan, TorqueAccumulator, TorqueFigures};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Where the streamed motion is evaluated: every millisecond (the plan's own density on the
@@ -159,10 +160,20 @@ pub(super) fn choose_streams(
     let mut best = score(&current(&pick, &options));
     for _round in 0..2 {
         for j in 0..6 {
-            for v in 1..options[j].len() {
-                let mut trial = pick;
-                trial[j] = if v == pick[j] { 0 } else { v };
-                let c = score(&current(&trial, &options));
+            // Every other option of axis j, scored on both cores, the least taken in order.
+            let trials: Vec<[usize; 6]> = (0..options[j].len())
+                .filter(|&v| v != pick[j])
+                .map(|v| {
+                    let mut trial = pick;
+                    trial[j] = v;
+                    trial
+                })
+                .collect();
+            let scores: Vec<f64> = trials
+                .par_iter()
+                .map(|trial| score(&current(trial, &options)))
+                .collect();
+            for (trial, c) in trials.into_iter().zip(scores) {
                 if c < best {
                     best = c;
                     pick = trial;

@@ -5,6 +5,7 @@ use super::axis::AxisConfig;
 use super::{MotionSpec, RigConfig, RigError};
 use crate::canopen::epos::{DrivePoint, DriveTrajectory, PVT_TIME_MAX_MS};
 use crate::plan::Plan;
+use rayon::prelude::*;
 
 /// An axis' trajectory cannot be streamed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -297,30 +298,25 @@ fn quantise_timed(
     };
     let qc_s_per_rpm = units.qc_per_motor_rev / 60.0;
     let nearest_weight = 1e-6;
-    let segment_cost = |t0: usize, t1: usize, c0: (i32, i32), c1: (i32, i32)| -> f64 {
-        let hn = (t1 - t0) as f64;
-        let h = hn / 1000.0;
-        let (a0, a1) = segment_end_accelerations(h, c0, c1, qc_s_per_rpm);
-        let d = a1 - a0;
-        let z = t0 as f64;
-        // sum over t of (a0 + d (t - t0) / hn - acc[t])^2, t = t0..t1.
-        let n = s0[t1] - s0[t0];
-        let st = (s1[t1] - s1[t0] - z * n) / hn;
-        let stt = (s2[t1] - s2[t0] - 2.0 * z * (s1[t1] - s1[t0]) + z * z * n) / (hn * hn);
-        let s_a = sa[t1] - sa[t0];
-        let s_as = (sat[t1] - sat[t0] - z * s_a) / hn;
-        let err = a0 * a0 * n + 2.0 * a0 * d * st + d * d * stt - 2.0 * (a0 * s_a + d * s_as)
-            + (saa[t1] - saa[t0]);
-        let dq = f64::from(c1.0) - nearest[t1].0;
-        let dv = (f64::from(c1.1) - nearest[t1].1) * qc_s_per_rpm * h;
-        let tie = nearest_weight * (dq * dq + dv * dv) * 36.0 / (h * h * h * h);
-        err.max(0.0) / 1000.0 + h * tie
-    };
     // best[t][j]: least cost of a path 0..t ending in candidate j of time t; from: (t0, j0).
     let cands: Vec<Vec<(i32, i32)>> = (0..=end).map(candidates).collect();
     let mut best: Vec<Vec<f64>> = cands.iter().map(|c| vec![f64::INFINITY; c.len()]).collect();
     let mut from: Vec<Vec<(usize, usize)>> = cands.iter().map(|c| vec![(0, 0); c.len()]).collect();
     best[0][0] = 0.0;
+    // A segment's end accelerations are linear in its records: a0 = A0(c0) + B0(c1), a1 =
+    // A1(c0) + B1(c1) (see `segment_end_accelerations`), and its error is a quadratic form in
+    // (a0, a1) whose coefficients depend only on (t0, t1). So each pair of times costs 4 x 9
+    // terms and a quadratic per pair of records, not the spline of every pair.
+    let ends = |c: &[(i32, i32)], h: f64, m_from: f64, m_to: f64, sign: f64| -> Vec<[f64; 2]> {
+        let k = qc_s_per_rpm * h / (h * h);
+        c.iter()
+            .map(|&(q, v)| {
+                let (q, v) = (f64::from(q), f64::from(v));
+                let six_q = sign * 6.0 * q / (h * h);
+                [six_q - m_from * k * v, -six_q + m_to * k * v]
+            })
+            .collect()
+    };
     for t1 in 1..=end {
         if t1 != end && t1 % step != offset {
             continue;
@@ -335,13 +331,37 @@ fn quantise_timed(
             if (t0 != 0 && t0 % step != offset) || best[t0].iter().all(|c| c.is_infinite()) {
                 continue;
             }
+            let hn = (t1 - t0) as f64;
+            let h = hn / 1000.0;
+            // [A0, A1] of each record at t0 and [B0, B1] of each at t1.
+            let from_t0 = ends(&cands[t0], h, 4.0, 2.0, -1.0);
+            let to_t1 = ends(&cands[t1], h, 2.0, 4.0, 1.0);
+            // sum over t = t0..t1 of (a0 + (a1 - a0) (t - t0) / hn - acc[t])^2, weighted:
+            // p a0^2 + 2 q a0 a1 + r a1^2 - 2 u a0 - 2 v a1 + saa.
+            let z = t0 as f64;
+            let n = s0[t1] - s0[t0];
+            let st = (s1[t1] - s1[t0] - z * n) / hn;
+            let stt = (s2[t1] - s2[t0] - 2.0 * z * (s1[t1] - s1[t0]) + z * z * n) / (hn * hn);
+            let s_a = sa[t1] - sa[t0];
+            let s_as = (sat[t1] - sat[t0] - z * s_a) / hn;
+            let (p, q, r) = (n - 2.0 * st + stt, st - stt, stt);
+            let (u, v) = (s_a - s_as, s_as);
+            let s_aa = saa[t1] - saa[t0];
             for (j1, &c1) in cands[t1].iter().enumerate() {
-                for (j0, &c0) in cands[t0].iter().enumerate() {
+                let dq = f64::from(c1.0) - nearest[t1].0;
+                let dv = (f64::from(c1.1) - nearest[t1].1) * qc_s_per_rpm * h;
+                let tie = h * nearest_weight * (dq * dq + dv * dv) * 36.0 / (h * h * h * h);
+                let [b0, b1] = to_t1[j1];
+                for (j0, &[a0_, a1_]) in from_t0.iter().enumerate() {
                     let b = best[t0][j0];
                     if b.is_infinite() {
                         continue;
                     }
-                    let c = b + segment_cost(t0, t1, c0, c1);
+                    let (a0, a1) = (a0_ + b0, a1_ + b1);
+                    let err = p * a0 * a0 + 2.0 * q * a0 * a1 + r * a1 * a1
+                        - 2.0 * (u * a0 + v * a1)
+                        + s_aa;
+                    let c = b + err.max(0.0) / 1000.0 + tie;
                     if c < best[t1][j1] {
                         best[t1][j1] = c;
                         from[t1][j1] = (t0, j0);
@@ -443,8 +463,14 @@ pub fn plan_trajectories(rig: &RigConfig, plan: &Plan) -> Result<MotionSpec, Tra
             continue;
         }
         let samples: Vec<Sample> = per_ms.iter().map(|k| k[j]).collect();
-        for &v in &variants {
-            options[j].push(build(axis, quantise_timed(axis, &samples, window, v)?)?);
+        // The roundings are independent: on both cores, their results (errors too) taken in
+        // the variants' order, so the records do not depend on the threads.
+        let built: Vec<_> = variants
+            .par_iter()
+            .map(|&v| build(axis, quantise_timed(axis, &samples, window, v)?))
+            .collect();
+        for b in built {
+            options[j].push(b?);
         }
     }
     let axes = super::streamed::choose_streams(rig, plan, options, duration_ms);
