@@ -194,7 +194,11 @@ impl Driver {
                     self.next_log_check = tokio::time::Instant::now() + LOG_WATCH;
                     self.check_log();
                 }
-                Some(link) = link_rx.recv() => self.on_link(link),
+                // Frames come at thousands a second and change nothing a watcher sees: only
+                // recorded, no snapshot (a snapshot clones the console).
+                Some(link) = link_rx.recv() => if !self.on_link(link) {
+                    continue;
+                },
                 _ = async { tokio::time::sleep_until(jog_deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if jog_deadline.is_some() => {
                     self.jog_deadline = None;
                     self.end_jog(JogEnd::DeadMan);
@@ -286,7 +290,8 @@ impl Driver {
         })
     }
 
-    fn on_link(&mut self, link: Link) {
+    /// Handle `link`; false where nothing a snapshot shows changed.
+    fn on_link(&mut self, link: Link) -> bool {
         match link {
             Link::Connected(Ok(Opened { rig, keep_alive })) => {
                 // Forward the rig's events for as long as it lives.
@@ -321,12 +326,16 @@ impl Driver {
                 self.feed(Event::Connected(Ok(held)));
             }
             Link::Connected(Err(e)) => self.feed(Event::Connected(Err(e))),
-            Link::Prepared(p) => self.prepared = Some(p),
+            Link::Prepared(p) => {
+                self.prepared = Some(p);
+                return false;
+            }
             // The frames of a rig being let go (the disconnect's) are logged all the same.
             Link::RigEvent(_, RigEvent::Frame { tx, frame, at_s }) => {
-                self.log.frame(tx, &frame, at_s)
+                self.log.frame(tx, &frame, at_s);
+                return false;
             }
-            Link::RigEvent(generation, _) if generation != self.generation => {}
+            Link::RigEvent(generation, _) if generation != self.generation => return false,
             Link::RigEvent(_, ev) => match ev {
                 RigEvent::Sample(j) => self.feed(Event::Joints(JointView {
                     t_s: j.t_s,
@@ -351,7 +360,7 @@ impl Driver {
                     self.log.rig_fault(&f);
                     self.feed(Event::Fault(f.reason.clone()))
                 }
-                RigEvent::Frame { .. } => {}
+                RigEvent::Frame { .. } => return false,
                 RigEvent::State(RigState::Disconnected) => {
                     if self.rig.take().is_some() {
                         self.keep_alive = None;
@@ -362,9 +371,10 @@ impl Driver {
                 RigEvent::Progress { t_s, total_s } => {
                     self.feed(Event::MotionProgress(MotionProgress { t_s, total_s }))
                 }
-                RigEvent::State(_) | RigEvent::Stopped { .. } => {}
+                RigEvent::State(_) | RigEvent::Stopped { .. } => return false,
             },
         }
+        true
     }
 
     /// An outcome for the console: recorded, logged, applied, its effects carried out.

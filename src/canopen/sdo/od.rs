@@ -2,8 +2,9 @@
 //! value bytes (little-endian, CiA 301 §7.1.2), data type, access, PDO mappability.
 
 use super::AbortCode;
-use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::fmt;
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// CiA 301 §7.1.2 data types the drives use. Fixed-size types have a byte size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -140,17 +141,40 @@ impl OdError {
 /// stored) with (index, sub, new bytes). Returning an abort code rejects the write.
 pub type WriteHook = Box<dyn FnMut(u16, u8, &[u8]) -> Result<(), AbortCode> + Send>;
 
+/// The hash of an (index, sub) key: the 24 bits themselves, spread by one multiply. A
+/// simulated drive reads and writes a dozen objects every millisecond; SipHash (or a
+/// B-tree's search) would be most of the simulator's time.
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 << 8) | u64::from(b);
+        }
+    }
+    fn write_u16(&mut self, v: u16) {
+        self.0 = (self.0 << 16) | u64::from(v);
+    }
+    fn write_u8(&mut self, v: u8) {
+        self.0 = (self.0 << 8) | u64::from(v);
+    }
+    fn finish(&self) -> u64 {
+        self.0.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+    }
+}
+
 /// (index, sub) → [`Entry`].
 #[derive(Default)]
 pub struct ObjectDictionary {
-    entries: BTreeMap<(u16, u8), Entry>,
+    entries: HashMap<(u16, u8), Entry, BuildHasherDefault<KeyHasher>>,
     hook: Option<WriteHook>,
 }
 
 impl fmt::Debug for ObjectDictionary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("ObjectDictionary")
-            .field("entries", &self.entries)
+            .field("entries", &self.iter().collect::<Vec<_>>())
             .field("hook", &self.hook.is_some())
             .finish()
     }
@@ -193,22 +217,28 @@ impl ObjectDictionary {
 
     /// Every entry, in (index, sub) order.
     pub fn iter(&self) -> impl Iterator<Item = ((u16, u8), &Entry)> {
-        self.entries.iter().map(|(&k, e)| (k, e))
+        let mut all: Vec<_> = self.entries.iter().map(|(&k, e)| (k, e)).collect();
+        all.sort_unstable_by_key(|&(k, _)| k);
+        all.into_iter()
     }
 
     pub fn has_object(&self, index: u16) -> bool {
-        self.entries
-            .range((index, 0)..=(index, u8::MAX))
-            .next()
-            .is_some()
+        self.entries.keys().any(|&(i, _)| i == index)
+    }
+
+    /// Why (index, sub) is not there.
+    fn missing(&self, index: u16, sub: u8) -> OdError {
+        if self.has_object(index) {
+            OdError::NoSubindex { index, sub }
+        } else {
+            OdError::NoObject { index }
+        }
     }
 
     fn lookup(&self, index: u16, sub: u8) -> Result<&Entry, OdError> {
-        match self.entries.get(&(index, sub)) {
-            Some(e) => Ok(e),
-            None if self.has_object(index) => Err(OdError::NoSubindex { index, sub }),
-            None => Err(OdError::NoObject { index }),
-        }
+        self.entries
+            .get(&(index, sub))
+            .ok_or_else(|| self.missing(index, sub))
     }
 
     /// The raw value, local access (ignores the access type).
@@ -219,8 +249,30 @@ impl ObjectDictionary {
     /// Replaces the raw value, local access (no access check, no hook); the length must
     /// match a fixed-size type.
     pub fn set_raw(&mut self, index: u16, sub: u8, value: &[u8]) -> Result<(), OdError> {
-        self.lookup(index, sub)?;
-        let e = self.entries.get_mut(&(index, sub)).expect("looked up");
+        self.set_checked(index, sub, None, value)
+    }
+
+    /// [`set_raw`](Self::set_raw), of an entry of type `dt` where one is given: one look-up.
+    fn set_checked(
+        &mut self,
+        index: u16,
+        sub: u8,
+        dt: Option<DataType>,
+        value: &[u8],
+    ) -> Result<(), OdError> {
+        let Some(e) = self.entries.get_mut(&(index, sub)) else {
+            return Err(self.missing(index, sub));
+        };
+        if let Some(dt) = dt
+            && e.data_type != dt
+        {
+            return Err(OdError::TypeMismatch {
+                index,
+                sub,
+                actual: e.data_type,
+                requested: dt,
+            });
+        }
         if let Some(n) = e.data_type.size()
             && n != value.len()
         {
@@ -259,16 +311,7 @@ impl ObjectDictionary {
     }
 
     fn set_typed(&mut self, index: u16, sub: u8, dt: DataType, b: &[u8]) -> Result<(), OdError> {
-        let e = self.lookup(index, sub)?;
-        if e.data_type != dt {
-            return Err(OdError::TypeMismatch {
-                index,
-                sub,
-                actual: e.data_type,
-                requested: dt,
-            });
-        }
-        self.set_raw(index, sub, b)
+        self.set_checked(index, sub, Some(dt), b)
     }
 
     typed!(get_u8, set_u8, u8, DataType::U8, 1);
