@@ -158,8 +158,15 @@ pub(super) fn choose_streams(
         std::array::from_fn(|j| options[j].get(pick[j]).cloned())
     };
     let mut best = score(&current(&pick, &options));
+    // An axis whose options were scored against the others' present picks would score the
+    // same again: skipped (so a second round costs only what the first changed).
+    let mut changes = 0usize;
+    let mut scored_at: [Option<usize>; 6] = [None; 6];
     for _round in 0..2 {
         for j in 0..6 {
+            if scored_at[j] == Some(changes) {
+                continue;
+            }
             // Every other option of axis j, scored on both cores, the least taken in order.
             let trials: Vec<[usize; 6]> = (0..options[j].len())
                 .filter(|&v| v != pick[j])
@@ -173,12 +180,17 @@ pub(super) fn choose_streams(
                 .par_iter()
                 .map(|trial| score(&current(trial, &options)))
                 .collect();
+            let was = pick;
             for (trial, c) in trials.into_iter().zip(scores) {
                 if c < best {
                     best = c;
                     pick = trial;
                 }
             }
+            if pick != was {
+                changes += 1;
+            }
+            scored_at[j] = Some(changes);
         }
     }
     std::array::from_fn(|j| {
