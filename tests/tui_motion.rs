@@ -324,3 +324,71 @@ fn q_quits_and_is_in_the_footer_of_every_view_at_every_size() {
     let idle = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
     assert_eq!(app.on_key(ch('q'), &idle), vec![Command::Quit]);
 }
+
+#[test]
+fn every_footer_fits_its_width_in_whole_entries_and_names_the_rig_keys_that_apply_now() {
+    let footer = |app: &App, snap: &Snapshot, w: u16, h: u16| -> String {
+        let s = capture(app, snap, w, h);
+        s.lines().last().unwrap_or("").trim_end().to_string()
+    };
+    // An entry cut at the edge would end in a fragment: the last word is a whole hint's.
+    let mut last_words: Vec<&str> = KEYMAP
+        .iter()
+        .filter_map(|b| b.hint.split_whitespace().last())
+        .collect();
+    last_words.extend(["e-stop", "quit", "help", "command"]);
+    let planned = bench::demo_snapshot(&profile(), Path::new("profiles/tasks")).unwrap();
+    let mut executing = at_start();
+    executing.console.state = State::Executing;
+    let mut faulted = at_start();
+    faulted.console.state = State::Faulted;
+    let states = [
+        ("ready", at_start()),
+        ("planned", planned),
+        ("executing", executing),
+        ("faulted", faulted),
+    ];
+    let mut app = app();
+    for (w, h) in [(40, 12), (80, 24), (120, 30), (200, 60)] {
+        for v in View::ALL {
+            app.view = v;
+            for (name, snap) in &states {
+                let f = footer(&app, snap, w, h);
+                let last = f.split_whitespace().last().unwrap_or("");
+                assert!(
+                    last_words.contains(&last),
+                    "{v:?} {name} at {w}x{h}: cut footer `{f}`"
+                );
+                assert!(f.chars().count() <= w as usize, "{f}");
+            }
+        }
+    }
+    // The rig's keys in the Execution view: those that apply in the state, at 80 columns.
+    app.view = View::Execution;
+    let f = |snap: &Snapshot| footer(&app, snap, 80, 24);
+    let ready = f(&states[0].1);
+    for want in ["q quit", "h home", "g start", "e execute"] {
+        assert!(ready.contains(want), "{want}: {ready}");
+    }
+    assert!(
+        !ready.contains("c connect") && !ready.contains("x stop"),
+        "{ready}"
+    );
+    let planned = f(&states[1].1);
+    assert!(planned.contains("c connect"), "{planned}");
+    assert!(
+        !planned.contains("e execute") && !planned.contains("d disconnect"),
+        "{planned}"
+    );
+    let executing = f(&states[2].1);
+    assert!(executing.contains("x stop"), "{executing}");
+    assert!(
+        !executing.contains("e execute") && !executing.contains("h home"),
+        "{executing}"
+    );
+    let faulted = f(&states[3].1);
+    assert!(
+        faulted.contains("R reset") && !faulted.contains("g start"),
+        "{faulted}"
+    );
+}

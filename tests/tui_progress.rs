@@ -230,10 +230,11 @@ fn after_the_run_scrubbing_shows_what_was_measured_beside_the_prediction_over_th
             .unwrap_or_else(|| panic!("no {name} row:\n{s}"))
             .to_string()
     };
+    // delta1 in the force its screw pushes with: -0.015 N.m x 2 pi / 0.01 m = -9.4 N.
     for (k, theta1, delta1) in [
-        (0, "+0.000", "+0.000"),
-        (300, "+0.030", "-0.015"),
-        (1000, "+0.100", "-0.050"),
+        (0, "+0.000 N.m", "+0.0 N"),
+        (300, "+0.030 N.m", "-9.4 N"),
+        (1000, "+0.100 N.m", "-31.4 N"),
     ] {
         app.scrub = k;
         let s = capture(&app, &snap, 100, 30);
@@ -246,7 +247,8 @@ fn after_the_run_scrubbing_shows_what_was_measured_beside_the_prediction_over_th
             line_of(&s, "delta1").contains(&format!("meas {delta1}")),
             "{k}: {s}"
         );
-        assert!(s.contains("tau(t) N.m: plan, dots last run"), "{s}");
+        assert!(s.contains("tau(t) N.m, dots: run"), "{s}");
+        assert!(s.contains("F(t) N, dots: run"), "{s}");
     }
     // A new plan is not the run's: the live joints again.
     let mut other = (**snap.console.plan.as_ref().unwrap()).clone();
@@ -255,5 +257,88 @@ fn after_the_run_scrubbing_shows_what_was_measured_beside_the_prediction_over_th
     app.scrub = 1000;
     let s = capture(&app, &snap, 100, 30);
     assert!(!s.contains("last run"), "{s}");
-    assert!(line_of(&s, "theta1").contains("meas +0.000"), "{s}");
+    assert!(line_of(&s, "theta1").contains("meas +0.000 N.m"), "{s}");
+}
+
+#[test]
+fn after_the_run_the_workspace_view_scrubs_the_measured_poses_beside_the_planned_ones() {
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    use pkmctl::console::JointView;
+    let key = |code| KeyEvent::new(code, KeyModifiers::NONE);
+    let mut snap = ready(true);
+    let plan = snap.console.plan.clone().unwrap();
+    let c = &mut snap.console;
+    c.command(&pkmctl::console::Command::Execute).unwrap();
+    // The rig's feedback every 10 ms of plan time: on the plan to 0.5 s, then theta1 10 mrad
+    // behind it.
+    let n = plan.trace.t_s.len();
+    for k in (0..n).step_by(10) {
+        let t = plan.t_s(k);
+        let mut position = plan.position(k);
+        if t > 0.5 {
+            position[0] -= 0.01;
+        }
+        c.event(Event::Joints(JointView {
+            t_s: 40.0 + t,
+            t_plan_s: Some(t),
+            position,
+            ..c.joints
+        }));
+    }
+    // Done: the rig stands where the run ended, its live pose the end's.
+    c.state = State::Done;
+    c.joints.t_plan_s = None;
+    let mut app = app();
+    app.on_key(key(KeyCode::F(3)), &snap);
+    assert_eq!(app.view, View::Workspace);
+    let task = app.task(&plan.task).unwrap().clone();
+    // "x 0.1234 y -0.0567 m" and "plan x 0.1234 y -0.0567": the numbers of a side line.
+    let numbers = |s: &str, start: &str| -> Vec<f64> {
+        let l = line_with(s, start);
+        l[l.find(start).unwrap() + start.len()..]
+            .split(|ch: char| ch == '│' || ch.is_whitespace())
+            .filter_map(|w| w.parse().ok())
+            .collect()
+    };
+    let off_mm = |s: &str| numbers(s, "off the plan")[0];
+    // At the start (Home): the measured start, not where the rig stands now.
+    app.on_key(key(KeyCode::Home), &snap);
+    let s = capture(&app, &snap, 100, 30);
+    assert!(s.contains("at last run 0.000 s (0)"), "{s}");
+    let start = task.at(0.0).x;
+    let xy = numbers(&s, "│x ");
+    assert!(
+        (xy[0] - start[0]).abs() < 2e-4 && (xy[1] - start[1]).abs() < 2e-4,
+        "{xy:?} vs {start:?}:\n{s}"
+    );
+    assert!(off_mm(&s) < 0.01, "{s}");
+    assert!(s.contains("measured path of the run"), "{s}");
+    // Scrubbed by keys to 0.3 s: still on the plan.
+    for _ in 0..3 {
+        app.on_key(key(KeyCode::PageDown), &snap);
+    }
+    let s = capture(&app, &snap, 100, 30);
+    assert!(s.contains("at last run 0.300 s (300)"), "{s}");
+    assert!(off_mm(&s) < 0.01, "{s}");
+    let planned = numbers(&s, "plan x");
+    let want = task.at(0.3).x;
+    assert!(
+        (planned[0] - want[0]).abs() < 2e-4 && (planned[1] - want[1]).abs() < 2e-4,
+        "{planned:?} vs {want:?}:\n{s}"
+    );
+    // Past 0.5 s the measured pose leaves the planned one (theta1 10 mrad behind).
+    app.on_key(key(KeyCode::End), &snap);
+    let s = capture(&app, &snap, 100, 30);
+    assert!(s.contains("at last run 1.000 s (1000)"), "{s}");
+    assert!(off_mm(&s) > 0.5, "{s}");
+    let end_measured = numbers(&s, "│x ");
+    let end_planned = numbers(&s, "plan x");
+    assert!((end_measured[0] - end_planned[0]).abs() > 1e-4, "{s}");
+    // A new plan is not the run's: the live joints again.
+    let mut other = (*plan).clone();
+    other.x[0] += 1e-6;
+    snap.console.plan = Some(std::sync::Arc::new(other));
+    let s = capture(&app, &snap, 100, 30);
+    assert!(s.contains("at measured joints"), "{s}");
+    assert!(!s.contains("off the plan"), "{s}");
 }

@@ -152,3 +152,66 @@ fn the_axes_table_gives_the_prismatic_axes_force_in_newton_beside_the_motor_torq
     let after_tau = &theta1[theta1.find("0.050").unwrap() + 5..];
     assert!(after_tau.trim_start().starts_with("rad"), "{theta1}");
 }
+
+#[test]
+fn the_torque_view_gives_prismatic_axes_in_newton_and_revolute_axes_in_newton_metre() {
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    let p = profile();
+    let mut snap = bench::demo_snapshot(&p, Path::new("profiles/tasks")).unwrap();
+    let c = &mut snap.console;
+    c.connected = true;
+    c.rig_unlocked = Some(pkmctl::model::UnlockSet::ALL);
+    c.joints.torque_nm = [0.05, 0.0, 0.0, 0.02, -0.01, 0.0];
+    let plan = c.plan.clone().unwrap();
+    let force = |tau: f64| tau * 2.0 * std::f64::consts::PI / p.transmission.screw_lead_m;
+    let mut app = app(true);
+    app.on_key(KeyEvent::new(KeyCode::F(4), KeyModifiers::NONE), &snap);
+    assert_eq!(app.view, View::Torque);
+    app.scrub = 300;
+    for (w, h) in [(80, 24), (160, 48)] {
+        let s = capture(&app, &snap, w, h);
+        let row = |name: &str| -> String {
+            s.lines()
+                .find(|l| l.contains(name) && l.contains("pred"))
+                .unwrap_or_else(|| panic!("no {name} row at {w}x{h}:\n{s}"))
+                .to_string()
+        };
+        for (j, name) in plan.joint_names.iter().enumerate() {
+            let tau = plan.trace.tau_nm[300][j];
+            let r = row(name);
+            if name.starts_with("delta") {
+                // The screw's force (eq. 22), never a torque unit.
+                assert!(r.contains(&format!("pred {:+.1}", force(tau))), "{r}");
+                assert!(r.trim_end_matches('│').trim_end().ends_with(" N"), "{r}");
+                assert!(!r.contains("N.m"), "{r}");
+            } else {
+                assert!(r.contains(&format!("pred {tau:+.3}")), "{r}");
+                assert!(r.contains(" N.m"), "{r}");
+            }
+        }
+        // Measured beside predicted in the same unit.
+        assert!(
+            row("delta1").contains(&format!("meas {:+.1} N", force(0.02))),
+            "{s}"
+        );
+        assert!(row("theta1").contains("meas +0.050 N.m"), "{s}");
+        // The scale lines: N.m for theta, N for delta; the plan's lines of each in their own
+        // chart.
+        let scale = |who: &str| {
+            s.lines()
+                .find(|l| l.contains(&format!("│{who} ±")))
+                .unwrap_or_else(|| panic!("no {who} scale at {w}x{h}:\n{s}"))
+                .to_string()
+        };
+        let nominal = p.motor.nominal_torque_nm;
+        assert!(scale("theta").contains(" N.m "), "{s}");
+        let delta = scale("delta");
+        assert!(!delta.contains("N.m"), "{delta}");
+        assert!(
+            delta.contains(&format!("nominal {:.0}", force(nominal))),
+            "{delta}"
+        );
+        assert!(s.contains("tau(t) N.m, theta"), "{s}");
+        assert!(s.contains("F(t) N, delta"), "{s}");
+    }
+}

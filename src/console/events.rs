@@ -161,10 +161,14 @@ impl Console {
                 if let (State::Executing, Some(t), Some(run)) =
                     (self.state, j.t_plan_s, self.measured_run.as_mut())
                     && t.is_finite()
-                    && run.samples.last().is_none_or(|s| t > s.0)
+                    && run.samples.last().is_none_or(|s| t > s.t_plan_s)
                     && run.samples.len() < super::MeasuredRun::MAX_SAMPLES
                 {
-                    run.samples.push((t, j.torque_nm));
+                    run.samples.push(super::MeasuredSample {
+                        t_plan_s: t,
+                        torque_nm: j.torque_nm,
+                        position: j.position,
+                    });
                 }
                 self.joints = j;
             }

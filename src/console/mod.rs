@@ -29,8 +29,8 @@ pub use command::{
     parse_command,
 };
 pub use effects::{
-    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MeasuredRun, MotionProgress,
-    ParetoSweep, PlatformJogError, Preflight,
+    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MeasuredRun, MeasuredSample,
+    MotionProgress, ParetoSweep, PlatformJogError, Preflight,
 };
 pub use events::move_to_start_text;
 pub use preview::MotionPreview;

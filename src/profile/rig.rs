@@ -160,6 +160,13 @@ pub struct Transmission {
     pub screw_lead_m: f64,
 }
 
+impl Transmission {
+    /// Eq. 22: the guide's axial force (N) a prismatic motor's torque (N.m) pushes with.
+    pub fn axial_force_n(&self, tau_nm: f64) -> f64 {
+        tau_nm * std::f64::consts::TAU / self.screw_lead_m
+    }
+}
+
 /// Eq. 26/31: weights and normalisers of the cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

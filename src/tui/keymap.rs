@@ -212,7 +212,7 @@ pub const KEYMAP: &[Binding] = &[
         scope: Scope::Global,
         action: Action::Reset,
         help: "reset after an e-stop or a fault",
-        hint: "",
+        hint: "reset",
     },
     Binding {
         keys: &[Code(KeyCode::Tab)],

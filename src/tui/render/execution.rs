@@ -38,7 +38,6 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     if units {
         head.push("units");
     }
-    let to_force = 2.0 * std::f64::consts::PI / c.profile.transmission.screw_lead_m;
     let header = Row::new(head).style(theme.title());
     let mut rows = Vec::new();
     for (ti, target) in JOG_TARGETS.iter().enumerate() {
@@ -89,7 +88,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 }
                 if wide {
                     cells.push(Cell::from(if i >= 3 && live {
-                        num(j.torque_nm[i] * to_force, 1)
+                        num(c.profile.transmission.axial_force_n(j.torque_nm[i]), 1)
                     } else {
                         String::new()
                     }));

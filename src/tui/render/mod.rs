@@ -3,6 +3,7 @@
 //! footer, overlays) is here.
 
 mod execution;
+mod footer;
 mod help;
 mod optimisation;
 mod setup;
@@ -11,7 +12,6 @@ mod torque;
 mod workspace;
 
 use super::app::{App, View};
-use super::keymap::{self, KEYMAP, Scope};
 use super::theme::Theme;
 use crate::console::State;
 use crate::console::session::Snapshot;
@@ -80,7 +80,7 @@ pub fn draw(frame: &mut Frame, app: &App, snap: &Snapshot) {
         status::draw_gauge(frame, gauge_area, g, &theme);
     }
     status::draw_status(frame, status, app, snap, &theme);
-    draw_footer(frame, footer, app, &theme);
+    footer::draw_footer(frame, footer, app, snap, &theme);
     if app.help {
         help::draw_help(frame, area, app, &theme);
     }
@@ -171,72 +171,6 @@ fn draw_banner(frame: &mut Frame, area: Rect, state: State, reason: &str, theme:
             .wrap(Wrap { trim: true }),
         area,
     );
-}
-
-/// The `:` line while open (with the parse error's column marked), else key hints.
-fn draw_footer(frame: &mut Frame, area: Rect, app: &App, theme: &Theme) {
-    if let Some(cl) = &app.command_line {
-        let mut spans = vec![
-            Span::styled(":", theme.title()),
-            Span::raw(cl.buffer.clone()),
-        ];
-        if let Some(e) = &cl.error {
-            spans.push(Span::styled(
-                format!("  ^ column {}: {}", e.column, e.message),
-                theme.bad(),
-            ));
-        } else if let Some(h) = &cl.hint {
-            spans.push(Span::styled(format!("  Tab: {h}"), theme.dim()));
-        }
-        frame.render_widget(Paragraph::new(Line::from(spans)), area);
-        if let Some(e) = &cl.error {
-            // Underline the offending column in place.
-            let x = area.x.saturating_add(e.column as u16);
-            if x < area.right() && area.height > 0 {
-                let cell = &mut frame.buffer_mut()[(x, area.y)];
-                cell.set_style(theme.bad().add_modifier(Modifier::UNDERLINED));
-            }
-        }
-        let cx = area
-            .x
-            .saturating_add(1 + cl.buffer.chars().count() as u16)
-            .min(area.right().saturating_sub(1));
-        frame.set_cursor_position((cx, area.y));
-        return;
-    }
-    // e-stop and quit first: they are on screen at every width.
-    let mut spans = vec![
-        Span::styled("Space", theme.bad()),
-        Span::raw(" e-stop  "),
-        Span::styled("q", theme.title()),
-        Span::raw(" quit  "),
-        Span::styled("?", theme.title()),
-        Span::raw(" help  "),
-        Span::styled(":", theme.title()),
-        Span::raw(" command  "),
-    ];
-    // View keys, those with one hint merged: "1/2/3 axes"; in the rig's views the global
-    // rig keys too.
-    let rig_view = keymap::RIG_FOOTER_VIEWS.contains(&app.view);
-    let mut hints: Vec<(&str, Vec<String>)> = Vec::new();
-    for b in KEYMAP.iter().filter(|b| {
-        let here = match b.scope {
-            Scope::Global => rig_view,
-            Scope::Views(_) => b.scope.applies(app.view),
-        };
-        here && !b.hint.is_empty()
-    }) {
-        let k = b.keys[0].label();
-        match hints.iter_mut().find(|(h, _)| *h == b.hint) {
-            Some((_, ks)) => ks.push(k),
-            None => hints.push((b.hint, vec![k])),
-        }
-    }
-    for (h, ks) in hints {
-        spans.push(Span::styled(ks.join("/"), theme.title()));
-        spans.push(Span::raw(format!(" {h}  ")));
-    }
-    frame.render_widget(Paragraph::new(Line::from(spans)), area);
 }
 
 pub(crate) fn centered(area: Rect, w: u16, h: u16) -> Rect {

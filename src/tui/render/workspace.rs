@@ -1,7 +1,7 @@
 //! Workspace: the machine to scale on a braille canvas (guides with their strokes, arms A-B-C,
 //! the platform, the task path) and where kappa exceeds its limit for the current delta.
 
-use super::torque::sample_index;
+use super::torque::{finished_run, sample_index};
 use super::{block, num};
 use crate::console::session::Snapshot;
 use crate::model::Manipulator;
@@ -25,6 +25,42 @@ const GRID: (usize, usize) = (64, 40);
 struct Shown {
     config: Option<Configuration>,
     source: String,
+    /// After a run, scrubbed: the planned pose at that time beside the measured one, and the
+    /// platform's measured path over the whole run.
+    planned: Option<Configuration>,
+    measured_path: Vec<(f64, f64)>,
+}
+
+/// The platform path the run's measured joints put it on (forward kinematics of at most
+/// `n` samples, each from the planned pose at its time).
+fn measured_path(
+    m: &Manipulator,
+    run: &crate::console::MeasuredRun,
+    task: Option<&crate::model::Task>,
+    n: usize,
+) -> Vec<(f64, f64)> {
+    let len = run.samples.len();
+    let stride = len.div_ceil(n.max(1)).max(1);
+    let mut last = None;
+    run.samples
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % stride == 0 || *i + 1 == len)
+        .filter_map(|(_, s)| {
+            let guess = task.map(|t| t.at(s.t_plan_s).x).or(last)?;
+            let x = forward_kinematics(m, theta_of(&s.position), delta_of(&s.position), guess)?;
+            last = Some(x);
+            Some((x[0], x[1]))
+        })
+        .collect()
+}
+
+fn theta_of(q: &[f64; 6]) -> [f64; 3] {
+    [q[0], q[1], q[2]]
+}
+
+fn delta_of(q: &[f64; 6]) -> [f64; 3] {
+    [q[3], q[4], q[5]]
 }
 
 fn shown(app: &App, snap: &Snapshot, m: &Manipulator) -> Shown {
@@ -45,13 +81,38 @@ fn shown(app: &App, snap: &Snapshot, m: &Manipulator) -> Shown {
             "task start, locked deltas".to_string(),
         ),
     };
+    // After the run of this plan: where its measured joints were at the scrubbed plan time
+    // (not the live pose, where the rig now stands), beside the planned pose.
+    if let (Some(run), Some(p)) = (finished_run(c, c.plan.as_deref()), c.plan.as_deref())
+        && !p.trace.t_s.is_empty()
+    {
+        let k = sample_index(app, snap, p);
+        let task = app.task(&p.task);
+        let planned = plan_pose.and_then(|x| configuration(m, x, plan_delta));
+        let config = run.at(p.t_s(k)).and_then(|s| {
+            let delta = delta_of(&s.position);
+            let guess = plan_pose.unwrap_or([0.0, 0.0, 0.0]);
+            forward_kinematics(m, theta_of(&s.position), delta, guess)
+                .and_then(|x| configuration(m, x, delta))
+        });
+        let found = if config.is_some() {
+            ""
+        } else {
+            ", no pose found"
+        };
+        return Shown {
+            config,
+            source: format!("last run {} s ({k}){found}", num(p.t_s(k), 3)),
+            planned,
+            measured_path: measured_path(m, run, task, 100),
+        };
+    }
     if c.connected {
         let j = &c.joints;
-        let theta = [j.position[0], j.position[1], j.position[2]];
-        let delta = [j.position[3], j.position[4], j.position[5]];
+        let delta = delta_of(&j.position);
         let guess = plan_pose.unwrap_or([0.0, 0.0, 0.0]);
-        let config =
-            forward_kinematics(m, theta, delta, guess).and_then(|x| configuration(m, x, delta));
+        let config = forward_kinematics(m, theta_of(&j.position), delta, guess)
+            .and_then(|x| configuration(m, x, delta));
         let source = if config.is_some() {
             "measured joints"
         } else {
@@ -60,11 +121,15 @@ fn shown(app: &App, snap: &Snapshot, m: &Manipulator) -> Shown {
         return Shown {
             config,
             source: source.into(),
+            planned: None,
+            measured_path: Vec::new(),
         };
     }
     Shown {
         config: plan_pose.and_then(|x| configuration(m, x, plan_delta)),
         source: plan_label,
+        planned: None,
+        measured_path: Vec::new(),
     }
 }
 
@@ -153,6 +218,9 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         .collect();
     let t = *theme;
     let cfg = shown.config;
+    let planned = shown.planned;
+    let run_path = shown.measured_path;
+    let after_run = planned.is_some() || !run_path.is_empty();
     if inner.width >= 2 && inner.height >= 2 {
         let canvas = Canvas::default()
             .block(cblock)
@@ -183,6 +251,22 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                         w[1].1,
                         t.color(Color::Magenta),
                     ));
+                }
+                for w in run_path.windows(2) {
+                    ctx.draw(&CLine::new(
+                        w[0].0,
+                        w[0].1,
+                        w[1].0,
+                        w[1].1,
+                        t.color(Color::White),
+                    ));
+                }
+                if let Some(pl) = &planned {
+                    for i in 0..3 {
+                        let p = pl.points[i][2];
+                        let q = pl.points[(i + 1) % 3][2];
+                        ctx.draw(&CLine::new(p[0], p[1], q[0], q[1], t.color(Color::Magenta)));
+                    }
                 }
                 if let Some(cfg) = &cfg {
                     for ch in &cfg.points {
@@ -223,6 +307,15 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
                 num(cfg.pose[1], 4)
             )));
             lines.push(Line::from(format!("alpha {} rad", num(cfg.pose[2], 4))));
+            if let Some(pl) = &planned {
+                let off_mm = 1e3 * (cfg.pose[0] - pl.pose[0]).hypot(cfg.pose[1] - pl.pose[1]);
+                lines.push(Line::from(format!(
+                    "plan x {} y {}",
+                    num(pl.pose[0], 4),
+                    num(pl.pose[1], 4)
+                )));
+                lines.push(Line::from(format!("off the plan {} mm", num(off_mm, 2))));
+            }
             for i in 0..3 {
                 lines.push(Line::from(format!(
                     "delta{} {} m",
@@ -249,11 +342,22 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
         lines.push(Line::from("drawn: guides + strokes,"));
         lines.push(Line::from("links A-B and B-C, platform,"));
         lines.push(Line::from("task path (NO_COLOR: alike)"));
+        if after_run {
+            lines.push(Line::from("measured path of the run"));
+            lines.push(Line::from("and the planned platform"));
+        }
     } else {
         lines.push(Line::styled("guides + strokes  grey", theme.dim()));
         lines.push(Line::styled("A-B cyan, B-C yellow", theme.fg(Color::Cyan)));
         lines.push(Line::styled("platform green", theme.good()));
         lines.push(Line::styled("task path magenta", theme.fg(Color::Magenta)));
+        if after_run {
+            lines.push(Line::styled(
+                "planned platform magenta",
+                theme.fg(Color::Magenta),
+            ));
+            lines.push(Line::styled("measured path white", theme.fg(Color::White)));
+        }
     }
     lines.push(Line::styled(
         format!("dots: kappa > {}", num(limit, 1)),
