@@ -304,7 +304,7 @@ fn after_the_run_the_workspace_view_scrubs_the_measured_poses_beside_the_planned
     // At the start (Home): the measured start, not where the rig stands now.
     app.on_key(key(KeyCode::Home), &snap);
     let s = capture(&app, &snap, 100, 30);
-    assert!(s.contains("at last run 0.000 s (0)"), "{s}");
+    assert!(s.contains("at run 0.000 s (0)"), "{s}");
     let start = task.at(0.0).x;
     let xy = numbers(&s, "│x ");
     assert!(
@@ -318,7 +318,7 @@ fn after_the_run_the_workspace_view_scrubs_the_measured_poses_beside_the_planned
         app.on_key(key(KeyCode::PageDown), &snap);
     }
     let s = capture(&app, &snap, 100, 30);
-    assert!(s.contains("at last run 0.300 s (300)"), "{s}");
+    assert!(s.contains("at run 0.300 s (300)"), "{s}");
     assert!(off_mm(&s) < 0.01, "{s}");
     let planned = numbers(&s, "plan x");
     let want = task.at(0.3).x;
@@ -329,11 +329,15 @@ fn after_the_run_the_workspace_view_scrubs_the_measured_poses_beside_the_planned
     // Past 0.5 s the measured pose leaves the planned one (theta1 10 mrad behind).
     app.on_key(key(KeyCode::End), &snap);
     let s = capture(&app, &snap, 100, 30);
-    assert!(s.contains("at last run 1.000 s (1000)"), "{s}");
+    assert!(s.contains("at run 1.000 s (1000)"), "{s}");
     assert!(off_mm(&s) > 0.5, "{s}");
     let end_measured = numbers(&s, "│x ");
     let end_planned = numbers(&s, "plan x");
     assert!((end_measured[0] - end_planned[0]).abs() > 1e-4, "{s}");
+    // At 80x24 the side panel still holds both poses, its first line whole.
+    let s = capture(&app, &snap, 80, 24);
+    assert!(s.contains("off the plan") && s.contains("plan x"), "{s}");
+    assert!(s.contains("at run 1.000 s (1000)"), "{s}");
     // A new plan is not the run's: the live joints again.
     let mut other = (*plan).clone();
     other.x[0] += 1e-6;

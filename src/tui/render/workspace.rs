@@ -102,7 +102,7 @@ fn shown(app: &App, snap: &Snapshot, m: &Manipulator) -> Shown {
         };
         return Shown {
             config,
-            source: format!("last run {} s ({k}){found}", num(p.t_s(k), 3)),
+            source: format!("run {} s ({k}){found}", num(p.t_s(k), 3)),
             planned,
             measured_path: measured_path(m, run, task, 100),
         };
