@@ -1,7 +1,8 @@
 //! Nested warm starts (issue 15 point 1): every scheme starts from the optima of the schemes it
 //! contains, so a richer scheme never plans worse than one it contains — ongoing-spline:K than
-//! ongoing for every K in 1..8, spline:2J+1 than spline:J, on every shipped task. The
-//! guarantee is structural (it holds for any search budget), so the searches here are short.
+//! ongoing for every K in 1..8, spline:K than spline:J where J+1 divides K+1, on every shipped
+//! task. The guarantee is structural (it holds for any search budget), so the searches here are
+//! short.
 
 use pkmctl::model::{Task, UnlockSet};
 use pkmctl::profile::{Profile, TaskFile};
@@ -80,9 +81,11 @@ fn a_richer_scheme_never_plans_worse_than_one_it_contains_on_every_shipped_task(
             no_worse(&name, c, ongoing);
             spline.push(c);
         }
-        // spline:J in spline:2J+1 (J = 1..3; K = 3, 5, 7).
-        for j in 1..=3 {
-            no_worse(&name, spline[2 * j], spline[j - 1]);
+        // spline:J in spline:K wherever J+1 divides K+1 (1 in 3, 5, 7; 2 in 5, 8; 3 in 7).
+        for k in 2..=8 {
+            for j in (1..k).filter(|j| (k + 1) % (j + 1) == 0) {
+                no_worse(&name, spline[k - 1], spline[j - 1]);
+            }
         }
     }
 }

@@ -13,6 +13,7 @@
 use super::lp;
 use super::objective::{CostEval, Objective, Problem};
 use super::scheme::SchemeKind;
+use super::spline::SplineBasis;
 use crate::model::{
     DELTA_DIRECTIONS, Trace, TrajectoryInput, Workspace, evaluate_trajectory, sample_gradient,
 };
@@ -102,7 +103,16 @@ fn basis(p: &Problem, t_s: f64, unit: &mut [f64]) -> Vec<[f64; 3]> {
 struct Bases(Vec<Option<Vec<[f64; 3]>>>);
 
 impl Bases {
-    fn at(&mut self, p: &Problem, k: usize, unit: &mut [f64]) -> Vec<[f64; 3]> {
+    fn at(
+        &mut self,
+        p: &Problem,
+        spline: Option<&SplineBasis>,
+        k: usize,
+        unit: &mut [f64],
+    ) -> Vec<[f64; 3]> {
+        if let Some(b) = spline {
+            return b.at(k).weights().to_vec();
+        }
         let n = p.samples.t_s.len();
         if self.0.len() != n {
             self.0 = vec![None; n];
@@ -128,15 +138,13 @@ fn linearise(
         count_prismatic: scheme.moves_prismatic(),
     };
     let m = &p.manipulator;
-    let ev = evaluate_trajectory(
-        m,
-        &p.samples,
-        |k| scheme.deltas(x, t_s[k]),
-        input,
-        ws,
-        Some(trace),
-    )
-    .ok()?;
+    // A spline's knot weights at each sample, looked up once.
+    let spline = p.spline_basis();
+    let deltas = |k: usize| match spline {
+        Some(b) => scheme.spline_deltas(x, b.at(k)),
+        None => scheme.deltas(x, t_s[k]),
+    };
+    let ev = evaluate_trajectory(m, &p.samples, &deltas, input, ws, Some(trace)).ok()?;
     if ev.singular || !ev.max_torque_nm.is_finite() || !ev.max_kappa.is_finite() {
         return None;
     }
@@ -191,9 +199,9 @@ fn linearise(
         g
     };
     for &k in &samples {
-        let d = scheme.deltas(x, t_s[k]);
+        let d = deltas(k);
         let sg = sample_gradient(m, &p.samples.points[k], &d).ok()?;
-        let b = bases.at(p, k, &mut unit);
+        let b = bases.at(p, spline, k, &mut unit);
         for &(_, j) in torque_at.iter().filter(|&&(kk, _)| kk == k) {
             let tau = trace.tau_nm[k][j];
             let s = if tau < 0.0 { -1.0 } else { 1.0 };
@@ -228,7 +236,7 @@ fn linearise(
                 if !(top || bottom) {
                     continue;
                 }
-                let b = bases.at(p, k, &mut unit);
+                let b = bases.at(p, spline, k, &mut unit);
                 let s = if top { 1.0 } else { -1.0 };
                 let mut g = vec![0.0; n];
                 for (q, bq) in b.iter().enumerate() {
@@ -251,7 +259,7 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
     let t_col = 2 * n;
     let k_col = t_col + if has_t { 2 } else { 0 };
     let width = k_col + if has_k { 2 } else { 0 };
-    let mut a = Vec::with_capacity(lin.rows.len() + 2 * n);
+    let mut a = Vec::with_capacity(lin.rows.len());
     let mut b = Vec::with_capacity(a.capacity());
     for (g, r, bound) in &lin.rows {
         let mut row = vec![0.0; width];
@@ -273,15 +281,11 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
         a.push(row);
         b.push(*r);
     }
+    // The box as the variables' bounds: d+ up to u, d- up to -l, the epigraph's free.
+    let mut upper = vec![f64::INFINITY; width];
     for j in 0..n {
-        let mut up = vec![0.0; width];
-        up[j] = 1.0;
-        a.push(up);
-        b.push(u[j]);
-        let mut down = vec![0.0; width];
-        down[n + j] = 1.0;
-        a.push(down);
-        b.push(-l[j]);
+        upper[j] = u[j];
+        upper[n + j] = -l[j];
     }
     let mut c = vec![0.0; width];
     if has_t {
@@ -292,7 +296,7 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
         c[k_col] = -1.0;
         c[k_col + 1] = 1.0;
     }
-    let z = lp::maximise(&c, &a, &b, 50 * (a.len() + width))?;
+    let z = lp::maximise_bounded(&c, &a, &b, &upper, 50 * (a.len() + width))?;
     let d: Vec<f64> = (0..n)
         .map(|j| (z[j] - z[n + j]).clamp(l[j], u[j]))
         .collect();

@@ -1,13 +1,16 @@
 //! A small dense linear program solver for the gradient step (`gradient.rs`): maximise c.z
-//! subject to A z <= b, z >= 0, with b >= 0, so the origin is a vertex to start from and one
-//! phase of the simplex method suffices. Tens of variables and up to a few hundred rows: a
-//! dense tableau is the simplest thing that is fast enough.
+//! subject to A z <= b, 0 <= z <= upper, with b >= 0, so the origin is a vertex to start from
+//! and one phase of the simplex method suffices. Tens of variables and up to a few hundred
+//! rows: a dense tableau is the simplest thing that is fast enough; the bounds are kept out of
+//! it (the bounded simplex), which took the trust region's 2n rows out of every pivot.
 
 /// The tableau's entries below this are zero.
 const PIVOT_EPS: f64 = 1e-12;
 
 /// The maximiser z of c.z over { A z <= b, z >= 0 } (every b_i >= 0), or None where the
-/// program is unbounded or the pivots run out. Rows of `a` have `c.len()` entries.
+/// program is unbounded or the pivots run out. Rows of `a` have `c.len()` entries. The plain
+/// simplex: the reference the bounded one is tested against.
+#[cfg(test)]
 pub(crate) fn maximise(
     c: &[f64],
     a: &[Vec<f64>],
@@ -85,6 +88,141 @@ pub(crate) fn maximise(
     None
 }
 
+/// The maximiser z of c.z over { A z <= b, 0 <= z <= upper } (every b_i >= 0; an upper bound may
+/// be +inf), or None where the program is unbounded or the pivots run out. The bounds are no
+/// rows of the tableau: a variable leaves the basis at either bound and a step that only takes
+/// the entering variable to its other bound flips it without a pivot (the bounded simplex), so
+/// the gradient step's box costs no rows and most of its bounds no pivots.
+pub(crate) fn maximise_bounded(
+    c: &[f64],
+    a: &[Vec<f64>],
+    b: &[f64],
+    upper: &[f64],
+    max_pivots: usize,
+) -> Option<Vec<f64>> {
+    let (n, m) = (c.len(), a.len());
+    let cols = n + m;
+    let width = cols + 1;
+    // Row i: [A_i | e_i | beta_i], beta the basic variable's value; the last row: the reduced
+    // costs [-c | 0 | value].
+    let mut t = vec![0.0; (m + 1) * width];
+    for i in 0..m {
+        let row = &mut t[i * width..(i + 1) * width];
+        row[..n].copy_from_slice(&a[i]);
+        row[n + i] = 1.0;
+        // As in `maximise`: a tiny distinct lift of each degenerate row against cycling.
+        row[width - 1] = b[i].max(0.0) + 1e-13 * (1.0 + (i * 7919 % 101) as f64);
+    }
+    for j in 0..n {
+        t[m * width + j] = -c[j];
+    }
+    let ub = |j: usize| if j < n { upper[j] } else { f64::INFINITY };
+    let mut basis: Vec<usize> = (n..cols).collect();
+    let mut is_basic = vec![false; cols];
+    is_basic[n..].fill(true);
+    let mut at_upper = vec![false; cols];
+    let mut pivot_row = vec![0.0; width];
+    for _ in 0..max_pivots {
+        // Entering column: the largest improving reduced cost (increase from the lower bound
+        // where it is negative, decrease from the upper where positive).
+        let (mut col, mut best) = (usize::MAX, 1e-14);
+        for j in 0..cols {
+            // A fixed variable (upper bound 0) never enters.
+            if is_basic[j] || ub(j) <= 0.0 {
+                continue;
+            }
+            let v = t[m * width + j];
+            let gain = if at_upper[j] { v } else { -v };
+            if gain > best {
+                best = gain;
+                col = j;
+            }
+        }
+        if col == usize::MAX {
+            let mut z: Vec<f64> = (0..n)
+                .map(|j| if at_upper[j] { upper[j] } else { 0.0 })
+                .collect();
+            for (i, &bv) in basis.iter().enumerate() {
+                if bv < n {
+                    z[bv] = t[i * width + width - 1];
+                }
+            }
+            return Some(z);
+        }
+        // The entering variable moves by theta >= 0 in direction dir; basic i changes by
+        // -dir theta T_ij.
+        let dir = if at_upper[col] { -1.0 } else { 1.0 };
+        let (mut row, mut ratio) = (usize::MAX, ub(col));
+        let mut leaves_at_upper = false;
+        for i in 0..m {
+            let aij = dir * t[i * width + col];
+            let beta = t[i * width + width - 1];
+            let (r, up) = if aij > PIVOT_EPS {
+                (beta / aij, false)
+            } else if aij < -PIVOT_EPS && ub(basis[i]).is_finite() {
+                ((ub(basis[i]) - beta) / -aij, true)
+            } else {
+                continue;
+            };
+            if r < ratio || (r == ratio && row != usize::MAX && basis[i] < basis[row]) {
+                ratio = r;
+                row = i;
+                leaves_at_upper = up;
+            }
+        }
+        if !ratio.is_finite() {
+            return None;
+        }
+        let ratio = ratio.max(0.0);
+        // Every basic value moves with the entering variable (the right-hand column holds the
+        // basic variables' values, so a pivot leaves it to them).
+        for i in 0..=m {
+            let f = t[i * width + col];
+            if f != 0.0 {
+                t[i * width + width - 1] -= dir * ratio * f;
+            }
+        }
+        if row == usize::MAX {
+            // The entering variable reaches its other bound first: a flip, no pivot.
+            at_upper[col] = !at_upper[col];
+            continue;
+        }
+        let entering_value = if at_upper[col] {
+            ub(col) - ratio
+        } else {
+            ratio
+        };
+        let p = t[row * width + col];
+        for v in &mut t[row * width..(row + 1) * width] {
+            *v /= p;
+        }
+        t[row * width + width - 1] = entering_value;
+        pivot_row.copy_from_slice(&t[row * width..(row + 1) * width]);
+        for i in 0..=m {
+            if i == row {
+                continue;
+            }
+            let f = t[i * width + col];
+            if f != 0.0 {
+                for (v, &pr) in t[i * width..(i + 1) * width]
+                    .iter_mut()
+                    .zip(&pivot_row)
+                    .take(cols)
+                {
+                    *v -= f * pr;
+                }
+            }
+        }
+        let leaving = basis[row];
+        is_basic[leaving] = false;
+        at_upper[leaving] = leaves_at_upper;
+        is_basic[col] = true;
+        at_upper[col] = false;
+        basis[row] = col;
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,5 +264,76 @@ mod tests {
             (x + 1.0 / 3.0).abs() < 1e-9 && (t - 4.0 / 3.0).abs() < 1e-9,
             "{x} {t}"
         );
+    }
+
+    /// The bounded simplex finds the optimum of the same program with its bounds as rows, on
+    /// seeded random programs shaped like the gradient step's (epigraph rows, a box).
+    #[test]
+    fn the_bounded_simplex_agrees_with_bounds_as_rows() {
+        let mut state = 0x1234_5678_u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..200 {
+            let n = 2 + case % 7;
+            let rows = 1 + case % 11;
+            // Columns: d+ (n), d- (n), t+, t-; maximise t- - t+.
+            let width = 2 * n + 2;
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            for _ in 0..rows {
+                let mut row = vec![0.0; width];
+                for j in 0..n {
+                    let g = 2.0 * uniform() - 1.0;
+                    row[j] = g;
+                    row[n + j] = -g;
+                }
+                row[2 * n] = -1.0;
+                row[2 * n + 1] = 1.0;
+                a.push(row);
+                b.push(if uniform() < 0.3 { 0.0 } else { uniform() });
+            }
+            let mut upper = vec![f64::INFINITY; width];
+            for u in upper.iter_mut().take(2 * n) {
+                *u = if uniform() < 0.1 {
+                    0.0
+                } else {
+                    0.05 + uniform()
+                };
+            }
+            let mut c = vec![0.0; width];
+            c[2 * n] = -1.0;
+            c[2 * n + 1] = 1.0;
+            let mut a_rows = a.clone();
+            let mut b_rows = b.clone();
+            for j in 0..2 * n {
+                let mut r = vec![0.0; width];
+                r[j] = 1.0;
+                a_rows.push(r);
+                b_rows.push(upper[j]);
+            }
+            let want = maximise(&c, &a_rows, &b_rows, 10_000).unwrap();
+            let got = maximise_bounded(&c, &a, &b, &upper, 10_000).unwrap();
+            let value = |z: &[f64]| c.iter().zip(z).map(|(c, z)| c * z).sum::<f64>();
+            assert!(
+                (value(&want) - value(&got)).abs() < 1e-9,
+                "case {case}: {} against {}",
+                value(&got),
+                value(&want)
+            );
+            for (row, &bi) in a.iter().zip(&b) {
+                let lhs: f64 = row.iter().zip(&got).map(|(r, z)| r * z).sum();
+                assert!(lhs <= bi + 1e-9, "case {case}: a row is broken");
+            }
+            for (j, &u) in upper.iter().enumerate() {
+                assert!(
+                    got[j] >= -1e-12 && got[j] <= u + 1e-12,
+                    "case {case}: bound {j}"
+                );
+            }
+        }
     }
 }

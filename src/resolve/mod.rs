@@ -10,6 +10,7 @@ mod optimise;
 pub mod pareto;
 mod samplings;
 mod scheme;
+mod spline;
 pub mod study;
 
 pub use nested::optimise;

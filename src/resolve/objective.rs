@@ -1,7 +1,8 @@
 //! Objectives (eq. 26/31 and more) and the optimisation problem: a machine, a sampled task, a
 //! scheme and an objective, scored at given decision variables.
 
-use super::scheme::{SamplerKind, Scheme, ongoing_deltas};
+use super::scheme::{SamplerKind, Scheme, SchemeKind, ongoing_deltas};
+use super::spline::SplineBasis;
 use crate::model::{
     Evaluation, Manipulator, TaskSamples, TrajectoryInput, TrajectoryUnreachable, Workspace,
     evaluate_trajectory,
@@ -9,6 +10,7 @@ use crate::model::{
 use crate::profile::CostWeights;
 use std::fmt;
 use std::str::FromStr;
+use std::sync::{Arc, OnceLock};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Objective {
@@ -109,9 +111,32 @@ pub struct Problem {
     pub scheme: Scheme,
     pub objective: Objective,
     pub weights: Weights,
+    /// A spline's knot weights at every sample, worked out at its first evaluation (checked
+    /// against the scheme and samples, which are public and can change after).
+    spline_basis: OnceLock<Arc<SplineBasis>>,
 }
 
 impl Problem {
+    /// The same problem for another scheme kind.
+    pub fn with_scheme_kind(&self, kind: SchemeKind) -> Problem {
+        let mut q = self.clone();
+        q.scheme.kind = kind;
+        q.spline_basis = OnceLock::new();
+        q
+    }
+
+    /// A spline's knot weights at each sample; None for the other schemes.
+    pub(crate) fn spline_basis(&self) -> Option<&SplineBasis> {
+        let SchemeKind::OngoingSpline { via } = self.scheme.kind else {
+            return None;
+        };
+        let (points, t, t_s) = (via + 2, self.scheme.duration_s, &self.samples.t_s);
+        let b = self
+            .spline_basis
+            .get_or_init(|| Arc::new(SplineBasis::new(points, t, t_s)));
+        b.fits(points, t, t_s).then_some(&**b)
+    }
+
     /// Bounds of every decision variable: the stroke.
     pub fn bounds(&self) -> Vec<[f64; 2]> {
         vec![self.scheme.stroke_m; self.scheme.n_vars()]
@@ -131,8 +156,9 @@ impl Problem {
         let mut violation: f64 = 0.0;
         let m = &self.manipulator;
         // One loop per kind of sampler, each with its delta computation inlined.
-        let ev = match *sampler.kind() {
-            SamplerKind::Fixed(d) => evaluate_trajectory(
+        let basis = self.spline_basis();
+        let ev = match (*sampler.kind(), basis) {
+            (SamplerKind::Fixed(d), _) => evaluate_trajectory(
                 m,
                 &self.samples,
                 |_| {
@@ -143,7 +169,7 @@ impl Problem {
                 ws,
                 None,
             ),
-            SamplerKind::Ongoing { inv_t, d0, span } => evaluate_trajectory(
+            (SamplerKind::Ongoing { inv_t, d0, span }, _) => evaluate_trajectory(
                 m,
                 &self.samples,
                 |k| {
@@ -155,7 +181,19 @@ impl Problem {
                 ws,
                 None,
             ),
-            SamplerKind::General => evaluate_trajectory(
+            (SamplerKind::General, Some(basis)) => evaluate_trajectory(
+                m,
+                &self.samples,
+                |k| {
+                    let d = self.scheme.spline_deltas(x, basis.at(k));
+                    violation = violation.max(sampler.stroke_violation(&d));
+                    d
+                },
+                input,
+                ws,
+                None,
+            ),
+            (SamplerKind::General, None) => evaluate_trajectory(
                 m,
                 &self.samples,
                 |k| {
@@ -201,6 +239,7 @@ impl Problem {
     pub fn resampled(&self, samples: TaskSamples) -> Problem {
         Problem {
             samples,
+            spline_basis: OnceLock::new(),
             ..self.clone()
         }
     }
@@ -230,6 +269,7 @@ impl Problem {
             samples: task.sample(n_samples),
             objective,
             weights,
+            spline_basis: OnceLock::new(),
         }
     }
 }

@@ -69,6 +69,9 @@ pub struct OptimiseOptions {
     /// The gradient method starts from this many points at most: the warm starts, then the
     /// best distinct members of the population.
     pub local_starts: usize,
+    /// Points scored on the fine sampling besides the warm starts, so the answer is never
+    /// worse than they are, but no starts of the local phase.
+    pub offered: Vec<Vec<f64>>,
 }
 
 /// How the local phase refines the global phase's best points.
@@ -95,6 +98,7 @@ impl Default for OptimiseOptions {
             local_budget: usize::MAX,
             local: LocalMethod::Gradient,
             local_starts: 4,
+            offered: Vec::new(),
         }
     }
 }
@@ -236,9 +240,9 @@ pub fn search(
     let lo: Vec<f64> = bounds.iter().map(|b| b[0]).collect();
     let hi: Vec<f64> = bounds.iter().map(|b| b[1]).collect();
 
-    // Global phase: DE/rand/1/bin with dithered F, on the coarse sampling. The warm starts
-    // take the first places of the population (selection keeps them until beaten) and are
-    // scored on the fine sampling at once, so the answer is never worse than they are.
+    // Global phase: DE/rand/1/bin with dithered F, on the coarse sampling, from a random
+    // population. The warm starts are no members of it: they are scored on the fine sampling
+    // at once, so the answer is never worse than they are, and start the local phase.
     let mut pop: Vec<Vec<f64>> = (0..np)
         .map(|_| {
             (0..dim)
@@ -246,7 +250,12 @@ pub fn search(
                 .collect()
         })
         .collect();
-    for w in opts.warm_starts.iter().filter(|w| w.len() == dim) {
+    for w in opts
+        .warm_starts
+        .iter()
+        .chain(&opts.offered)
+        .filter(|w| w.len() == dim)
+    {
         let mut member = w.clone();
         project(&mut member, &lo, &hi);
         t.offer(&member);
@@ -496,7 +505,10 @@ fn gradient_phase(
     } else {
         opts.local_starts.max(1)
     };
-    for x in warm.chain(members) {
+    let n_warm = warm.clone().count();
+    // The distinct warm starts (a lifted optimum within 1 cm of another adds nothing).
+    let mut distinct_warm = 0;
+    for (i, x) in warm.chain(members).enumerate() {
         if starts.len() >= limit {
             break;
         }
@@ -504,6 +516,9 @@ fn gradient_phase(
         project(&mut x, lo, hi);
         if starts.iter().all(|s| far(s, &x)) {
             starts.push(x);
+            if i < n_warm {
+                distinct_warm += 1;
+            }
         }
     }
     // A contained scheme's optimum, lifted, is often a stationary point of the richer scheme
@@ -511,12 +526,7 @@ fn gradient_phase(
     // seeded random bends of its warm starts.
     if matches!(fine.scheme.kind, SchemeKind::OngoingSpline { .. }) {
         let mut rng = Rng(opts.seed ^ 0x5DEE_CE66_D1CE_4E5B);
-        let warm: Vec<Vec<f64>> = opts
-            .warm_starts
-            .iter()
-            .filter(|w| w.len() == lo.len())
-            .cloned()
-            .collect();
+        let warm: Vec<Vec<f64>> = starts[..distinct_warm].to_vec();
         let m = fine.scheme.unlocked.len().max(1);
         for w in &warm {
             // A chain flat at a stroke end stays there: any bend of it overshoots the stroke
@@ -558,17 +568,13 @@ fn gradient_phase(
     t.local_end = t.evaluations.saturating_add(opts.local_budget);
     let mut iteration = 0;
     let mut ws = Workspace::new();
-    // Each start on the mid sampling; its result scored on the fine one.
-    let mut results: Vec<(Vec<f64>, CostEval)> = Vec::new();
-    for x0 in starts {
-        if cancelled || cancel.load(Ordering::Relaxed) {
-            cancelled = true;
-            break;
-        }
-        let e0 = mid.cost(&x0, &mut ws);
-        t.evaluations += 1;
-        let base = t.evaluations;
-        let budget = t.local_end.saturating_sub(base);
+    // Each start on the mid sampling; its result scored on the fine one. The starts are
+    // independent: on both cores where the budget is unbounded (a bounded one is spent in
+    // order), their results taken in the starts' order, so the answer does not depend on
+    // which finishes first.
+    let run_start = |x0: Vec<f64>, budget: usize, ws: &mut Workspace| {
+        let e0 = mid.cost(&x0, ws);
+        let mut iterations = 0;
         let r = gradient::refine(
             mid,
             (x0, e0),
@@ -577,11 +583,37 @@ fn gradient_phase(
             [0.02, 1e-5],
             budget,
             cancel,
-            &mut |_, _| iteration += 1,
+            &mut |_, _| iterations += 1,
         );
-        t.evaluations = base + r.evaluations;
-        let e = fine.cost(&r.x, &mut ws);
-        t.evaluations += 1;
+        let e = fine.cost(&r.x, ws);
+        (r, e, iterations)
+    };
+    let parallel = opts.parallel && opts.local_budget == usize::MAX;
+    let mut runs: Vec<(gradient::Refined, CostEval, usize)> = Vec::new();
+    if cancelled || cancel.load(Ordering::Relaxed) {
+        cancelled = true;
+    } else if parallel {
+        runs = starts
+            .into_par_iter()
+            .map_init(Workspace::new, |ws, x0| run_start(x0, usize::MAX, ws))
+            .collect();
+        // Each run: its start and its result scored besides the refinement's own.
+        t.evaluations += runs.iter().map(|r| r.0.evaluations + 2).sum::<usize>();
+    } else {
+        for x0 in starts {
+            if cancel.load(Ordering::Relaxed) {
+                cancelled = true;
+                break;
+            }
+            let budget = t.local_end.saturating_sub(t.evaluations + 1);
+            let run = run_start(x0, budget, &mut ws);
+            t.evaluations += run.0.evaluations + 2;
+            runs.push(run);
+        }
+    }
+    let mut results: Vec<(Vec<f64>, CostEval)> = Vec::new();
+    for (r, e, iterations) in runs {
+        iteration += iterations;
         t.offer_scored(&r.x, e);
         t.report(Phase::Local, iteration, &(r.x.clone(), e));
         results.push((r.x, e));
@@ -591,25 +623,27 @@ fn gradient_phase(
     if let Some(b) = t.best.clone() {
         results.insert(0, b);
     }
-    let mut polished: Vec<Vec<f64>> = Vec::new();
+    // The polishes: the best, and a rival within POLISH_WITHIN of it (polishing a distant one
+    // on the fine sampling cost up to 4 s and never won), chosen before either runs.
+    let mut chosen: Vec<(Vec<f64>, CostEval)> = Vec::new();
     for start in results {
-        if polished.len() >= 2 || cancelled || cancel.load(Ordering::Relaxed) {
+        if chosen.len() >= 2 || cancelled || cancel.load(Ordering::Relaxed) {
             break;
         }
-        if !start.1.feasible() || polished.iter().any(|p| !far(p, &start.0)) {
+        if !start.1.feasible() || chosen.iter().any(|p| !far(&p.0, &start.0)) {
             continue;
         }
-        // A second polish only for a rival within POLISH_WITHIN of the best: polishing a
-        // distant one on the fine sampling cost up to 4 s and never won.
         if let Some(b) = &t.best
             && start.1.cost > b.1.cost * (1.0 + POLISH_WITHIN)
         {
             continue;
         }
-        polished.push(start.0.clone());
-        let base = t.evaluations;
-        let budget = t.local_end.saturating_sub(base);
-        let r = gradient::refine(
+        chosen.push(start);
+    }
+    let polish = |start: (Vec<f64>, CostEval),
+                  budget: usize,
+                  on_iteration: &mut dyn FnMut(&gradient::Best, usize)| {
+        gradient::refine(
             fine,
             start,
             lo,
@@ -617,18 +651,44 @@ fn gradient_phase(
             [1e-3, 1e-7],
             budget,
             cancel,
-            &mut |best, spent| {
+            on_iteration,
+        )
+    };
+    let polish = &polish;
+    let mut chosen = chosen.into_iter();
+    let (first, rival) = (chosen.next(), chosen.next());
+    // The rival on the other core where the budget is unbounded (offered after the best's
+    // polish, whichever finishes first), else after the best's.
+    let (here, spawned): (Vec<_>, Option<_>) = if parallel {
+        (first.into_iter().collect(), rival)
+    } else {
+        (first.into_iter().chain(rival).collect(), None)
+    };
+    std::thread::scope(|scope| {
+        let rival_run = spawned.map(|r| scope.spawn(move || polish(r, usize::MAX, &mut |_, _| {})));
+        for start in here {
+            let base = t.evaluations;
+            let budget = t.local_end.saturating_sub(base);
+            let r = polish(start, budget, &mut |best, spent| {
                 t.evaluations = base + spent;
                 t.offer_scored(&best.0, best.1);
                 iteration += 1;
                 if iteration % 5 == 0 {
                     t.report(Phase::Local, iteration, best);
                 }
-            },
-        );
-        t.evaluations = base + r.evaluations;
-        t.offer_scored(&r.x, r.eval);
-    }
+            });
+            t.evaluations = base + r.evaluations;
+            t.offer_scored(&r.x, r.eval);
+            if cancel.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        if let Some(h) = rival_run {
+            let r = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            t.evaluations += r.evaluations;
+            t.offer_scored(&r.x, r.eval);
+        }
+    });
     if cancel.load(Ordering::Relaxed) {
         cancelled = true;
     }

@@ -1,5 +1,6 @@
 //! Schemes: how the unlocked prismatic axes stand or move during the task.
 
+use super::spline::{KnotWeights, natural_spline};
 use crate::model::{DeltaRates, TimeLaw, UnlockSet};
 use std::fmt;
 use std::str::FromStr;
@@ -141,21 +142,27 @@ impl Scheme {
                 }
             }
             SchemeKind::OngoingSpline { via } => {
-                let t = self.duration_s;
-                let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s / t);
-                let (sdot, sddot) = (sd / t, sdd / (t * t));
-                let n = via + 2;
-                for (k, c) in self.unlocked.chains().enumerate() {
-                    let mut pts = [0.0; 10];
-                    for (p, v) in pts.iter_mut().enumerate().take(n) {
-                        *v = x[p * m + k];
-                    }
-                    let (y, dy, ddy) = natural_spline(&pts[..n], s);
-                    d.delta_m[c - 1] = y;
-                    d.delta_dot[c - 1] = dy * sdot;
-                    d.delta_ddot[c - 1] = ddy * sdot * sdot + dy * sddot;
-                }
+                let w = KnotWeights::new(via + 2, self.duration_s, t_s);
+                return self.spline_deltas(x, &w);
             }
+        }
+        d
+    }
+
+    /// A spline's deltas at the time of `w` (its knots' weights there): the same bits as
+    /// `deltas` at that time.
+    #[inline(always)]
+    pub(crate) fn spline_deltas(&self, x: &[f64], w: &KnotWeights) -> DeltaRates {
+        let mut d = DeltaRates {
+            delta_m: self.locked_delta_m,
+            ..DeltaRates::default()
+        };
+        let m = self.unlocked.len();
+        for (k, c) in self.unlocked.chains().enumerate() {
+            let (y, dy, ddy) = w.apply(|p| x[p * m + k]);
+            d.delta_m[c - 1] = y;
+            d.delta_dot[c - 1] = dy;
+            d.delta_ddot[c - 1] = ddy;
         }
         d
     }
@@ -271,16 +278,21 @@ impl Scheme {
     }
 
     /// The schemes this one contains (their every motion is one of its own), whose optima warm
-    /// start it: prepositioning in ongoing, ongoing in every spline, spline:K in spline:2K+1.
+    /// start it: prepositioning in ongoing, ongoing in every spline, spline:J in spline:K
+    /// wherever J+1 divides K+1 (its knots are a subset: spline:1 in 3, 5, 7; spline:2 in 5, 8;
+    /// spline:3 in 7), the richest first.
     pub fn contained(&self) -> Vec<SchemeKind> {
         match self.kind {
             SchemeKind::None | SchemeKind::Prepositioning => vec![],
             SchemeKind::Ongoing => vec![SchemeKind::Prepositioning],
             SchemeKind::OngoingSpline { via } => {
                 let mut v = vec![SchemeKind::Ongoing];
-                if via >= 3 && via % 2 == 1 {
-                    v.push(SchemeKind::OngoingSpline { via: (via - 1) / 2 });
-                }
+                v.extend(
+                    (1..via)
+                        .rev()
+                        .filter(|j| (via + 1) % (j + 1) == 0)
+                        .map(|j| SchemeKind::OngoingSpline { via: j }),
+                );
                 v
             }
         }
@@ -367,48 +379,6 @@ pub fn ongoing_deltas(inv_t: f64, d0: &[f64; 3], span: &[f64; 3], t_s: f64) -> D
         delta_dot: std::array::from_fn(|i| span[i] * sdot),
         delta_ddot: std::array::from_fn(|i| span[i] * sddot),
     }
-}
-
-/// Natural cubic spline through y at equally spaced knots on [0, 1]: value and derivatives at s.
-/// At most 10 knots; no allocation.
-fn natural_spline(y: &[f64], s: f64) -> (f64, f64, f64) {
-    let n = y.len();
-    if n == 2 {
-        return (y[0] + (y[1] - y[0]) * s, y[1] - y[0], 0.0);
-    }
-    let h = 1.0 / (n - 1) as f64;
-    // Second derivatives M_i: M_0 = M_{n-1} = 0, tridiagonal (1, 4, 1) system (Thomas algorithm).
-    let mut mm = [0.0; 10];
-    let mut c = [0.0; 10];
-    let mut r = [0.0; 10];
-    for i in 1..n - 1 {
-        r[i] = 6.0 * (y[i + 1] - 2.0 * y[i] + y[i - 1]) / (h * h);
-    }
-    // Forward sweep over the interior unknowns 1..n-2.
-    let mut b = 4.0;
-    c[1] = 1.0 / b;
-    r[1] /= b;
-    for i in 2..n - 1 {
-        b = 4.0 - c[i - 1];
-        c[i] = 1.0 / b;
-        r[i] = (r[i] - r[i - 1]) / b;
-    }
-    mm[n - 2] = r[n - 2];
-    for i in (1..n - 2).rev() {
-        mm[i] = r[i] - c[i] * mm[i + 1];
-    }
-    let s = s.clamp(0.0, 1.0);
-    let k = ((s / h) as usize).min(n - 2);
-    // The segment as the chord plus the curvature terms: a line (every M zero) is then the
-    // chord itself, to the bit, so a constant delta at its stroke end never rounds past it.
-    let u = ((s - k as f64 * h) / h).clamp(0.0, 1.0);
-    let w = 1.0 - u;
-    let chord = y[k + 1] - y[k];
-    let val =
-        y[k] + chord * u + h * h / 6.0 * (mm[k] * (w * w * w - w) + mm[k + 1] * (u * u * u - u));
-    let der = chord / h + h / 6.0 * (mm[k + 1] * (3.0 * u * u - 1.0) - mm[k] * (3.0 * w * w - 1.0));
-    let dd = mm[k] * w + mm[k + 1] * u;
-    (val, der, dd)
 }
 
 #[cfg(test)]
@@ -544,6 +514,11 @@ mod tests {
                 SchemeKind::OngoingSpline { via: 7 },
             ),
             (
+                SchemeKind::OngoingSpline { via: 2 },
+                vec![0.0, 0.02, 0.1, -0.03, -0.05, 0.04, 0.01, 0.07],
+                SchemeKind::OngoingSpline { via: 8 },
+            ),
+            (
                 SchemeKind::Prepositioning,
                 x_prep.to_vec(),
                 SchemeKind::Ongoing,
@@ -578,7 +553,15 @@ mod tests {
         assert_eq!(b.lift(&a, &[0.0, 0.1, 0.0, 0.1]), None);
         assert_eq!(
             scheme(SchemeKind::OngoingSpline { via: 7 }, &[1]).contained(),
-            [SchemeKind::Ongoing, SchemeKind::OngoingSpline { via: 3 }]
+            [
+                SchemeKind::Ongoing,
+                SchemeKind::OngoingSpline { via: 3 },
+                SchemeKind::OngoingSpline { via: 1 }
+            ]
+        );
+        assert_eq!(
+            scheme(SchemeKind::OngoingSpline { via: 8 }, &[1]).contained(),
+            [SchemeKind::Ongoing, SchemeKind::OngoingSpline { via: 2 }]
         );
     }
 
