@@ -91,3 +91,36 @@ fn the_reported_best_cost_never_rises_and_ends_at_the_answer() {
     }
     assert_eq!(seen.last().copied(), Some(r.eval.cost));
 }
+
+/// The live progress covers the contained schemes' searches (issue 15 point 4): spline:3 runs
+/// no global phase of its own, so its reports in the global phase are ongoing's differential
+/// evolution, carried up into spline:3's variables; the best shown never rises across them
+/// and ends at the answer.
+#[test]
+fn the_live_progress_covers_the_contained_schemes_searches_and_never_rises() {
+    let (p, task) = setup();
+    let mut seen = Vec::new();
+    let r = solve(
+        &p,
+        &task,
+        SchemeKind::OngoingSpline { via: 3 },
+        1,
+        &mut |g| seen.push((g.phase, g.best_cost, g.best_x.len())),
+    );
+    let global = seen.iter().filter(|s| s.0 == Phase::Global).count();
+    assert!(global >= 5, "reports in the global phase: {global}");
+    assert!(
+        seen.iter().all(|s| s.2 == r.x.len()),
+        "every point in spline:3's variables"
+    );
+    for w in seen.windows(2) {
+        assert!(
+            w[1].1 <= w[0].1,
+            "the best cost rose: {:?} then {:?}",
+            w[0],
+            w[1]
+        );
+    }
+    assert_eq!(seen.last().map(|s| s.1), Some(r.eval.cost));
+    assert_eq!(seen.last().map(|s| s.0), Some(Phase::Done));
+}
