@@ -108,6 +108,7 @@ pub fn run_case(
             population: Some(90),
             max_generations: 1000,
             stall_generations: 100,
+            stall_tolerance: 1e-6,
             local: LocalMethod::Gradient,
             local_starts: 16,
             ..OptimiseOptions::default()
