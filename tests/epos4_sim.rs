@@ -13,6 +13,10 @@
 //! encoder it matches as on the EPOS2). Those two lines are taken out here, named, and the
 //! measured torque held to that band instead: the drives' currents are what they report,
 //! the ranking of Table 5 is not reproduced on EPOS4 at this cycle.
+//!
+//! The preflight predicts that motion (the targets through the drives' loop, `rig::streamed`)
+//! and refuses it at the profile's `limits.streamed_torque_ratio_limit` (1.05); these tests,
+//! which are about the CSP path running, lift the limit to its maximum ([`profile`]).
 
 use pkmctl::bench::fixtures;
 use pkmctl::can::{SimBus, TappedFrame};
@@ -78,7 +82,7 @@ async fn run(script: &str, log_dir: &Path, removed: usize) -> Run {
         "the torque lines of {script}"
     );
     let profile_path = PathBuf::from(PROFILE);
-    let profile = Profile::load(&profile_path).unwrap();
+    let profile = profile();
     let (handle, join) = pkmctl::wiring::spawn_session(SessionOptions {
         profile,
         profile_path,
@@ -103,6 +107,14 @@ async fn run(script: &str, log_dir: &Path, removed: usize) -> Run {
         log,
         last_peaks,
     }
+}
+
+/// The EPOS4 profile with the streamed-torque refusal lifted to its maximum (10): the
+/// preflight refuses the CSP stream at the shipped 1.05 (see the module docs).
+fn profile() -> Profile {
+    let mut profile = Profile::load(Path::new(PROFILE)).unwrap();
+    profile.limits.streamed_torque_ratio_limit = 10.0;
+    profile
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -199,7 +211,7 @@ fn count_targets(tap: &mut broadcast::Receiver<TappedFrame>) -> ([usize; 6], usi
 
 #[tokio::test(start_paused = true)]
 async fn the_rig_streams_one_csp_target_per_sync_and_six_epos4_follow_the_paper_line() {
-    let profile = Profile::load(Path::new(PROFILE)).unwrap();
+    let profile = profile();
     let bus = SimBus::new();
     let sim = SimRig::spawn(&profile, &bus);
     let rig = rig::connect(&profile, UnlockSet::ALL, Box::new(bus.connect("console")))

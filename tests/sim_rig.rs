@@ -624,7 +624,17 @@ async fn a_simulated_epos4_has_the_objects_of_an_epos4_and_refuses_what_it_lacks
     assert!(String::from_utf8(name).unwrap().starts_with("EPOS4"));
     // No IPM: the buffer status, the PVT record, the submode are not there; the family
     // probe of the rig reads exactly this abort.
-    for (index, sub) in [(0x20C4, 1), (0x20C1, 0), (0x60C0, 0), (0x60C4, 6)] {
+    // Nor the CSP offsets 0x60B0-0x60B2: what the EPOS4 does with them in CSP was not read
+    // in maxon's specification (sim::drive::csp), so the console cannot rely on them.
+    for (index, sub) in [
+        (0x20C4, 1),
+        (0x20C1, 0),
+        (0x60C0, 0),
+        (0x60C4, 6),
+        (0x60B0, 0),
+        (0x60B1, 0),
+        (0x60B2, 0),
+    ] {
         let e = missing(&mut m, 1, index, sub).await;
         assert!(e.contains("0x06020000"), "0x{index:04X}: {e}");
     }

@@ -152,3 +152,55 @@ async fn the_preflight_line_says_the_plans_and_the_streamed_peak_torque_before_m
     );
     assert!(snap.console.state == pkmctl::console::State::Planned);
 }
+
+/// Issue 14 on the EPOS4 (cyclic synchronous position): the preflight predicts the motion the
+/// drives make of the rig's integer SYNC targets (linear over 0x60C2, the segment's slope as
+/// velocity feed-forward, the drives' position loop), not the PVT spline of an EPOS2, and the
+/// preflight refuses it at the profile's own limit (`rig::streamed`'s unit test). With the
+/// noise off and the refusal limit lifted so that the rows run: every Table 5 row measures
+/// (the averaged current 0x30D1 sub1 the EPOS4 feedback carries) a peak well above the plan's,
+/// so 2 % is not reached on EPOS4 at this cycle, and at or below the prediction (the
+/// instantaneous torque; the averaging only lowers a peak): the prediction is not kinder than
+/// the drives.
+#[tokio::test(start_paused = true)]
+async fn on_epos4_every_table5_row_measures_above_the_plan_and_within_the_streamed_prediction() {
+    let path = Path::new("profiles/scripts/paper-experiment.pkm");
+    let lines = parse_script(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    let profile_path = PathBuf::from("profiles/usp-3prrr-epos4.toml");
+    let mut profile = Profile::load(&profile_path).unwrap();
+    let limit = profile.limits.streamed_torque_ratio_limit;
+    profile.sim.current_noise = 0.0;
+    profile.limits.streamed_torque_ratio_limit = 10.0;
+    let log_dir = std::env::temp_dir().join(format!("pkmctl-fidelity4-{}", std::process::id()));
+    let run = fixtures::run_script_on_sim(profile, &profile_path, path, &lines, &log_dir).await;
+    let _ = std::fs::remove_dir_all(&log_dir);
+    assert!(
+        run.result.is_ok(),
+        "{:?}\n{}",
+        run.result,
+        run.text.join("\n")
+    );
+    let rows: Vec<&String> = run.text.iter().filter(|l| l.contains("measured")).collect();
+    assert_eq!(rows.len(), 7, "{}", run.text.join("\n"));
+    let figures: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .map(|row| {
+            eprintln!("{row}");
+            (
+                figure(row, "predicted "),
+                figure(row, "streamed "),
+                figure(row, "measured "),
+            )
+        })
+        .collect();
+    for (row, (predicted, streamed, measured)) in rows.iter().zip(figures) {
+        assert!(
+            measured / predicted > limit,
+            "measured {measured} against the plan's {predicted}: {row}"
+        );
+        assert!(
+            measured <= streamed * 1.02,
+            "measured {measured} above the streamed prediction {streamed}: {row}"
+        );
+    }
+}

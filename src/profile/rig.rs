@@ -290,6 +290,16 @@ pub struct Motor {
     /// twice it (the EPOS2's range); none: twice the continuous limit.
     #[serde(default)]
     pub peak_current_a: Option<f64>,
+    /// The drives' position-loop bandwidth as tuned, Hz (critically damped second order,
+    /// velocity feed-forward from the position demand): the simulated drives run this loop,
+    /// and the EPOS4 (CSP) preflight predicts the motion through it, since in CSP the
+    /// drive's loop, not a spline, shapes the motion between the SYNC targets.
+    #[serde(default = "default_position_loop_bandwidth_hz")]
+    pub position_loop_bandwidth_hz: f64,
+}
+
+fn default_position_loop_bandwidth_hz() -> f64 {
+    60.0
 }
 
 impl Motor {
@@ -597,6 +607,12 @@ impl Profile {
             // The EPOS2 holds it in mA in a 16-bit object.
             in_range("motor.continuous_current_a", a, 1e-3, 32.767)?;
         }
+        in_range(
+            "motor.position_loop_bandwidth_hz",
+            m.position_loop_bandwidth_hz,
+            1.0,
+            1000.0,
+        )?;
         let cont = m.continuous_current_limit_a();
         if let Some(a) = m.peak_current_a {
             in_range("motor.peak_current_a", a, cont, 2.0 * cont)?;

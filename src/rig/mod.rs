@@ -351,6 +351,8 @@ pub struct RigConfig {
     /// `limits.torque_limit_nm`: 1 % of it is the floor below which a streamed excess is
     /// noise, not a reason to refuse (a slow move to the start whose torques are tiny).
     pub torque_limit_nm: f64,
+    /// `motor.position_loop_bandwidth_hz`: the drives' loop the CSP prediction runs.
+    pub position_loop_bandwidth_hz: f64,
 }
 
 impl RigConfig {
@@ -382,6 +384,7 @@ impl RigConfig {
             manipulator: crate::model::Manipulator::new(profile, unlocked),
             streamed_torque_ratio_limit: l.streamed_torque_ratio_limit,
             torque_limit_nm: l.torque_limit_nm,
+            position_loop_bandwidth_hz: profile.motor.position_loop_bandwidth_hz,
             axes,
             unlocked,
             master_node_id: b.master_node_id,

@@ -4,7 +4,7 @@
 //! them), beside the plan's own figures.
 
 use super::{MotionSpec, RigConfig};
-use crate::canopen::epos::DriveTrajectory;
+use crate::canopen::epos::{CspStreamer, DriveFamily, DriveTrajectory};
 use crate::model::{
     JointMotionError, Manipulator, Workspace, joint_motion_torques, pose_of_joints,
 };
@@ -32,8 +32,9 @@ pub enum StreamedError {
     Assembly { t_s: f64, why: String },
 }
 
-/// The joints (position, velocity, acceleration; joint units) of `axes` at `t_ms`; an axis
-/// without a trajectory stands at `rest[j]`.
+/// The joints (position, velocity, acceleration; joint units) of `axes` at `t_ms` along
+/// their PVT splines (what an EPOS2 follows); an axis without a trajectory stands at
+/// `rest[j]`.
 pub fn streamed_joints(
     cfg: &RigConfig,
     axes: &[Option<DriveTrajectory>; 6],
@@ -49,8 +50,99 @@ pub fn streamed_joints(
     })
 }
 
+/// The motion an EPOS4 makes of `tr` in CSP, every millisecond from 0 to `n_ms` (qc, qc/s,
+/// qc/s^2): the integer targets the rig streams ([`CspStreamer`], one per SYNC period
+/// `period_ms`, here at the plan's own phase: the rig's lead shifts the whole motion in
+/// time, which moves neither peak nor RMS), joined linearly over the period with the
+/// segment's slope as the velocity feed-forward, through the drive's position loop: the
+/// model `sim::drive` runs (critically damped at `bandwidth_hz`, velocity feed-forward,
+/// no acceleration feed-forward, 1 ms ticks of 4 sub-steps). So the prediction carries
+/// the velocity step the drive takes at every target (the slope changes by the plan's
+/// acceleration times the period, and by a whole count over the period where the
+/// rounded targets step) and the loop's ringing on it, as the drive will.
+fn csp_motion(
+    tr: &DriveTrajectory,
+    period_ms: u32,
+    qc_per_rev: f64,
+    bandwidth_hz: f64,
+    n_ms: usize,
+) -> Vec<[f64; 3]> {
+    let targets: Vec<f64> = match CspStreamer::new(0, tr, period_ms.max(1), qc_per_rev, 0.0) {
+        Ok(s) => s.targets().iter().map(|&p| f64::from(p)).collect(),
+        Err(_) => vec![tr.position_at(0.0, qc_per_rev)],
+    };
+    let h_ms = f64::from(period_ms.max(1));
+    // The demand (position, velocity) at `t` ms: on segment k from target k to k + 1.
+    let demand = |t: f64| -> (f64, f64) {
+        let k = ((t + 1e-9) / h_ms).floor().max(0.0) as usize;
+        match (targets.get(k), targets.get(k + 1)) {
+            (Some(&a), Some(&b)) => {
+                let s = (t - k as f64 * h_ms) / h_ms;
+                (a + (b - a) * s, (b - a) / (h_ms / 1000.0))
+            }
+            _ => (*targets.last().unwrap_or(&0.0), 0.0),
+        }
+    };
+    let wn = std::f64::consts::TAU * bandwidth_hz;
+    let (mut pos, mut vel) = (targets[0], 0.0);
+    let mut out = Vec::with_capacity(n_ms + 1);
+    out.push([pos, vel, 0.0]);
+    let sub = 4;
+    let h = 0.001 / f64::from(sub);
+    for ms in 1..=n_ms {
+        let (start, end) = (demand(ms as f64 - 1.0), demand(ms as f64));
+        // The drive evaluates its demand at the tick's end; within the tick the loop sees
+        // it move linearly (as `sim::drive::position_loop`).
+        let mut acc_sum = 0.0;
+        for i in 1..=sub {
+            let f = f64::from(i) / f64::from(sub);
+            let dp = start.0 + (end.0 - start.0) * f;
+            let dv = start.1 + (end.1 - start.1) * f;
+            let a = wn * wn * (dp - pos) + 2.0 * wn * (dv - vel);
+            vel += a * h;
+            pos += vel * h;
+            acc_sum += a;
+        }
+        out.push([pos, vel, acc_sum / f64::from(sub)]);
+    }
+    out
+}
+
+/// Every axis' joint state (joint units) every millisecond from 0 to `n_ms`: the PVT
+/// splines (EPOS2), or the CSP motion of the targets (EPOS4, [`csp_motion`]).
+fn motion_table(
+    cfg: &RigConfig,
+    axes: &[Option<DriveTrajectory>; 6],
+    rest: &[f64; 6],
+    n_ms: usize,
+) -> [Vec<[f64; 3]>; 6] {
+    std::array::from_fn(|j| {
+        let u = cfg.axes[j].units;
+        match &axes[j] {
+            Some(tr) if cfg.axes[j].drive == DriveFamily::Epos4 => csp_motion(
+                tr,
+                u32::from(cfg.sync_period_ms),
+                u.qc_per_motor_rev,
+                cfg.position_loop_bandwidth_hz,
+                n_ms,
+            )
+            .into_iter()
+            .map(|x| x.map(|v| u.from_qc(v)))
+            .collect(),
+            Some(tr) => (0..=n_ms)
+                .map(|ms| {
+                    tr.state_at(ms as f64, u.qc_per_motor_rev)
+                        .map(|x| u.from_qc(x))
+                })
+                .collect(),
+            None => vec![[rest[j], 0.0, 0.0]; n_ms + 1],
+        }
+    })
+}
+
 /// The model's torques along `axes` every millisecond over `counted` joints, and (with a
-/// plan) the largest |streamed - planned| torque at the same instant.
+/// plan) the largest |streamed - planned| torque at the same instant. A CSP motion is
+/// evaluated three periods past the end too: the loop rings on the last targets.
 fn evaluate_streams(
     m: &Manipulator,
     cfg: &RigConfig,
@@ -63,7 +155,19 @@ fn evaluate_streams(
     let rest = [0.0, 0.0, 0.0, locked[0], locked[1], locked[2]];
     let mut ws = Workspace::new();
     let mut acc = TorqueAccumulator::default();
-    let q0 = streamed_joints(cfg, axes, &rest, 0.0);
+    let csp = cfg
+        .axes
+        .iter()
+        .zip(axes)
+        .any(|(a, t)| t.is_some() && a.drive == DriveFamily::Epos4);
+    let tail_ms = if csp {
+        3 * u32::from(cfg.sync_period_ms)
+    } else {
+        0
+    };
+    let n = (f64::from(duration_ms + tail_ms) / STEP_MS).round() as usize;
+    let table = motion_table(cfg, axes, &rest, n);
+    let q0: [[f64; 3]; 6] = std::array::from_fn(|j| table[j][0]);
     let mut guess = pose_of_joints(m, std::array::from_fn(|j| q0[j][0])).map_err(|e| {
         StreamedError::Assembly {
             t_s: 0.0,
@@ -71,10 +175,9 @@ fn evaluate_streams(
         }
     })?;
     let mut worst = 0.0f64;
-    let n = (f64::from(duration_ms) / STEP_MS).round() as usize;
     for k in 0..=n {
         let t_ms = k as f64 * STEP_MS;
-        let q = streamed_joints(cfg, axes, &rest, t_ms);
+        let q: [[f64; 3]; 6] = std::array::from_fn(|j| table[j][k]);
         match joint_motion_torques(m, &q, guess, &mut ws) {
             Ok(r) => {
                 guess = r.pose;
@@ -247,6 +350,31 @@ mod tests {
                         .all(|r| (1..=255).contains(&r.time_ms()))
                 );
             }
+        }
+    }
+
+    /// EPOS4 (CSP): the prediction runs the targets through the drive's loop, so it carries
+    /// the velocity steps at every SYNC target and the loop's ringing on them; on every
+    /// Table 5 row it is far above the plan (measured on the simulated drives: 1.6 to 8.2
+    /// times the plan's peak at 10 ms), so the preflight refuses at the default limit.
+    #[test]
+    fn the_epos4_prediction_of_every_table5_row_carries_the_csp_steps_and_is_refused() {
+        let profile = Profile::load(Path::new("profiles/usp-3prrr-epos4.toml")).unwrap();
+        for (name, plan) in table5_plans(&profile) {
+            let cfg = RigConfig::new(&profile, plan.unlocked).unwrap();
+            let spec = plan_trajectories(&cfg, &plan).unwrap();
+            let p = streamed_prediction(&cfg.manipulator, &cfg, &plan, &spec).unwrap();
+            eprintln!(
+                "{name:28} plan peak {:.4} rms {:.4} N.m, CSP peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
+                p.plan.peak_nm,
+                p.plan.rms_nm,
+                p.streamed.peak_nm,
+                p.streamed.rms_nm,
+                p.peak_ratio,
+                p.rms_ratio
+            );
+            let why = refusal(&p, cfg.streamed_torque_ratio_limit, cfg.torque_limit_nm);
+            assert!(p.peak_ratio > 1.05 && why.is_some(), "{name}: {p:?}");
         }
     }
 

@@ -53,15 +53,15 @@ pub struct SimOptions {
 
 impl SimOptions {
     /// All prismatic axes unlocked, at the profile's locked delta; the platform at the
-    /// start of the paper's line (-0.0208, 0.1182, 0); 1 ms tick; 60 Hz loops; the
-    /// mechanism attached.
+    /// start of the paper's line (-0.0208, 0.1182, 0); 1 ms tick; the loops at the profile's
+    /// `motor.position_loop_bandwidth_hz` (default 60 Hz); the mechanism attached.
     pub fn from_profile(profile: &Profile) -> SimOptions {
         SimOptions {
             unlocked: UnlockSet::from_chains(&[1, 2, 3]).expect("chains 1-3"),
             start_pose: [-0.0208, 0.1182, 0.0],
             start_delta_m: profile.geometry.locked_delta_m,
             tick: Duration::from_millis(1),
-            bandwidth_hz: 60.0,
+            bandwidth_hz: profile.motor.position_loop_bandwidth_hz,
             mechanism: Mechanism::Attached,
         }
     }
