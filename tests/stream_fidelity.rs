@@ -166,6 +166,14 @@ async fn the_preflight_line_says_the_plans_and_the_streamed_peak_torque_before_m
 async fn on_epos4_every_table5_row_measures_above_the_plan_and_within_the_streamed_prediction() {
     let path = Path::new("profiles/scripts/paper-experiment.pkm");
     let lines = parse_script(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    // The script's two torque expectations are the EPOS2's (as tests/epos4_sim.rs).
+    let lines: Vec<_> = lines
+        .into_iter()
+        .filter(|l| {
+            let t = l.text.trim();
+            !(t.starts_with("expect torque_ratio") || t.starts_with("expect measured_torque_nm"))
+        })
+        .collect();
     let profile_path = PathBuf::from("profiles/usp-3prrr-epos4.toml");
     let mut profile = Profile::load(&profile_path).unwrap();
     let limit = profile.limits.streamed_torque_ratio_limit;
