@@ -355,8 +355,9 @@ mod tests {
 
     /// EPOS4 (CSP): the prediction runs the targets through the drive's loop, so it carries
     /// the velocity steps at every SYNC target and the loop's ringing on them; on every
-    /// Table 5 row it is far above the plan (measured on the simulated drives: 1.6 to 8.2
-    /// times the plan's peak at 10 ms), so the preflight refuses at the default limit.
+    /// Table 5 row it is 5.9 to 8.1 times the plan's peak at 10 ms, so the preflight refuses
+    /// at the default limit. (The simulated drives' averaged current 0x30D1 sub1, what the
+    /// EPOS4 feedback carries, measures 1.6 to 2.2 times the plan's: tests/stream_fidelity.)
     #[test]
     fn the_epos4_prediction_of_every_table5_row_carries_the_csp_steps_and_is_refused() {
         let profile = Profile::load(Path::new("profiles/usp-3prrr-epos4.toml")).unwrap();
