@@ -166,8 +166,11 @@ fn evaluate_streams(
         0
     };
     let n = (f64::from(duration_ms + tail_ms) / STEP_MS).round() as usize;
-    let table = motion_table(cfg, axes, &rest, n);
-    let q0: [[f64; 3]; 6] = std::array::from_fn(|j| table[j][0]);
+    let columns = motion_table(cfg, axes, &rest, n);
+    let table: Vec<[[f64; 3]; 6]> = (0..=n)
+        .map(|k| std::array::from_fn(|j| columns[j][k]))
+        .collect();
+    let q0 = table[0];
     let mut guess = pose_of_joints(m, std::array::from_fn(|j| q0[j][0])).map_err(|e| {
         StreamedError::Assembly {
             t_s: 0.0,
@@ -175,10 +178,9 @@ fn evaluate_streams(
         }
     })?;
     let mut worst = 0.0f64;
-    for k in 0..=n {
+    for (k, q) in table.iter().enumerate() {
         let t_ms = k as f64 * STEP_MS;
-        let q: [[f64; 3]; 6] = std::array::from_fn(|j| table[j][k]);
-        match joint_motion_torques(m, &q, guess, &mut ws) {
+        match joint_motion_torques(m, q, guess, &mut ws) {
             Ok(r) => {
                 guess = r.pose;
                 acc.add(t_ms / 1000.0, &r.torque_nm, counted);
