@@ -364,9 +364,20 @@ async fn jogging_an_arm_where_the_chains_cannot_assemble_jams_the_simulated_mech
     // Reset, and jog back: the mechanism moves again.
     s.rig.fault_reset().await.unwrap();
     assert_eq!(s.rig.status().state, RigState::Ready);
-    for _ in 0..3 {
-        s.rig.jog(0, -1.0).await.unwrap();
-        tokio::time::sleep(Duration::from_millis(100)).await;
+    // Backwards from the start: the fault left the forward jog's target velocity in the
+    // drive, and enabling it in profile velocity mode before the new target ran it forwards.
+    let reset_at = s.sim.joint_state()[0].pos;
+    s.rig.jog(0, -1.0).await.unwrap();
+    for ms in 0..300 {
+        if ms % 100 == 99 {
+            s.rig.jog(0, -1.0).await.unwrap();
+        }
+        tokio::time::sleep(Duration::from_millis(1)).await;
+        let now = s.sim.joint_state()[0];
+        assert!(
+            now.pos <= reset_at + 1e-9 && now.vel <= 1e-9,
+            "theta1 moved forwards at {ms} ms: {now:?} from {reset_at}"
+        );
     }
     s.rig.jog_stop().await.unwrap();
     tokio::time::sleep(Duration::from_millis(100)).await;

@@ -67,7 +67,7 @@ pub struct CostTerm {
 ///
 /// Trajectory arrays are indexed `[row][sample]`, samples at `t_s`. `theta_rad` and
 /// `delta_m` have one row per chain; `tau_nm` has one row per actuated joint, named by
-/// `joint_names` (for a prismatic joint the generalised force is in N).
+/// `joint_names` (motor torque, N.m on every axis: a prismatic joint's is its screw torque).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlanMsg {
     pub timestamp: Time,
@@ -123,8 +123,9 @@ pub struct PlanSampleMsg {
     /// Joint positions in the order of `/joint_state` (theta1..3 in rad, delta1..3 in m).
     pub name: Vec<String>,
     pub position: Vec<f64>,
-    /// Predicted generalised force per actuated joint, named by `effort_name` (N.m; N for
-    /// a prismatic joint).
+    /// Predicted motor torque per actuated joint, named by `effort_name`, N.m on every axis:
+    /// for a prismatic joint the ball screw's drive torque (eq. 22; its axial force in N is
+    /// `profile::Transmission::axial_force_n` of it).
     pub effort_name: Vec<String>,
     pub effort: Vec<f64>,
     #[serde(deserialize_with = "f64_or_nan")]
@@ -144,7 +145,8 @@ pub struct JointStateMsg {
     pub position: Vec<f64>,
     /// rad/s or m/s.
     pub velocity: Vec<f64>,
-    /// Joint torque in N.m (force in N for prismatic axes).
+    /// Motor torque after the gear, N.m on every axis (Kt x current x gear): for a prismatic
+    /// axis the screw's drive torque, not its axial force (eq. 22 converts).
     pub effort: Vec<f64>,
     /// Motor current in A.
     pub current: Vec<f64>,

@@ -71,7 +71,9 @@ pub const PLAN_SCHEMA: &str = concat!(
     r#","delta_m":"#,
     rows!("Prismatic joint positions per chain (m)"),
     r#","tau_nm":"#,
-    rows!("Predicted generalised force per actuated joint (N.m; N for prismatic joints)"),
+    rows!(
+        "Predicted motor torque per actuated joint (N.m on every axis; a prismatic axis' screw torque, eq. 22)"
+    ),
     r#","kappa":"#,
     numbers!("Condition number of the homogenised Jacobian per sample"),
     r#"},"required":["timestamp","plan_id","machine","unlocked","scheme","objective","decision_variables","cost","cost_terms","joint_names","t_s","theta_rad","delta_m","tau_nm","kappa"]}"#
@@ -108,7 +110,7 @@ pub const PLAN_SAMPLE_SCHEMA: &str = concat!(
     r#","effort_name":"#,
     strings!("Actuated joints, names of effort"),
     r#","effort":"#,
-    numbers!("Predicted generalised force (N.m; N for prismatic joints)"),
+    numbers!("Predicted motor torque (N.m on every axis; a prismatic axis' screw torque, eq. 22)"),
     r#","kappa":{"type":["number","null"],"description":"Condition number of the homogenised Jacobian"}"#,
     r#"},"required":["timestamp","plan_id","t_plan_s","name","position","effort_name","effort","kappa"]}"#
 );
@@ -125,7 +127,9 @@ pub const JOINT_STATE_SCHEMA: &str = concat!(
     r#","velocity":"#,
     numbers!("Velocity (rad/s or m/s)"),
     r#","effort":"#,
-    numbers!("Torque (N.m; N for prismatic axes)"),
+    numbers!(
+        "Motor torque after the gear (N.m on every axis; a prismatic axis' screw torque, eq. 22)"
+    ),
     r#","current":"#,
     numbers!("Motor current (A)"),
     r#"},"required":["timestamp","name","position","velocity","effort","current"]}"#

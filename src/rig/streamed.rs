@@ -4,7 +4,7 @@
 //! them), beside the plan's own figures.
 
 use super::{MotionSpec, RigConfig};
-use crate::canopen::epos::{CspStreamer, DriveFamily, DriveTrajectory};
+use crate::canopen::epos::{CspStreamer, DriveFamily, DriveTrajectory, loop_tick};
 use crate::model::{
     JointMotionError, Manipulator, Workspace, joint_motion_torques, pose_of_joints,
 };
@@ -55,10 +55,10 @@ pub fn streamed_joints(
 /// qc/s^2): the integer targets the rig streams ([`CspStreamer`], one per SYNC period
 /// `period_ms`, here at the plan's own phase: the rig's lead shifts the whole motion in
 /// time, which moves neither peak nor RMS), joined linearly over the period with the
-/// segment's slope as the velocity feed-forward, through the drive's position loop: the
-/// model `sim::drive` runs (critically damped at `bandwidth_hz`, velocity feed-forward,
-/// no acceleration feed-forward, 1 ms ticks of 4 sub-steps). So the prediction carries
-/// the velocity step the drive takes at every target (the slope changes by the plan's
+/// segment's slope as the velocity feed-forward, through the drive's position loop
+/// (`canopen::epos::loop_tick`, the one the simulated drive runs: critically damped at
+/// `bandwidth_hz`, no acceleration feed-forward in CSP, 1 ms ticks). So the prediction
+/// carries the velocity step the drive takes at every target (the slope changes by the plan's
 /// acceleration times the period, and by a whole count over the period where the
 /// rounded targets step) and the loop's ringing on it, as the drive will.
 fn csp_motion(
@@ -88,23 +88,20 @@ fn csp_motion(
     let (mut pos, mut vel) = (targets[0], 0.0);
     let mut out = Vec::with_capacity(n_ms + 1);
     out.push([pos, vel, 0.0]);
-    let sub = 4;
-    let h = 0.001 / f64::from(sub);
     for ms in 1..=n_ms {
-        let (start, end) = (demand(ms as f64 - 1.0), demand(ms as f64));
         // The drive evaluates its demand at the tick's end; within the tick the loop sees
-        // it move linearly (as `sim::drive::position_loop`).
-        let mut acc_sum = 0.0;
-        for i in 1..=sub {
-            let f = f64::from(i) / f64::from(sub);
-            let dp = start.0 + (end.0 - start.0) * f;
-            let dv = start.1 + (end.1 - start.1) * f;
-            let a = wn * wn * (dp - pos) + 2.0 * wn * (dv - vel);
-            vel += a * h;
-            pos += vel * h;
-            acc_sum += a;
-        }
-        out.push([pos, vel, acc_sum / f64::from(sub)]);
+        // it move linearly. No acceleration feed-forward in CSP.
+        let ((p0, v0), (p1, v1)) = (demand(ms as f64 - 1.0), demand(ms as f64));
+        let a = loop_tick(
+            &mut pos,
+            &mut vel,
+            [p0, v0, 0.0],
+            [p1, v1, 0.0],
+            wn,
+            0.001,
+            |_, _| {},
+        );
+        out.push([pos, vel, a]);
     }
     out
 }
@@ -380,7 +377,7 @@ mod tests {
 
     /// EPOS4 (CSP): the prediction runs the targets through the drive's loop, so it carries
     /// the velocity steps at every SYNC target and the loop's ringing on them; on every
-    /// Table 5 row it is 5.9 to 8.1 times the plan's peak at 10 ms, so the preflight refuses
+    /// Table 5 row it is 6.7 to 9.2 times the plan's peak at 10 ms, so the preflight refuses
     /// at the default limit. (The simulated drives' averaged current 0x30D1 sub1, what the
     /// EPOS4 feedback carries, measures 1.6 to 2.2 times the plan's: tests/stream_fidelity.)
     #[test]

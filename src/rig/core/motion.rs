@@ -39,18 +39,23 @@ impl Core {
                 a.max_rpm
             )));
         }
+        let f = self.layouts[axis].velocity_frame(rpm.round() as i32);
         if self.jog.as_ref().map(|j| j.axis) != Some(axis) {
             if let Some(j) = self.jog.take() {
                 self.jog_halt(j.axis, "jog moved to another axis".into())
                     .await?;
             }
+            // The target velocity first: enabled in profile velocity mode, a drive runs at
+            // once at whatever 0x60FF holds, and a fault leaves the last jog's there (jogging
+            // back out of a jam went forwards into it for a tick).
+            self.send(f, Class::Normal).await?;
             let mut set = vec![(axis, Mode::ProfileVelocity)];
             set.extend(self.holds());
             self.enable(&set).await?;
             self.axes[axis].hold = None;
+        } else {
+            self.send(f, Class::Normal).await?;
         }
-        let f = self.layouts[axis].velocity_frame(rpm.round() as i32);
-        self.send(f, Class::Normal).await?;
         if self.axes[axis].last_cw != cw::ENABLE_OPERATION_CMD {
             self.controlword(axis, cw::ENABLE_OPERATION_CMD, Mode::ProfileVelocity)
                 .await?;

@@ -3,6 +3,7 @@
 use super::{Demand, Motion, SimDrive};
 use crate::canopen::cia402::State;
 use crate::canopen::emcy::{codes, error_register as register};
+use crate::canopen::epos::loop_tick;
 use crate::canopen::epos::objects as obj;
 
 impl SimDrive {
@@ -15,8 +16,7 @@ impl SimDrive {
         self.demand.p += 0.5 * (v0 + self.demand.v) * dt;
     }
 
-    /// Critically damped second-order loop with velocity and acceleration feed-forward,
-    /// integrated in 4 sub-steps (semi-implicit Euler).
+    /// The drive's position loop (`canopen::epos::loop_tick`) over one tick.
     pub(super) fn loop_step(&mut self, dt: f64, start: Demand) {
         if self.stalled {
             self.vel = 0.0;
@@ -25,32 +25,21 @@ impl SimDrive {
         }
         let wn = std::f64::consts::TAU * self.cfg.bandwidth_hz;
         let end = self.demand;
-        let n = 4;
-        let h = dt / f64::from(n);
-        let mut acc_sum = 0.0;
-        for k in 1..=n {
-            // The set-point moves within the tick too (linear between tick ends), so the
-            // loop sees no staircase and the acceleration no ripple.
-            let f = f64::from(k) / f64::from(n);
-            let lerp = |a: f64, b: f64| a + (b - a) * f;
-            let (dp, dv, da) = (
-                lerp(start.p, end.p) - self.offset,
-                lerp(start.v, end.v),
-                lerp(start.a, end.a),
-            );
-            let a = da + wn * wn * (dp - self.pos) + 2.0 * wn * (dv - self.vel);
-            self.vel += a * h;
-            self.pos += self.vel * h;
-            acc_sum += a;
-            if self.cfg.hard_stops {
-                let [lo, hi] = self.cfg.ends_qc;
-                if self.pos < lo || self.pos > hi {
-                    self.pos = self.pos.clamp(lo, hi);
-                    self.vel = 0.0;
+        let (hard_stops, [lo, hi]) = (self.cfg.hard_stops, self.cfg.ends_qc);
+        self.acc = loop_tick(
+            &mut self.pos,
+            &mut self.vel,
+            [start.p - self.offset, start.v, start.a],
+            [end.p - self.offset, end.v, end.a],
+            wn,
+            dt,
+            |pos, vel| {
+                if hard_stops && (*pos < lo || *pos > hi) {
+                    *pos = pos.clamp(lo, hi);
+                    *vel = 0.0;
                 }
-            }
-        }
-        self.acc = acc_sum / f64::from(n);
+            },
+        );
     }
 
     pub(super) fn check_following_error(&mut self) {
