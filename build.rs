@@ -33,6 +33,16 @@ fn main() {
         println!("cargo:rerun-if-changed={dir}/index");
     }
     println!("cargo:rerun-if-changed=build.rs");
+    // The profile's own name (PROFILE says only debug or release, `opt` included): the
+    // folder under target/ that holds build/<crate>/out.
+    let profile = std::env::var("OUT_DIR").ok().and_then(|out| {
+        let p = std::path::Path::new(&out).ancestors().nth(3)?.to_path_buf();
+        Some(p.file_name()?.to_str()?.to_string())
+    });
+    println!(
+        "cargo:rustc-env=PKMCTL_BUILD_PROFILE={}",
+        profile.as_deref().unwrap_or("unknown")
+    );
     let release = std::env::var("PROFILE").as_deref() == Ok("release");
     let linux = std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux");
     if release && linux {

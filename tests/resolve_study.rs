@@ -199,6 +199,45 @@ fn study_reaches_the_reference_costs() {
 }
 
 #[test]
+fn the_study_shares_each_machines_contained_optima_and_finds_what_each_case_alone_finds() {
+    // PRRR+2RRR: prepositioning, ongoing (contains it) and spline:1 and :2 (contain ongoing;
+    // spline:2 is continued from spline:1), each row also optimised alone.
+    let (p, task) = setup();
+    let one = UnlockSet::from_chains(&[1]).unwrap();
+    let cases: Vec<(UnlockSet, SchemeKind)> = [
+        SchemeKind::Prepositioning,
+        SchemeKind::Ongoing,
+        SchemeKind::OngoingSpline { via: 1 },
+        SchemeKind::OngoingSpline { via: 2 },
+    ]
+    .into_iter()
+    .map(|k| (one, k))
+    .chain([(UnlockSet::NONE, SchemeKind::None)])
+    .collect();
+    let rows = run_study(&p, &task, &cases, &OptimiseOptions::default());
+    assert_eq!(rows.len(), cases.len());
+    for (row, &(unlocked, kind)) in rows.iter().zip(&cases) {
+        assert_eq!(
+            (row.unlocked, row.scheme),
+            (unlocked, kind),
+            "in the cases' order"
+        );
+        let alone = solve(&p, &task, &unlocked.to_vec(), kind, 1001, 1);
+        assert_eq!(row.x, alone.x, "{kind}: the same optimum as alone");
+        assert_eq!(row.cost, alone.eval.cost, "{kind}");
+        // Shared: the contained schemes were not searched again.
+        if kind != SchemeKind::Prepositioning && kind != SchemeKind::None {
+            assert!(
+                row.evaluations < alone.evaluations,
+                "{kind}: {} evaluations in the study, {} alone",
+                row.evaluations,
+                alone.evaluations
+            );
+        }
+    }
+}
+
+#[test]
 fn cancel_stops_the_optimiser_and_reports_it() {
     let (p, task) = setup();
     let coarse = problem(&p, &task, &[1, 2, 3], SchemeKind::Ongoing, 51);

@@ -68,10 +68,11 @@ pub fn machine_line() -> String {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     format!(
         "machine: {cpu}, {cores} cores; build: {}",
-        if cfg!(debug_assertions) {
-            "debug (use --release for figures)"
-        } else {
-            "release"
+        match env!("PKMCTL_BUILD_PROFILE") {
+            _ if cfg!(debug_assertions) => "debug (use --release for figures)",
+            "opt" => "opt (the release build without its fat LTO)",
+            "release" => "release",
+            _ => "optimised",
         }
     )
 }

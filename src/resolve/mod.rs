@@ -13,7 +13,7 @@ mod scheme;
 mod spline;
 pub mod study;
 
-pub use nested::optimise;
+pub use nested::{Solved, optimise, optimise_sharing};
 pub use objective::{CostEval, Objective, ObjectiveParseError, Problem, Weights};
 pub use optimise::{LocalMethod, OptimiseOptions, OptimiseResult, Phase, Progress, search};
 pub use pareto::ParetoPoint;

@@ -29,7 +29,39 @@ pub fn optimise(
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(&Progress),
 ) -> OptimiseResult {
-    let mut solved = Vec::new();
+    optimise_sharing(
+        coarse,
+        mid,
+        fine,
+        opts,
+        cancel,
+        progress,
+        &mut Solved::default(),
+    )
+}
+
+/// The optima of the schemes solved so far on one problem (machine, task, objective,
+/// samplings and options), each as the nested search finds it for a contained scheme: no
+/// warm starts of its own. A study shares one per machine, so its ongoing row does not solve
+/// prepositioning again.
+#[derive(Debug, Clone, Default)]
+pub struct Solved(Vec<(SchemeKind, OptimiseResult)>);
+
+/// [`optimise`], taking the contained schemes' optima from `solved` where they are there
+/// and adding every scheme solved here to it (the planned one too, where `opts` has no warm
+/// starts or offered points of its own): the same answer as [`optimise`] alone, for `solved`
+/// holds only what it would find itself. The evaluations and wall are this search's own (an
+/// optimum taken from `solved` costs none).
+pub fn optimise_sharing(
+    coarse: &Problem,
+    mid: &Problem,
+    fine: &Problem,
+    opts: &OptimiseOptions,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+    solved: &mut Solved,
+) -> OptimiseResult {
+    let solved = &mut solved.0;
     let mut shown = Shown {
         fine,
         start: Instant::now(),
@@ -45,8 +77,17 @@ pub fn optimise(
         opts,
         cancel,
         &mut |p, done, carried| shown.report(p, done, carried),
-        &mut solved,
+        solved,
     );
+    // As a contained scheme it is solved without warm starts: only such a search is kept.
+    let kind = fine.scheme.kind;
+    if opts.warm_starts.is_empty()
+        && opts.offered.is_empty()
+        && !r.cancelled
+        && solved.iter().all(|(k, _)| *k != kind)
+    {
+        solved.push((kind, r.clone()));
+    }
     // A contained scheme's point, carried up, can be lower than the search's own answer.
     if let Some((x, e)) = shown.best.clone()
         && e.cost < r.eval.cost

@@ -340,12 +340,19 @@ pub fn search(
         if scores[ib].cost <= best.1.cost {
             best = (pop[ib].clone(), scores[ib]);
         }
-        t.report(Phase::Global, generation, &best);
         let worst = scores
             .iter()
             .map(|s| s.cost)
             .fold(f64::NEG_INFINITY, f64::max);
-        if stall >= opts.stall_generations || (worst - best.1.cost).abs() < 1e-10 {
+        let last = stall >= opts.stall_generations
+            || (worst - best.1.cost).abs() < 1e-10
+            || generation == generations;
+        // Each report scores the best on the fine sampling (20 times a coarse score, half a
+        // generation's work for a population of 40): every few generations, and the last.
+        if last || generation % GLOBAL_REPORT_EVERY == 0 {
+            t.report(Phase::Global, generation, &best);
+        }
+        if last {
             break;
         }
     }
@@ -469,6 +476,10 @@ fn local_only(p: &Problem, opts: &OptimiseOptions) -> bool {
             .iter()
             .any(|w| w.len() == p.scheme.n_vars())
 }
+
+/// The global phase reports (and scores its best on the fine sampling) every this many
+/// generations, and at its end.
+const GLOBAL_REPORT_EVERY: usize = 4;
 
 /// The fine polish of a rival to the best: only within this fraction of its cost.
 const POLISH_WITHIN: f64 = 0.002;

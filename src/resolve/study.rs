@@ -1,7 +1,9 @@
 //! The paper's study (Table 5): every machine and scheme optimised on one task, beside the
 //! paper's numbers.
 
-use super::{Objective, OptimiseOptions, ProblemSpec, SchemeKind, Weights, optimise};
+use super::{
+    Objective, OptimiseOptions, ProblemSpec, SchemeKind, Solved, Weights, optimise_sharing,
+};
 use crate::model::{Task, UnlockSet};
 use crate::profile::Profile;
 use rayon::prelude::*;
@@ -92,7 +94,11 @@ pub fn study_cases_with_splines(
     cases
 }
 
-/// Optimise every case (in parallel) with the paper's weighted objective.
+/// Optimise every case with the paper's weighted objective: the machines in parallel, each
+/// machine's cases in order with one [`Solved`] between them, so a row's contained schemes
+/// (prepositioning in ongoing, ongoing and the splines below in a spline) are taken from the
+/// rows before it, not solved again; the answers are those of each case optimised alone
+/// (`resolve_study` tests it). A row's evaluations and wall are its own search's.
 pub fn run_study(
     profile: &Profile,
     task: &Task,
@@ -101,44 +107,72 @@ pub fn run_study(
 ) -> Vec<StudyRow> {
     let paper = paper_rows();
     let weights = Weights::from(&profile.cost);
-    cases
+    let mut machines: Vec<UnlockSet> = Vec::new();
+    for &(unlocked, _) in cases {
+        if !machines.contains(&unlocked) {
+            machines.push(unlocked);
+        }
+    }
+    let rows: Vec<Vec<(usize, StudyRow)>> = machines
         .par_iter()
-        .map(|&(unlocked, kind)| {
-            let s = ProblemSpec {
-                profile,
-                task,
-                unlocked,
-                scheme: kind,
-                objective: Objective::Weighted,
-                weights,
-            }
-            .samplings(opts.clone());
-            let (coarse, mid, fine) = (&s.coarse, &s.mid, &s.fine);
-            let cancel = AtomicBool::new(false);
-            let r = optimise(coarse, mid, fine, &s.opts, &cancel, &mut |_| {});
-            let ev = r.eval.evaluation;
-            let t_of = |k: usize| fine.samples.t_s.get(k).copied().unwrap_or(f64::NAN);
-            let scheme_name = kind.to_string();
-            StudyRow {
-                unlocked,
-                scheme: kind,
-                x: r.x.clone(),
-                cost: r.eval.cost,
-                torque_term: r.eval.torque_term,
-                kappa_term: r.eval.kappa_term,
-                max_torque_nm: ev.map_or(f64::INFINITY, |e| e.max_torque_nm),
-                max_torque_joint: ev.map_or(0, |e| e.max_torque_joint),
-                max_torque_t_s: ev.map_or(f64::NAN, |e| t_of(e.max_torque_sample)),
-                max_kappa: ev.map_or(f64::INFINITY, |e| e.max_kappa),
-                max_kappa_t_s: ev.map_or(f64::NAN, |e| t_of(e.max_kappa_sample)),
-                max_hold_nm: ev.map_or(0.0, |e| e.max_hold_nm),
-                evaluations: r.evaluations,
-                wall_s: r.wall_s,
-                paper: paper
-                    .iter()
-                    .find(|p| p.unlocked == unlocked.to_vec() && p.scheme == scheme_name)
-                    .cloned(),
-            }
+        .map(|&machine| {
+            let mut solved = Solved::default();
+            cases
+                .iter()
+                .enumerate()
+                .filter(|(_, (unlocked, _))| *unlocked == machine)
+                .map(|(i, &(unlocked, kind))| {
+                    let spec = ProblemSpec {
+                        profile,
+                        task,
+                        unlocked,
+                        scheme: kind,
+                        objective: Objective::Weighted,
+                        weights,
+                    };
+                    (i, study_row(&spec, opts, &paper, &mut solved))
+                })
+                .collect()
         })
-        .collect()
+        .collect();
+    let mut rows: Vec<(usize, StudyRow)> = rows.into_iter().flatten().collect();
+    rows.sort_by_key(|(i, _)| *i);
+    rows.into_iter().map(|(_, r)| r).collect()
+}
+
+/// One case of the study, its contained schemes' optima shared through `solved`.
+fn study_row(
+    spec: &ProblemSpec<'_>,
+    opts: &OptimiseOptions,
+    paper: &[PaperRow],
+    solved: &mut Solved,
+) -> StudyRow {
+    let (unlocked, kind) = (spec.unlocked, spec.scheme);
+    let s = spec.samplings(opts.clone());
+    let (coarse, mid, fine) = (&s.coarse, &s.mid, &s.fine);
+    let cancel = AtomicBool::new(false);
+    let r = optimise_sharing(coarse, mid, fine, &s.opts, &cancel, &mut |_| {}, solved);
+    let ev = r.eval.evaluation;
+    let t_of = |k: usize| fine.samples.t_s.get(k).copied().unwrap_or(f64::NAN);
+    let scheme_name = kind.to_string();
+    StudyRow {
+        unlocked,
+        scheme: kind,
+        x: r.x.clone(),
+        cost: r.eval.cost,
+        torque_term: r.eval.torque_term,
+        kappa_term: r.eval.kappa_term,
+        max_torque_nm: ev.map_or(f64::INFINITY, |e| e.max_torque_nm),
+        max_torque_joint: ev.map_or(0, |e| e.max_torque_joint),
+        max_torque_t_s: ev.map_or(f64::NAN, |e| t_of(e.max_torque_sample)),
+        max_kappa: ev.map_or(f64::INFINITY, |e| e.max_kappa),
+        max_kappa_t_s: ev.map_or(f64::NAN, |e| t_of(e.max_kappa_sample)),
+        max_hold_nm: ev.map_or(0.0, |e| e.max_hold_nm),
+        evaluations: r.evaluations,
+        wall_s: r.wall_s,
+        paper: paper
+            .iter()
+            .find(|p| p.unlocked == unlocked.to_vec() && p.scheme == scheme_name)
+            .cloned(),
+    }
 }
