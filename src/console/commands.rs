@@ -432,7 +432,7 @@ impl Console {
         })?;
         self.measured_run = Some(super::MeasuredRun {
             plan: checked.shared().clone(),
-            samples: Vec::new(),
+            samples: super::RunSamples::default(),
         });
         fx.push(Effect::Execute(checked));
         self.go(State::Executing, "executing", fx);

@@ -222,46 +222,6 @@ impl ParetoSweep {
     }
 }
 
-/// What the rig measured along an execution of `plan`, in plan-time order. The Torque view
-/// shows its torques beside the prediction after the run, the Workspace view the platform and
-/// arms where its positions put them beside the planned pose.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MeasuredRun {
-    pub plan: Arc<crate::plan::Plan>,
-    pub samples: Vec<MeasuredSample>,
-}
-
-/// One feedback sample of the run, on the plan's time axis.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MeasuredSample {
-    pub t_plan_s: f64,
-    /// Motor torques of theta1..3, delta1..3 (N.m).
-    pub torque_nm: [f64; 6],
-    /// theta1..3 (rad), delta1..3 (m).
-    pub position: [f64; 6],
-}
-
-impl MeasuredRun {
-    /// At most this many samples are kept (minutes of feedback at 100 Hz).
-    pub const MAX_SAMPLES: usize = 60_000;
-
-    /// The sample nearest plan time `t_s` (None before the first sample).
-    pub fn at(&self, t_s: f64) -> Option<&MeasuredSample> {
-        let i = self.samples.partition_point(|s| s.t_plan_s < t_s);
-        let after = self.samples.get(i);
-        let before = i.checked_sub(1).and_then(|b| self.samples.get(b));
-        match (before, after) {
-            (Some(b), Some(a)) => Some(if t_s - b.t_plan_s <= a.t_plan_s - t_s {
-                b
-            } else {
-                a
-            }),
-            (Some(s), None) | (None, Some(s)) => Some(s),
-            (None, None) => None,
-        }
-    }
-}
-
 /// The outcome of an execution: measured peaks beside the predicted ones.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Execution {

@@ -6,7 +6,7 @@
 //! reason. e-stop is accepted in every state.
 //!
 //! Files: `command` (the commands and their text form), `commands` (what each does to the
-//! console), `effects` (effects, events and their errors), `events` (what each event does),
+//! console), `effects` (effects, events and their errors), `events` (what each event does), `measured` (what the rig measured along a run),
 //! `session` (the driver) and `handle` (what the faces hold), `recording` (what the session logs), `optimiser` (the optimiser and
 //! the Pareto sweep on their std threads), `opener` (how the session is handed a rig), `platform_jog` (its stepping task), `preview`
 //! (what a motion command would move, for the faces to ask first).
@@ -16,6 +16,7 @@ mod commands;
 mod effects;
 mod events;
 mod handle;
+mod measured;
 pub mod opener;
 pub mod optimiser;
 mod platform_jog;
@@ -29,10 +30,11 @@ pub use command::{
     parse_command,
 };
 pub use effects::{
-    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MeasuredRun, MeasuredSample,
-    MotionProgress, ParetoSweep, PlatformJogError, Preflight,
+    DriveState, Effect, Event, Execution, JogEnd, JogError, JointView, MotionProgress, ParetoSweep,
+    PlatformJogError, Preflight,
 };
 pub use events::move_to_start_text;
+pub use measured::{MeasuredRun, MeasuredSample, RunSamples};
 pub use preview::MotionPreview;
 
 use crate::model::UnlockSet;
