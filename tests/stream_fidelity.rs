@@ -26,15 +26,17 @@ fn figure(row: &str, key: &str) -> f64 {
     rest.split_whitespace().next().unwrap().parse().unwrap()
 }
 
-#[tokio::test(start_paused = true)]
-async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_within_2_percent() {
-    let path = Path::new("profiles/scripts/paper-experiment.pkm");
-    let lines = parse_script(&std::fs::read_to_string(path).unwrap(), path).unwrap();
-    let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
-    let mut profile = Profile::load(&profile_path).unwrap();
-    profile.sim.current_noise = 0.0;
-    let log_dir = std::env::temp_dir().join(format!("pkmctl-fidelity-{}", std::process::id()));
-    let run = fixtures::run_script_on_sim(profile, &profile_path, path, &lines, &log_dir).await;
+/// The paper experiment's seven report rows on the simulated rig of `profile`, each with its
+/// predicted, streamed and measured peak (printed as they come); `tag` names the log folder.
+async fn report_rows(
+    profile: Profile,
+    profile_path: &Path,
+    script: &Path,
+    lines: &[ScriptLine],
+    tag: &str,
+) -> Vec<(String, (f64, f64, f64))> {
+    let log_dir = std::env::temp_dir().join(format!("pkmctl-{tag}-{}", std::process::id()));
+    let run = fixtures::run_script_on_sim(profile, profile_path, script, lines, &log_dir).await;
     let _ = std::fs::remove_dir_all(&log_dir);
     assert!(
         run.result.is_ok(),
@@ -42,13 +44,32 @@ async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_with
         run.result,
         run.text.join("\n")
     );
-    let rows: Vec<&String> = run.text.iter().filter(|l| l.contains("measured")).collect();
+    let rows: Vec<(String, (f64, f64, f64))> = run
+        .text
+        .iter()
+        .filter(|l| l.contains("measured"))
+        .map(|row| {
+            eprintln!("{row}");
+            let f = |key| figure(row, key);
+            (
+                row.clone(),
+                (f("predicted "), f("streamed "), f("measured ")),
+            )
+        })
+        .collect();
     assert_eq!(rows.len(), 7, "{}", run.text.join("\n"));
-    for row in rows {
-        eprintln!("{row}");
-        let predicted = figure(row, "predicted ");
-        let streamed = figure(row, "streamed ");
-        let measured = figure(row, "measured ");
+    rows
+}
+
+#[tokio::test(start_paused = true)]
+async fn with_the_noise_off_every_table5_row_measures_the_plans_peak_torque_within_2_percent() {
+    let path = Path::new("profiles/scripts/paper-experiment.pkm");
+    let lines = parse_script(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    let profile_path = PathBuf::from("profiles/usp-3prrr.toml");
+    let mut profile = Profile::load(&profile_path).unwrap();
+    profile.sim.current_noise = 0.0;
+    let rows = report_rows(profile, &profile_path, path, &lines, "fidelity").await;
+    for (row, (predicted, streamed, measured)) in rows {
         assert!(
             (measured / predicted - 1.0).abs() < 0.02,
             "measured {measured} against the plan's {predicted}: {row}"
@@ -95,14 +116,9 @@ fn the_streamed_motion_of_every_shipped_task_has_the_plans_torques_within_2_perc
             let prepared = pkmctl::rig::PreparedMotion::new(&profile, &plan).unwrap();
             let (p, refusal) = (prepared.prediction(), prepared.refusal());
             eprintln!(
-                "{task:18} {:10} {scheme:10} plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
+                "{task:18} {:10} {scheme:10} {}",
                 plan.machine_name(),
-                p.plan.peak_nm,
-                p.plan.rms_nm,
-                p.streamed.peak_nm,
-                p.streamed.rms_nm,
-                p.peak_ratio,
-                p.rms_ratio
+                p.figures_line()
             );
             assert!(refusal.is_none(), "{task}: {refusal:?}");
             assert!((p.peak_ratio - 1.0).abs() < 0.02, "{task} {scheme}: {p:?}");
@@ -181,29 +197,8 @@ async fn on_epos4_every_table5_row_measures_above_the_plan_and_within_the_stream
     let limit = profile.limits.streamed_torque_ratio_limit;
     profile.sim.current_noise = 0.0;
     profile.limits.streamed_torque_ratio_limit = 10.0;
-    let log_dir = std::env::temp_dir().join(format!("pkmctl-fidelity4-{}", std::process::id()));
-    let run = fixtures::run_script_on_sim(profile, &profile_path, path, &lines, &log_dir).await;
-    let _ = std::fs::remove_dir_all(&log_dir);
-    assert!(
-        run.result.is_ok(),
-        "{:?}\n{}",
-        run.result,
-        run.text.join("\n")
-    );
-    let rows: Vec<&String> = run.text.iter().filter(|l| l.contains("measured")).collect();
-    assert_eq!(rows.len(), 7, "{}", run.text.join("\n"));
-    let figures: Vec<(f64, f64, f64)> = rows
-        .iter()
-        .map(|row| {
-            eprintln!("{row}");
-            (
-                figure(row, "predicted "),
-                figure(row, "streamed "),
-                figure(row, "measured "),
-            )
-        })
-        .collect();
-    for (row, (predicted, streamed, measured)) in rows.iter().zip(figures) {
+    let rows = report_rows(profile, &profile_path, path, &lines, "fidelity4").await;
+    for (row, (predicted, streamed, measured)) in rows {
         assert!(
             measured / predicted > limit,
             "measured {measured} against the plan's {predicted}: {row}"

@@ -7,19 +7,11 @@
 /// The tableau's entries below this are zero.
 const PIVOT_EPS: f64 = 1e-12;
 
-/// The maximiser z of c.z over { A z <= b, z >= 0 } (every b_i >= 0), or None where the
-/// program is unbounded or the pivots run out. Rows of `a` have `c.len()` entries. The plain
-/// simplex: the reference the bounded one is tested against.
-#[cfg(test)]
-pub(crate) fn maximise(
-    c: &[f64],
-    a: &[Vec<f64>],
-    b: &[f64],
-    max_pivots: usize,
-) -> Option<Vec<f64>> {
+/// The starting tableau, row-major, `c.len() + a.len() + 1` wide: row i is [A_i | e_i | b_i]
+/// (the slacks basic), the last row the reduced costs [-c | 0 | value].
+fn tableau(c: &[f64], a: &[Vec<f64>], b: &[f64]) -> Vec<f64> {
     let (n, m) = (c.len(), a.len());
     let width = n + m + 1;
-    // Row i: [A_i | e_i | b_i]; the last row: [-c | 0 | 0] (reduced costs, value).
     let mut t = vec![0.0; (m + 1) * width];
     for i in 0..m {
         let row = &mut t[i * width..(i + 1) * width];
@@ -32,6 +24,22 @@ pub(crate) fn maximise(
     for j in 0..n {
         t[m * width + j] = -c[j];
     }
+    t
+}
+
+/// The maximiser z of c.z over { A z <= b, z >= 0 } (every b_i >= 0), or None where the
+/// program is unbounded or the pivots run out. Rows of `a` have `c.len()` entries. The plain
+/// simplex: the reference the bounded one is tested against.
+#[cfg(test)]
+pub(crate) fn maximise(
+    c: &[f64],
+    a: &[Vec<f64>],
+    b: &[f64],
+    max_pivots: usize,
+) -> Option<Vec<f64>> {
+    let (n, m) = (c.len(), a.len());
+    let width = n + m + 1;
+    let mut t = tableau(c, a, b);
     let mut basis: Vec<usize> = (n..n + m).collect();
     for _ in 0..max_pivots {
         // Entering column: the most negative reduced cost.
@@ -103,19 +111,8 @@ pub(crate) fn maximise_bounded(
     let (n, m) = (c.len(), a.len());
     let cols = n + m;
     let width = cols + 1;
-    // Row i: [A_i | e_i | beta_i], beta the basic variable's value; the last row: the reduced
-    // costs [-c | 0 | value].
-    let mut t = vec![0.0; (m + 1) * width];
-    for i in 0..m {
-        let row = &mut t[i * width..(i + 1) * width];
-        row[..n].copy_from_slice(&a[i]);
-        row[n + i] = 1.0;
-        // As in `maximise`: a tiny distinct lift of each degenerate row against cycling.
-        row[width - 1] = b[i].max(0.0) + 1e-13 * (1.0 + (i * 7919 % 101) as f64);
-    }
-    for j in 0..n {
-        t[m * width + j] = -c[j];
-    }
+    // The last column holds each basic variable's value.
+    let mut t = tableau(c, a, b);
     let ub = |j: usize| if j < n { upper[j] } else { f64::INFINITY };
     let mut basis: Vec<usize> = (n..cols).collect();
     let mut is_basic = vec![false; cols];

@@ -26,6 +26,21 @@ pub struct StreamedPrediction {
     pub rms_ratio: f64,
 }
 
+impl StreamedPrediction {
+    /// Its figures on one line: the plan's and the streamed motion's peak and RMS, the ratios.
+    pub fn figures_line(&self) -> String {
+        format!(
+            "plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
+            self.plan.peak_nm,
+            self.plan.rms_nm,
+            self.streamed.peak_nm,
+            self.streamed.rms_nm,
+            self.peak_ratio,
+            self.rms_ratio
+        )
+    }
+}
+
 /// Why the streamed motion has no torques.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StreamedError {
@@ -340,26 +355,29 @@ mod tests {
     use crate::rig::plan_trajectories;
     use std::path::Path;
 
+    /// Each Table 5 row's plan on the profile at `path`: its rig, streamed trajectories and
+    /// their prediction.
+    fn table5_predictions(path: &str) -> Vec<(String, RigConfig, MotionSpec, StreamedPrediction)> {
+        let profile = Profile::load(Path::new(path)).unwrap();
+        table5_plans(&profile)
+            .into_iter()
+            .map(|(name, plan)| {
+                let cfg = RigConfig::new(&profile, plan.unlocked).unwrap();
+                let spec = plan_trajectories(&cfg, &plan).unwrap();
+                let p = streamed_prediction(&cfg.manipulator, &cfg, &plan, &spec).unwrap();
+                (name, cfg, spec, p)
+            })
+            .collect()
+    }
+
     /// The motion the drives are streamed for each Table 5 row has the plan's peak and RMS
     /// torques within 2 % (the model along the PVT splines the drives follow; the simulated
     /// plant computes the same, noise apart). The fixed 50 ms grid of rounded records gave
     /// peaks 1.10 to 1.15 of the plan's.
     #[test]
     fn the_streamed_motion_of_every_table5_row_has_the_plans_torques_within_2_percent() {
-        let profile = Profile::load(Path::new("profiles/usp-3prrr.toml")).unwrap();
-        for (name, plan) in table5_plans(&profile) {
-            let cfg = RigConfig::new(&profile, plan.unlocked).unwrap();
-            let spec = plan_trajectories(&cfg, &plan).unwrap();
-            let p = streamed_prediction(&cfg.manipulator, &cfg, &plan, &spec).unwrap();
-            eprintln!(
-                "{name:28} plan peak {:.4} rms {:.4} N.m, streamed peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
-                p.plan.peak_nm,
-                p.plan.rms_nm,
-                p.streamed.peak_nm,
-                p.streamed.rms_nm,
-                p.peak_ratio,
-                p.rms_ratio
-            );
+        for (name, _, spec, p) in table5_predictions("profiles/usp-3prrr.toml") {
+            eprintln!("{name:28} {}", p.figures_line());
             assert!((p.peak_ratio - 1.0).abs() < 0.02, "{name}: {p:?}");
             assert!((p.rms_ratio - 1.0).abs() < 0.02, "{name}: {p:?}");
             // Every record fits the drive: times within the byte, the last one ends it.
@@ -382,20 +400,8 @@ mod tests {
     /// EPOS4 feedback carries, measures 1.6 to 2.2 times the plan's: tests/stream_fidelity.)
     #[test]
     fn the_epos4_prediction_of_every_table5_row_carries_the_csp_steps_and_is_refused() {
-        let profile = Profile::load(Path::new("profiles/usp-3prrr-epos4.toml")).unwrap();
-        for (name, plan) in table5_plans(&profile) {
-            let cfg = RigConfig::new(&profile, plan.unlocked).unwrap();
-            let spec = plan_trajectories(&cfg, &plan).unwrap();
-            let p = streamed_prediction(&cfg.manipulator, &cfg, &plan, &spec).unwrap();
-            eprintln!(
-                "{name:28} plan peak {:.4} rms {:.4} N.m, CSP peak {:.4} rms {:.4} N.m, ratios {:.4} {:.4}",
-                p.plan.peak_nm,
-                p.plan.rms_nm,
-                p.streamed.peak_nm,
-                p.streamed.rms_nm,
-                p.peak_ratio,
-                p.rms_ratio
-            );
+        for (name, cfg, _, p) in table5_predictions("profiles/usp-3prrr-epos4.toml") {
+            eprintln!("{name:28} {}", p.figures_line());
             let why = refusal(&p, cfg.streamed_torque_ratio_limit, cfg.torque_limit_nm);
             assert!(p.peak_ratio > 1.05 && why.is_some(), "{name}: {p:?}");
         }

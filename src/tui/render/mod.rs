@@ -283,3 +283,15 @@ pub(crate) fn joint_color(theme: &Theme, j: usize) -> Style {
     ];
     theme.fg(C[j % 6])
 }
+
+/// A line of the charts (Braille dots joined).
+pub(crate) fn line_dataset<'a>(
+    style: ratatui::style::Style,
+    data: &'a [(f64, f64)],
+) -> ratatui::widgets::Dataset<'a> {
+    ratatui::widgets::Dataset::default()
+        .marker(ratatui::symbols::Marker::Braille)
+        .graph_type(ratatui::widgets::GraphType::Line)
+        .style(style)
+        .data(data)
+}

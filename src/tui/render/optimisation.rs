@@ -120,11 +120,7 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     }
     let xb = bounds(hist.iter().map(|p| p.0), 0.0);
     let yb = bounds(hist.iter().map(|p| p.1), 0.05);
-    let ds = Dataset::default()
-        .marker(Marker::Braille)
-        .graph_type(GraphType::Line)
-        .style(theme.fg(Color::Cyan))
-        .data(&hist);
+    let ds = super::line_dataset(theme.fg(Color::Cyan), &hist);
     let chart = Chart::new(vec![ds])
         .block(cblock)
         .x_axis(

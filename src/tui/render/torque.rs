@@ -2,7 +2,7 @@
 //! ticks) and the plan's tau(t) and kappa(t) with their limits. Revolute joints in their motor
 //! torque (N.m), prismatic ones in the axial force their screw pushes with (N, eq. 22).
 
-use super::{axis_labels, block, bounds, joint_color, num, thin};
+use super::{axis_labels, block, bounds, joint_color, line_dataset, num, thin};
 use crate::console::session::Snapshot;
 use crate::console::{MeasuredRun, State};
 use crate::plan::Plan;
@@ -277,25 +277,11 @@ pub fn render(frame: &mut Frame, area: Rect, app: &App, snap: &Snapshot, theme: 
     let lim = hline(limit);
     let kcursor = vec![(t_now, kb[0]), (t_now, kb[1])];
     let mut kds = vec![
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(theme.fg(Color::Cyan))
-            .data(&kap),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(theme.bad())
-            .data(&lim),
+        line_dataset(theme.fg(Color::Cyan), &kap),
+        line_dataset(theme.bad(), &lim),
     ];
     if t_now.is_finite() {
-        kds.push(
-            Dataset::default()
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(theme.fg(Color::White))
-                .data(&kcursor),
-        );
+        kds.push(line_dataset(theme.fg(Color::White), &kcursor));
     }
     if kappa_area.width >= 16 && kappa_area.height >= 5 {
         let title = format!("kappa(t), limit {}", num(limit, 1));
@@ -412,22 +398,13 @@ impl ChartCtx<'_> {
             );
         }
         for (i, l) in lines_data.iter().enumerate() {
-            ds.push(
-                Dataset::default()
-                    .marker(Marker::Braille)
-                    .graph_type(GraphType::Line)
-                    .style(if i < 2 { theme.warn() } else { theme.dim() })
-                    .data(l),
-            );
+            ds.push(line_dataset(
+                if i < 2 { theme.warn() } else { theme.dim() },
+                l,
+            ));
         }
         if self.t_now.is_finite() {
-            ds.push(
-                Dataset::default()
-                    .marker(Marker::Braille)
-                    .graph_type(GraphType::Line)
-                    .style(theme.fg(Color::White))
-                    .data(&cursor),
-            );
+            ds.push(line_dataset(theme.fg(Color::White), &cursor));
         }
         if area.width >= 16 && area.height >= 5 {
             let what = if prismatic { "F(t)" } else { "tau(t)" };
