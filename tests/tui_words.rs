@@ -122,14 +122,20 @@ fn below_the_smallest_layout_the_body_says_the_terminal_is_too_small() {
     assert!(!fits.contains("terminal too small"), "{fits}");
 }
 
-#[test]
-fn the_axes_table_gives_the_prismatic_axes_force_in_newton_beside_the_motor_torque() {
-    let p = profile();
-    let mut snap = bench::demo_snapshot(&p, Path::new("profiles/tasks")).unwrap();
+/// The demo snapshot on a connected 3PRRR with torques on theta1, delta1 and delta2 (N.m).
+fn connected_with_torques(p: &Profile) -> pkmctl::console::session::Snapshot {
+    let mut snap = bench::demo_snapshot(p, Path::new("profiles/tasks")).unwrap();
     let c = &mut snap.console;
     c.connected = true;
     c.rig_unlocked = Some(pkmctl::model::UnlockSet::ALL);
     c.joints.torque_nm = [0.05, 0.0, 0.0, 0.02, -0.01, 0.0];
+    snap
+}
+
+#[test]
+fn the_axes_table_gives_the_prismatic_axes_force_in_newton_beside_the_motor_torque() {
+    let p = profile();
+    let snap = connected_with_torques(&p);
     let mut app = app(true);
     app.view = View::Execution;
     let s = capture(&app, &snap, 160, 48);
@@ -157,11 +163,8 @@ fn the_axes_table_gives_the_prismatic_axes_force_in_newton_beside_the_motor_torq
 fn the_torque_view_gives_prismatic_axes_in_newton_and_revolute_axes_in_newton_metre() {
     use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
     let p = profile();
-    let mut snap = bench::demo_snapshot(&p, Path::new("profiles/tasks")).unwrap();
+    let mut snap = connected_with_torques(&p);
     let c = &mut snap.console;
-    c.connected = true;
-    c.rig_unlocked = Some(pkmctl::model::UnlockSet::ALL);
-    c.joints.torque_nm = [0.05, 0.0, 0.0, 0.02, -0.01, 0.0];
     let plan = c.plan.clone().unwrap();
     let force = |tau: f64| tau * 2.0 * std::f64::consts::PI / p.transmission.screw_lead_m;
     let mut app = app(true);
