@@ -7,8 +7,9 @@
 /// The tableau's entries below this are zero.
 const PIVOT_EPS: f64 = 1e-12;
 
-/// The starting tableau, row-major, `c.len() + a.len() + 1` wide: row i is [A_i | e_i | b_i]
+/// The plain simplex's starting tableau, row-major, `c.len() + a.len() + 1` wide: row i is [A_i | e_i | b_i]
 /// (the slacks basic), the last row the reduced costs [-c | 0 | value].
+#[cfg(test)]
 fn tableau(c: &[f64], a: &[Vec<f64>], b: &[f64]) -> Vec<f64> {
     let (n, m) = (c.len(), a.len());
     let width = n + m + 1;
@@ -17,9 +18,7 @@ fn tableau(c: &[f64], a: &[Vec<f64>], b: &[f64]) -> Vec<f64> {
         let row = &mut t[i * width..(i + 1) * width];
         row[..n].copy_from_slice(&a[i]);
         row[n + i] = 1.0;
-        // Degenerate rows (b_i = 0 where a constraint is active at the origin) are the rule
-        // here; a tiny distinct lift of each keeps the simplex from cycling among them.
-        row[width - 1] = b[i].max(0.0) + 1e-13 * (1.0 + (i * 7919 % 101) as f64);
+        row[width - 1] = lifted(b[i], i);
     }
     for j in 0..n {
         t[m * width + j] = -c[j];
@@ -101,6 +100,11 @@ pub(crate) fn maximise(
 /// rows of the tableau: a variable leaves the basis at either bound and a step that only takes
 /// the entering variable to its other bound flips it without a pivot (the bounded simplex), so
 /// the gradient step's box costs no rows and most of its bounds no pivots.
+///
+/// The tableau is condensed: it keeps the columns of the nonbasic variables only (a basic
+/// variable's column is a unit vector), and a pivot exchanges the entering variable's column
+/// for the leaving one's. The steps and their roundings are the full tableau's, with a
+/// third of its columns or fewer to update.
 pub(crate) fn maximise_bounded(
     c: &[f64],
     a: &[Vec<f64>],
@@ -110,29 +114,38 @@ pub(crate) fn maximise_bounded(
 ) -> Option<Vec<f64>> {
     let (n, m) = (c.len(), a.len());
     let cols = n + m;
-    let width = cols + 1;
-    // The last column holds each basic variable's value.
-    let mut t = tableau(c, a, b);
+    // Row i: [T_i (n) | value of basic i]; the last row the reduced costs and the objective.
+    let width = n + 1;
+    let mut t = vec![0.0; (m + 1) * width];
+    for i in 0..m {
+        let row = &mut t[i * width..(i + 1) * width];
+        row[..n].copy_from_slice(&a[i]);
+        row[n] = lifted(b[i], i);
+    }
+    for j in 0..n {
+        t[m * width + j] = -c[j];
+    }
     let ub = |j: usize| if j < n { upper[j] } else { f64::INFINITY };
     let mut basis: Vec<usize> = (n..cols).collect();
-    let mut is_basic = vec![false; cols];
-    is_basic[n..].fill(true);
+    // The variable of each column of the tableau (the slacks start basic).
+    let mut column: Vec<usize> = (0..n).collect();
     let mut at_upper = vec![false; cols];
     let mut pivot_row = vec![0.0; width];
     for _ in 0..max_pivots {
         // Entering column: the largest improving reduced cost (increase from the lower bound
-        // where it is negative, decrease from the upper where positive).
+        // where it is negative, decrease from the upper where positive); of equal ones, the
+        // lowest variable.
         let (mut col, mut best) = (usize::MAX, 1e-14);
-        for j in 0..cols {
+        for (q, &j) in column.iter().enumerate() {
             // A fixed variable (upper bound 0) never enters.
-            if is_basic[j] || ub(j) <= 0.0 {
+            if ub(j) <= 0.0 {
                 continue;
             }
-            let v = t[m * width + j];
+            let v = t[m * width + q];
             let gain = if at_upper[j] { v } else { -v };
-            if gain > best {
+            if gain > best || (gain == best && col != usize::MAX && j < column[col]) {
                 best = gain;
-                col = j;
+                col = q;
             }
         }
         if col == usize::MAX {
@@ -141,19 +154,20 @@ pub(crate) fn maximise_bounded(
                 .collect();
             for (i, &bv) in basis.iter().enumerate() {
                 if bv < n {
-                    z[bv] = t[i * width + width - 1];
+                    z[bv] = t[i * width + n];
                 }
             }
             return Some(z);
         }
+        let entering = column[col];
         // The entering variable moves by theta >= 0 in direction dir; basic i changes by
         // -dir theta T_ij.
-        let dir = if at_upper[col] { -1.0 } else { 1.0 };
-        let (mut row, mut ratio) = (usize::MAX, ub(col));
+        let dir = if at_upper[entering] { -1.0 } else { 1.0 };
+        let (mut row, mut ratio) = (usize::MAX, ub(entering));
         let mut leaves_at_upper = false;
         for i in 0..m {
             let aij = dir * t[i * width + col];
-            let beta = t[i * width + width - 1];
+            let beta = t[i * width + n];
             let (r, up) = if aij > PIVOT_EPS {
                 (beta / aij, false)
             } else if aij < -PIVOT_EPS && ub(basis[i]).is_finite() {
@@ -171,29 +185,31 @@ pub(crate) fn maximise_bounded(
             return None;
         }
         let ratio = ratio.max(0.0);
-        // Every basic value moves with the entering variable (the right-hand column holds the
-        // basic variables' values, so a pivot leaves it to them).
+        // Every basic value moves with the entering variable.
         for i in 0..=m {
             let f = t[i * width + col];
             if f != 0.0 {
-                t[i * width + width - 1] -= dir * ratio * f;
+                t[i * width + n] -= dir * ratio * f;
             }
         }
         if row == usize::MAX {
             // The entering variable reaches its other bound first: a flip, no pivot.
-            at_upper[col] = !at_upper[col];
+            at_upper[entering] = !at_upper[entering];
             continue;
         }
-        let entering_value = if at_upper[col] {
-            ub(col) - ratio
+        let entering_value = if at_upper[entering] {
+            ub(entering) - ratio
         } else {
             ratio
         };
+        // The exchange: the pivot row divided by the pivot, the leaving variable's unit
+        // column (1 in the pivot row) taking the entering one's place.
         let p = t[row * width + col];
-        for v in &mut t[row * width..(row + 1) * width] {
+        for v in &mut t[row * width..row * width + n] {
             *v /= p;
         }
-        t[row * width + width - 1] = entering_value;
+        t[row * width + col] = 1.0 / p;
+        t[row * width + n] = entering_value;
         pivot_row.copy_from_slice(&t[row * width..(row + 1) * width]);
         for i in 0..=m {
             if i == row {
@@ -201,23 +217,26 @@ pub(crate) fn maximise_bounded(
             }
             let f = t[i * width + col];
             if f != 0.0 {
-                for (v, &pr) in t[i * width..(i + 1) * width]
-                    .iter_mut()
-                    .zip(&pivot_row)
-                    .take(cols)
-                {
+                let r = &mut t[i * width..i * width + n];
+                r[col] = 0.0;
+                for (v, &pr) in r.iter_mut().zip(&pivot_row[..n]) {
                     *v -= f * pr;
                 }
             }
         }
         let leaving = basis[row];
-        is_basic[leaving] = false;
         at_upper[leaving] = leaves_at_upper;
-        is_basic[col] = true;
-        at_upper[col] = false;
-        basis[row] = col;
+        at_upper[entering] = false;
+        basis[row] = entering;
+        column[col] = leaving;
     }
     None
+}
+
+/// b_i >= 0, lifted: degenerate rows (b_i = 0 where a constraint is active at the origin) are
+/// the rule here; a tiny distinct lift of each keeps the simplex from cycling among them.
+fn lifted(b: f64, i: usize) -> f64 {
+    b.max(0.0) + 1e-13 * (1.0 + (i * 7919 % 101) as f64)
 }
 
 #[cfg(test)]
