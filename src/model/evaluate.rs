@@ -104,6 +104,36 @@ impl Trace {
         self.t_s.reserve(n);
         self.n_theta = n_theta;
     }
+
+    /// Sample k's figures, after sample k - 1's.
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        t_s: f64,
+        mut theta_rad: [f64; 3],
+        theta_dot: [f64; 3],
+        delta_m: [f64; 3],
+        delta_dot: [f64; 3],
+        tau_nm: [f64; MAX_JOINTS],
+        kappa: f64,
+    ) {
+        // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
+        if let Some(prev) = self.theta_rad.last() {
+            for i in 0..3 {
+                let d = theta_rad[i] - prev[i];
+                theta_rad[i] = prev[i]
+                    + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+            }
+        }
+        self.t_s.push(t_s);
+        self.theta_rad.push(theta_rad);
+        self.theta_dot.push(theta_dot);
+        self.delta_m.push(delta_m);
+        self.delta_dot.push(delta_dot);
+        self.tau_nm.push(tau_nm);
+        self.kappa.push(kappa);
+    }
 }
 
 /// What one sample adds to an `Evaluation`.
@@ -206,33 +236,26 @@ fn lane_kappa<T: Real>(ws: &Workspace<T>, kappa: &T, lane: usize) -> f64 {
 }
 
 /// Evaluate the task with the prismatic axes at `deltas(k)` for sample k (called once per
-/// sample, in order).
-///
-/// Without a trace, LANES samples are computed side by side, as vector instructions (AVX2 where
-/// the processor has it, chosen at run time). With a trace, one sample at a time. Both run the
-/// same generic code, so they agree to the bit.
+/// sample, in order), [`LANES`] samples side by side, with a trace or without (see
+/// `evaluate_batched`). `_ws`, the one-sample workspace, is not needed: the batches keep
+/// theirs on the stack.
 pub fn evaluate_trajectory<F>(
     m: &Manipulator,
     samples: &TaskSamples,
     deltas: F,
     input: TrajectoryInput,
-    ws: &mut Workspace,
+    _ws: &mut Workspace,
     trace: Option<&mut Trace>,
 ) -> Result<Evaluation, TrajectoryUnreachable>
 where
     F: FnMut(usize) -> DeltaRates,
 {
-    match trace {
-        Some(trace) => evaluate_traced(m, samples, deltas, input, ws, trace),
-        None => {
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the processor has AVX2, checked just above.
-                return unsafe { evaluate_batched_avx2(m, samples, deltas, input) };
-            }
-            evaluate_batched(m, samples, deltas, input)
-        }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, checked just above.
+        return unsafe { evaluate_batched_avx2(m, samples, deltas, input, trace) };
     }
+    evaluate_batched::<LANES, F>(m, samples, deltas, input, trace)
 }
 
 /// Samples computed side by side by `evaluate_batched`.
@@ -254,34 +277,44 @@ fn evaluate_batched_avx2<F>(
     samples: &TaskSamples,
     deltas: F,
     input: TrajectoryInput,
+    trace: Option<&mut Trace>,
 ) -> Result<Evaluation, TrajectoryUnreachable>
 where
     F: FnMut(usize) -> DeltaRates,
 {
-    evaluate_batched(m, samples, deltas, input)
+    evaluate_batched::<LANES, F>(m, samples, deltas, input, trace)
 }
 
+/// Evaluate the task with the prismatic axes at `deltas(k)` for sample k (called once per
+/// sample, in order), `N` samples side by side: vector instructions for `N` = [`LANES`] (AVX2
+/// where the processor has it, chosen at run time), one sample at a time for `N` = 1. Every
+/// `N` runs the same generic code, so they agree to the bit. The trace, if asked for, gets
+/// every sample in order.
 #[inline(always)]
-fn evaluate_batched<F>(
+fn evaluate_batched<const N: usize, F>(
     m: &Manipulator,
     samples: &TaskSamples,
     mut deltas: F,
     input: TrajectoryInput,
+    mut trace: Option<&mut Trace>,
 ) -> Result<Evaluation, TrajectoryUnreachable>
 where
     F: FnMut(usize) -> DeltaRates,
 {
-    type L = Lanes<LANES>;
+    type L<const N: usize> = Lanes<N>;
     let mut red = Reduction::new(m, input);
-    let mut ws = Workspace::<L>::default();
+    let mut ws = Workspace::<L<N>>::default();
     let n = samples.len();
+    if let Some(t) = trace.as_deref_mut() {
+        t.clear(n, m.n_theta().min(MAX_JOINTS));
+    }
     let mut k0 = 0;
     while k0 < n {
-        let valid = (n - k0).min(LANES);
-        // Gather LANES samples; a short last batch repeats its last sample.
-        let mut x = PoseRates::<L>::default();
-        let mut d = DeltaRates::<L>::default();
-        for lane in 0..LANES {
+        let valid = (n - k0).min(N);
+        // Gather N samples; a short last batch repeats its last sample.
+        let mut x = PoseRates::<L<N>>::default();
+        let mut d = DeltaRates::<L<N>>::default();
+        for lane in 0..N {
             let k = k0 + lane.min(valid - 1);
             let p = &samples.points[k];
             let dk = if lane < valid {
@@ -311,76 +344,40 @@ where
         torques(m, &mut ws);
         let kappa = kappa_lanes(&ws.a, m.lc).kappa;
         for lane in 0..valid {
-            let pick = |v: &[L; MAX_JOINTS]| v.map(|l| l.0[lane]);
+            let pick = |v: &[L<N>; MAX_JOINTS]| v.map(|l| l.0[lane]);
+            let tau_nm = pick(&ws.tau_nm);
+            let kap = lane_kappa(&ws, &kappa, lane);
             red.add(
                 k0 + lane,
                 samples,
                 SampleFigures {
-                    tau_nm: &pick(&ws.tau_nm),
+                    tau_nm: &tau_nm,
                     tau_g: &pick(&ws.tau_g),
                     theta_dot: &pick(&ws.theta_dot),
                     det_a: ws.det_a.0[lane],
-                    kappa: lane_kappa(&ws, &kappa, lane),
+                    kappa: kap,
                 },
             );
-        }
-        k0 += valid;
-    }
-    Ok(red.finish())
-}
-
-fn evaluate_traced<F>(
-    m: &Manipulator,
-    samples: &TaskSamples,
-    mut deltas: F,
-    input: TrajectoryInput,
-    ws: &mut Workspace,
-    t: &mut Trace,
-) -> Result<Evaluation, TrajectoryUnreachable>
-where
-    F: FnMut(usize) -> DeltaRates,
-{
-    t.clear(samples.len(), m.n_theta().min(MAX_JOINTS));
-    let mut red = Reduction::new(m, input);
-    for (k, x) in samples.points.iter().enumerate() {
-        let d = deltas(k);
-        solve_chains(m, x, &d, ws).map_err(|(_, inner)| TrajectoryUnreachable {
-            sample: k,
-            t_s: samples.t_s[k],
-            inner,
-        })?;
-        forces(m, x, ws);
-        torques(m, ws);
-        let kap = lane_kappa(ws, &kappa_lanes(&ws.a, m.lc).kappa, 0);
-        red.add(
-            k,
-            samples,
-            SampleFigures {
-                tau_nm: &ws.tau_nm,
-                tau_g: &ws.tau_g,
-                theta_dot: &ws.theta_dot,
-                det_a: ws.det_a,
-                kappa: kap,
-            },
-        );
-        t.t_s.push(samples.t_s[k]);
-        let c = &ws.chains;
-        let mut th = [c[0].theta_rad(), c[1].theta_rad(), c[2].theta_rad()];
-        // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
-        if let Some(prev) = t.theta_rad.last() {
-            for i in 0..3 {
-                let d = th[i] - prev[i];
-                th[i] = prev[i] + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI;
+            if let Some(t) = trace.as_deref_mut() {
+                let c = &ws.chains;
+                let at = |v: &L<N>| v.0[lane];
+                let theta = |i: usize| at(&c[i].e_theta[1]).atan2(at(&c[i].e_theta[0]));
+                t.push(
+                    samples.t_s[k0 + lane],
+                    [theta(0), theta(1), theta(2)],
+                    [
+                        at(&c[0].theta_dot),
+                        at(&c[1].theta_dot),
+                        at(&c[2].theta_dot),
+                    ],
+                    [d.delta_m[0], d.delta_m[1], d.delta_m[2]].map(|v| at(&v)),
+                    [d.delta_dot[0], d.delta_dot[1], d.delta_dot[2]].map(|v| at(&v)),
+                    tau_nm,
+                    kap,
+                );
             }
         }
-        t.theta_rad.push(th);
-        t.theta_dot
-            .push([c[0].theta_dot, c[1].theta_dot, c[2].theta_dot]);
-        t.delta_m.push(d.delta_m);
-        t.delta_dot.push(d.delta_dot);
-        t.tau_nm.push(ws.tau_nm);
-        t.kappa.push(kap);
+        k0 += valid;
     }
     Ok(red.finish())
 }
@@ -413,7 +410,8 @@ mod tests {
     }
 
     #[test]
-    fn batched_and_traced_evaluations_agree_to_the_bit_for_every_unlock_set_and_length() {
+    fn batched_traced_and_one_sample_evaluations_agree_to_the_bit_for_every_unlock_set_and_length()
+    {
         for n in [2, 3, 4, 5, 6, 7, 1001, 1002, 1003] {
             let (p, samples) = fixture(n);
             for unlocked in UnlockSet::all_subsets() {
@@ -440,9 +438,17 @@ mod tests {
                 let dispatched =
                     evaluate_trajectory(&m, &samples, deltas, input, &mut ws, None).unwrap();
                 // The portable (SSE2) body, whatever the processor.
-                let portable = evaluate_batched(&m, &samples, deltas, input).unwrap();
+                let portable =
+                    evaluate_batched::<LANES, _>(&m, &samples, deltas, input, None).unwrap();
+                // One sample at a time, traced.
+                let mut one_trace = Trace::default();
+                let one =
+                    evaluate_batched::<1, _>(&m, &samples, deltas, input, Some(&mut one_trace))
+                        .unwrap();
                 assert_eq!(traced, dispatched, "{unlocked:?} at {n} samples");
                 assert_eq!(traced, portable, "{unlocked:?} at {n} samples");
+                assert_eq!(traced, one, "{unlocked:?} at {n} samples");
+                assert_eq!(trace, one_trace, "{unlocked:?} at {n} samples");
                 assert_eq!(trace.kappa.len(), samples.len());
                 // A real trajectory: it moves and stays regular (two samples are its two rests).
                 if n > 2 {
