@@ -90,9 +90,20 @@ pub struct Trace {
     pub tau_nm: Vec<[f64; MAX_JOINTS]>,
     pub kappa: Vec<f64>,
     pub n_theta: usize,
+    /// The figures alone: no joint angles or rates (`theta_rad`, `theta_dot` stay empty).
+    figures_only: bool,
 }
 
 impl Trace {
+    /// A trace of each sample's deltas, torques and kappa, without the joint angles and rates
+    /// (what the gradient step linearises; an angle costs an atan2 per chain and sample).
+    pub fn figures() -> Trace {
+        Trace {
+            figures_only: true,
+            ..Trace::default()
+        }
+    }
+
     fn clear(&mut self, n: usize, n_theta: usize) {
         self.t_s.clear();
         self.theta_rad.clear();
@@ -105,30 +116,32 @@ impl Trace {
         self.n_theta = n_theta;
     }
 
-    /// Sample k's figures, after sample k - 1's.
-    #[allow(clippy::too_many_arguments)]
+    /// Sample k's figures, after sample k - 1's; its joint angles and rates, where kept, from
+    /// `joints`.
     fn push(
         &mut self,
         t_s: f64,
-        mut theta_rad: [f64; 3],
-        theta_dot: [f64; 3],
+        joints: impl FnOnce() -> ([f64; 3], [f64; 3]),
         delta_m: [f64; 3],
         delta_dot: [f64; 3],
         tau_nm: [f64; MAX_JOINTS],
         kappa: f64,
     ) {
-        // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
-        if let Some(prev) = self.theta_rad.last() {
-            for i in 0..3 {
-                let d = theta_rad[i] - prev[i];
-                theta_rad[i] = prev[i]
-                    + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI;
+        if !self.figures_only {
+            let (mut theta_rad, theta_dot) = joints();
+            // Joint angles are continuous over the task (atan2 wraps at +-pi): unwrap them.
+            if let Some(prev) = self.theta_rad.last() {
+                for i in 0..3 {
+                    let d = theta_rad[i] - prev[i];
+                    theta_rad[i] = prev[i]
+                        + (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI;
+                }
             }
+            self.theta_rad.push(theta_rad);
+            self.theta_dot.push(theta_dot);
         }
         self.t_s.push(t_s);
-        self.theta_rad.push(theta_rad);
-        self.theta_dot.push(theta_dot);
         self.delta_m.push(delta_m);
         self.delta_dot.push(delta_dot);
         self.tau_nm.push(tau_nm);
@@ -364,12 +377,10 @@ where
                 let theta = |i: usize| at(&c[i].e_theta[1]).atan2(at(&c[i].e_theta[0]));
                 t.push(
                     samples.t_s[k0 + lane],
-                    [theta(0), theta(1), theta(2)],
-                    [
-                        at(&c[0].theta_dot),
-                        at(&c[1].theta_dot),
-                        at(&c[2].theta_dot),
-                    ],
+                    || {
+                        let rate = |i: usize| at(&c[i].theta_dot);
+                        ([theta(0), theta(1), theta(2)], [rate(0), rate(1), rate(2)])
+                    },
                     [d.delta_m[0], d.delta_m[1], d.delta_m[2]].map(|v| at(&v)),
                     [d.delta_dot[0], d.delta_dot[1], d.delta_dot[2]].map(|v| at(&v)),
                     tau_nm,

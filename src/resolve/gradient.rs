@@ -15,7 +15,7 @@ use super::objective::{CostEval, Objective, Problem};
 use super::scheme::SchemeKind;
 use super::spline::SplineBasis;
 use crate::model::{
-    DELTA_DIRECTIONS, Trace, TrajectoryInput, Workspace, evaluate_trajectory, sample_gradient,
+    DELTA_DIRECTIONS, Evaluation, Trace, TrajectoryInput, Workspace, sample_gradient,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -123,12 +123,13 @@ impl Bases {
     }
 }
 
-/// Linearise the cost of `p` at x; None where x is infeasible.
+/// Linearise the cost of `p` at x, whose evaluation is `ev` and samples `trace` (a trace of
+/// the figures); None where x is singular.
 fn linearise(
     p: &Problem,
     x: &[f64],
-    ws: &mut Workspace,
-    trace: &mut Trace,
+    ev: &Evaluation,
+    trace: &Trace,
     bases: &mut Bases,
 ) -> Option<Linear> {
     let (a1, a2) = scales(p);
@@ -144,7 +145,6 @@ fn linearise(
         Some(b) => scheme.spline_deltas(x, b.at(k)),
         None => scheme.deltas(x, t_s[k]),
     };
-    let ev = evaluate_trajectory(m, &p.samples, &deltas, input, ws, Some(trace)).ok()?;
     if ev.singular || !ev.max_torque_nm.is_finite() || !ev.max_kappa.is_finite() {
         return None;
     }
@@ -375,7 +375,11 @@ pub(crate) fn refine(
     on_iteration: &mut dyn FnMut(&Best, usize),
 ) -> Refined {
     let mut ws = Workspace::new();
-    let mut trace = Trace::default();
+    // The samples of x, and of the step tried (the cost of an accepted step comes with the
+    // figures its linearisation needs).
+    let mut trace = Trace::figures();
+    let mut trial = Trace::figures();
+    let mut traced: Option<CostEval> = None;
     let (mut x, mut e) = start;
     let mut evaluations = 0;
     let mut radius = first_step_m;
@@ -386,8 +390,19 @@ pub(crate) fn refine(
             break;
         }
         if lin.is_none() {
-            lin = linearise(p, &x, &mut ws, &mut trace, &mut bases);
-            evaluations += 2;
+            let at = match traced {
+                Some(at) => at,
+                None => {
+                    evaluations += 1;
+                    p.cost_traced(&x, &mut ws, Some(&mut trace))
+                }
+            };
+            traced = Some(at);
+            // The dual-number samples: about one evaluation's work.
+            evaluations += 1;
+            lin = at
+                .evaluation
+                .and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases));
         }
         let Some(model) = &lin else { break };
         let (l, u) = step_box(p, &x, lo, hi, radius);
@@ -401,7 +416,7 @@ pub(crate) fn refine(
         let xn: Vec<f64> = (0..x.len())
             .map(|j| (x[j] + d[j]).clamp(lo[j], hi[j]))
             .collect();
-        let en = p.cost(&xn, &mut ws);
+        let en = p.cost_traced(&xn, &mut ws, Some(&mut trial));
         evaluations += 1;
         let actual = e.cost - en.cost;
         let ratio = if en.feasible() { actual / pred } else { -1.0 };
@@ -409,6 +424,8 @@ pub(crate) fn refine(
         if ratio > 1e-2 {
             x = xn;
             e = en;
+            std::mem::swap(&mut trace, &mut trial);
+            traced = Some(en);
             lin = None;
             if ratio > 0.75 && length >= 0.99 * radius {
                 radius = (2.0 * radius).min(0.2);
@@ -505,10 +522,10 @@ mod tests {
                 .collect();
             let (a1, a2) = scales(&p);
             let mut ws = Workspace::new();
-            let mut trace = Trace::default();
-            let lin = linearise(&p, &x, &mut ws, &mut trace, &mut Bases::default()).unwrap();
-            let ev = p.cost(&x, &mut ws);
+            let mut trace = Trace::figures();
+            let ev = p.cost_traced(&x, &mut ws, Some(&mut trace));
             let ev = ev.evaluation.unwrap();
+            let lin = linearise(&p, &x, &ev, &trace, &mut Bases::default()).unwrap();
             // The row of the maximum torque sample (r = 0) predicts the first-order change of
             // the maximum along each axis; so does the kappa row of the max-kappa sample.
             for (bound, value, scale) in [

@@ -4,7 +4,7 @@
 use super::scheme::{SamplerKind, Scheme, SchemeKind, ongoing_deltas};
 use super::spline::SplineBasis;
 use crate::model::{
-    Evaluation, Manipulator, TaskSamples, TrajectoryInput, TrajectoryUnreachable, Workspace,
+    Evaluation, Manipulator, TaskSamples, Trace, TrajectoryInput, TrajectoryUnreachable, Workspace,
     evaluate_trajectory,
 };
 use crate::profile::CostWeights;
@@ -142,11 +142,13 @@ impl Problem {
         vec![self.scheme.stroke_m; self.scheme.n_vars()]
     }
 
-    /// Evaluate the trajectory for x (the unreachable pose as an error).
+    /// Evaluate the trajectory for x (the unreachable pose as an error), tracing its samples
+    /// into `trace` where given.
     pub fn evaluate(
         &self,
         x: &[f64],
         ws: &mut Workspace,
+        trace: Option<&mut Trace>,
     ) -> Result<(Evaluation, f64), TrajectoryUnreachable> {
         let sampler = self.scheme.sampler(x);
         let t_s = &self.samples.t_s;
@@ -167,7 +169,7 @@ impl Problem {
                 },
                 input,
                 ws,
-                None,
+                trace,
             ),
             (SamplerKind::Ongoing { inv_t, d0, span }, _) => evaluate_trajectory(
                 m,
@@ -179,7 +181,7 @@ impl Problem {
                 },
                 input,
                 ws,
-                None,
+                trace,
             ),
             (SamplerKind::General, Some(basis)) => evaluate_trajectory(
                 m,
@@ -191,7 +193,7 @@ impl Problem {
                 },
                 input,
                 ws,
-                None,
+                trace,
             ),
             (SamplerKind::General, None) => evaluate_trajectory(
                 m,
@@ -203,7 +205,7 @@ impl Problem {
                 },
                 input,
                 ws,
-                None,
+                trace,
             ),
         }?;
         Ok((ev, violation))
@@ -211,7 +213,17 @@ impl Problem {
 
     /// The objective at x; +inf where infeasible.
     pub fn cost(&self, x: &[f64], ws: &mut Workspace) -> CostEval {
-        let Ok((ev, violation)) = self.evaluate(x, ws) else {
+        self.cost_traced(x, ws, None)
+    }
+
+    /// [`Problem::cost`], tracing the samples into `trace` where given.
+    pub fn cost_traced(
+        &self,
+        x: &[f64],
+        ws: &mut Workspace,
+        trace: Option<&mut Trace>,
+    ) -> CostEval {
+        let Ok((ev, violation)) = self.evaluate(x, ws, trace) else {
             return CostEval::infeasible();
         };
         let w = &self.weights;
