@@ -116,6 +116,18 @@ impl Trace {
         self.n_theta = n_theta;
     }
 
+    /// `next`'s samples after this trace's: traces of the figures (`Trace::figures`) of a run
+    /// and of the run after it.
+    pub fn append(&mut self, next: &Trace) {
+        debug_assert!(self.figures_only && next.figures_only);
+        self.n_theta = next.n_theta;
+        self.t_s.extend_from_slice(&next.t_s);
+        self.delta_m.extend_from_slice(&next.delta_m);
+        self.delta_dot.extend_from_slice(&next.delta_dot);
+        self.tau_nm.extend_from_slice(&next.tau_nm);
+        self.kappa.extend_from_slice(&next.kappa);
+    }
+
     /// Sample k's figures, after sample k - 1's; its joint angles and rates, where kept, from
     /// `joints`.
     fn push(
@@ -158,36 +170,68 @@ struct SampleFigures<'a> {
     kappa: f64,
 }
 
-/// The running reduction of the samples, in sample order.
+/// The running reduction of a run of consecutive samples, `start..end`, in sample order.
 struct Reduction {
     ev: Evaluation,
     n_theta: usize,
     count_prismatic: bool,
     /// Motor torque of a prismatic axis back to its force (eq. 22 inverted).
     torque_to_force: f64,
+    start: usize,
+    /// One past the run's last sample.
+    end: usize,
     prev_det: f64,
     prev_power: f64,
+    /// det A and the power at sample `start` (the step from the run before it is the join's).
+    first_det: f64,
+    first_power: f64,
+    /// A run from a later sample than 0: each step's energy, in order, to be summed onto the
+    /// runs before it (as one run would, so a joined evaluation has the same bits).
+    energy_steps_j: Vec<f64>,
+    /// A sample's kappa was NaN (it takes the maximum's place whatever came before).
+    nan_kappa: bool,
 }
 
 impl Reduction {
-    fn new(m: &Manipulator, input: TrajectoryInput) -> Reduction {
+    fn new(m: &Manipulator, input: TrajectoryInput, start: usize, end: usize) -> Reduction {
         Reduction {
             ev: Evaluation::new(),
             n_theta: m.n_theta().min(MAX_JOINTS),
             count_prismatic: input.count_prismatic,
             torque_to_force: 2.0 * std::f64::consts::PI / m.lead_m,
+            start,
+            end,
             prev_det: 0.0,
             prev_power: 0.0,
+            first_det: 0.0,
+            first_power: 0.0,
+            energy_steps_j: Vec::new(),
+            nan_kappa: false,
+        }
+    }
+
+    /// One step's energy, after the steps before it.
+    #[inline(always)]
+    fn add_energy(&mut self, step_j: f64) {
+        if self.start == 0 {
+            self.ev.energy_j += step_j;
+        } else {
+            self.energy_steps_j.push(step_j);
         }
     }
 
     #[inline(always)]
     fn add(&mut self, k: usize, samples: &TaskSamples, f: SampleFigures) {
+        let first = k == self.start;
         let ev = &mut self.ev;
-        if !regular(f.det_a) || (k > 0 && self.prev_det * f.det_a < 0.0) {
+        if !regular(f.det_a) || (!first && self.prev_det * f.det_a < 0.0) {
             ev.singular = true;
         }
+        if first {
+            self.first_det = f.det_a;
+        }
         self.prev_det = f.det_a;
+        self.nan_kappa |= f.kappa.is_nan();
         ev.note_kappa(k, f.kappa);
         // Theta's revolute joints, always counted in the maximum, then its prismatic axes:
         // counted where they move (ongoing schemes), reported apart where they only hold.
@@ -219,11 +263,54 @@ impl Reduction {
                 (f.tau_nm[j] * self.torque_to_force * f.theta_dot[j]).abs()
             };
         }
-        if k > 0 {
+        if first {
+            self.first_power = power;
+        } else {
             let dt = samples.t_s[k] - samples.t_s[k - 1];
-            ev.energy_j += 0.5 * (power + self.prev_power) * dt;
+            self.add_energy(0.5 * (power + self.prev_power) * dt);
         }
         self.prev_power = power;
+    }
+
+    /// This run followed by `next`, the run from the sample after this one's last: the
+    /// reduction one run over both would be, to the bit.
+    fn then(mut self, next: Reduction, samples: &TaskSamples) -> Reduction {
+        let (ev, r) = (&mut self.ev, &next.ev);
+        if r.singular || self.prev_det * next.first_det < 0.0 {
+            ev.singular = true;
+        }
+        // Of equal maxima the first sample's stands, as in one run.
+        if r.max_kappa > ev.max_kappa || next.nan_kappa {
+            ev.max_kappa = r.max_kappa;
+            ev.max_kappa_sample = r.max_kappa_sample;
+        }
+        if r.max_torque_nm > ev.max_torque_nm {
+            ev.max_torque_nm = r.max_torque_nm;
+            ev.max_torque_joint = r.max_torque_joint;
+            ev.max_torque_sample = r.max_torque_sample;
+        }
+        if r.max_hold_nm > ev.max_hold_nm {
+            ev.max_hold_nm = r.max_hold_nm;
+        }
+        for j in 0..MAX_JOINTS {
+            if r.peak_torque_nm[j] > ev.peak_torque_nm[j] {
+                ev.peak_torque_nm[j] = r.peak_torque_nm[j];
+            }
+            if r.peak_rate[j] > ev.peak_rate[j] {
+                ev.peak_rate[j] = r.peak_rate[j];
+            }
+        }
+        let k = next.start;
+        let dt = samples.t_s[k] - samples.t_s[k - 1];
+        self.add_energy(0.5 * (next.first_power + self.prev_power) * dt);
+        for &step_j in &next.energy_steps_j {
+            self.add_energy(step_j);
+        }
+        self.nan_kappa |= next.nan_kappa;
+        self.end = next.end;
+        self.prev_det = next.prev_det;
+        self.prev_power = next.prev_power;
+        self
     }
 
     fn finish(self) -> Evaluation {
@@ -263,12 +350,51 @@ pub fn evaluate_trajectory<F>(
 where
     F: FnMut(usize) -> DeltaRates,
 {
+    evaluate_run(m, samples, 0..samples.len(), deltas, input, trace).map(PartialEvaluation::finish)
+}
+
+/// The evaluation of a run of consecutive samples of a trajectory, to be joined with the
+/// run after it ([`PartialEvaluation::then`]): runs evaluated apart (on several cores) and
+/// joined in order give the evaluation of the whole, to the bit.
+pub struct PartialEvaluation(Reduction);
+
+impl PartialEvaluation {
+    /// This run followed by `next`, the run from the sample after this one's last.
+    pub fn then(self, next: PartialEvaluation, samples: &TaskSamples) -> PartialEvaluation {
+        if next.0.end == next.0.start {
+            return self;
+        }
+        if self.0.end == self.0.start {
+            return next;
+        }
+        PartialEvaluation(self.0.then(next.0, samples))
+    }
+
+    /// The figures of the samples so far (the whole trajectory once every run is joined).
+    pub fn finish(self) -> Evaluation {
+        self.0.finish()
+    }
+}
+
+/// [`evaluate_trajectory`] of the samples in `run` alone: `deltas(k)` is called for each k
+/// of the run, in order; the trace, if asked for, gets the run's samples.
+pub fn evaluate_run<F>(
+    m: &Manipulator,
+    samples: &TaskSamples,
+    run: std::ops::Range<usize>,
+    deltas: F,
+    input: TrajectoryInput,
+    trace: Option<&mut Trace>,
+) -> Result<PartialEvaluation, TrajectoryUnreachable>
+where
+    F: FnMut(usize) -> DeltaRates,
+{
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2, checked just above.
-        return unsafe { evaluate_batched_avx2(m, samples, deltas, input, trace) };
+        return unsafe { evaluate_batched_avx2(m, samples, run, deltas, input, trace) };
     }
-    evaluate_batched::<LANES, F>(m, samples, deltas, input, trace)
+    evaluate_batched::<LANES, F>(m, samples, run, deltas, input, trace)
 }
 
 /// Samples computed side by side by `evaluate_batched`.
@@ -288,40 +414,42 @@ pub fn batched_evaluation() -> String {
 fn evaluate_batched_avx2<F>(
     m: &Manipulator,
     samples: &TaskSamples,
+    run: std::ops::Range<usize>,
     deltas: F,
     input: TrajectoryInput,
     trace: Option<&mut Trace>,
-) -> Result<Evaluation, TrajectoryUnreachable>
+) -> Result<PartialEvaluation, TrajectoryUnreachable>
 where
     F: FnMut(usize) -> DeltaRates,
 {
-    evaluate_batched::<LANES, F>(m, samples, deltas, input, trace)
+    evaluate_batched::<LANES, F>(m, samples, run, deltas, input, trace)
 }
 
-/// Evaluate the task with the prismatic axes at `deltas(k)` for sample k (called once per
-/// sample, in order), `N` samples side by side: vector instructions for `N` = [`LANES`] (AVX2
-/// where the processor has it, chosen at run time), one sample at a time for `N` = 1. Every
-/// `N` runs the same generic code, so they agree to the bit. The trace, if asked for, gets
-/// every sample in order.
+/// Evaluate the samples of `run` with the prismatic axes at `deltas(k)` for sample k (called
+/// once per sample, in order), `N` samples side by side: vector instructions for `N` =
+/// [`LANES`] (AVX2 where the processor has it, chosen at run time), one sample at a time for
+/// `N` = 1. Every `N` runs the same generic code, so they agree to the bit. The trace, if
+/// asked for, gets every sample of the run in order.
 #[inline(always)]
 fn evaluate_batched<const N: usize, F>(
     m: &Manipulator,
     samples: &TaskSamples,
+    run: std::ops::Range<usize>,
     mut deltas: F,
     input: TrajectoryInput,
     mut trace: Option<&mut Trace>,
-) -> Result<Evaluation, TrajectoryUnreachable>
+) -> Result<PartialEvaluation, TrajectoryUnreachable>
 where
     F: FnMut(usize) -> DeltaRates,
 {
     type L<const N: usize> = Lanes<N>;
-    let mut red = Reduction::new(m, input);
+    let n = run.end.min(samples.len());
+    let mut red = Reduction::new(m, input, run.start.min(n), n);
     let mut ws = Workspace::<L<N>>::default();
-    let n = samples.len();
     if let Some(t) = trace.as_deref_mut() {
-        t.clear(n, m.n_theta().min(MAX_JOINTS));
+        t.clear(n - red.start, m.n_theta().min(MAX_JOINTS));
     }
-    let mut k0 = 0;
+    let mut k0 = red.start;
     while k0 < n {
         let valid = (n - k0).min(N);
         // Gather N samples; a short last batch repeats its last sample.
@@ -390,7 +518,7 @@ where
         }
         k0 += valid;
     }
-    Ok(red.finish())
+    Ok(PartialEvaluation(red))
 }
 
 #[cfg(test)]
@@ -450,12 +578,21 @@ mod tests {
                     evaluate_trajectory(&m, &samples, deltas, input, &mut ws, None).unwrap();
                 // The portable (SSE2) body, whatever the processor.
                 let portable =
-                    evaluate_batched::<LANES, _>(&m, &samples, deltas, input, None).unwrap();
+                    evaluate_batched::<LANES, _>(&m, &samples, 0..n, deltas, input, None)
+                        .unwrap()
+                        .finish();
                 // One sample at a time, traced.
                 let mut one_trace = Trace::default();
-                let one =
-                    evaluate_batched::<1, _>(&m, &samples, deltas, input, Some(&mut one_trace))
-                        .unwrap();
+                let one = evaluate_batched::<1, _>(
+                    &m,
+                    &samples,
+                    0..n,
+                    deltas,
+                    input,
+                    Some(&mut one_trace),
+                )
+                .unwrap()
+                .finish();
                 assert_eq!(traced, dispatched, "{unlocked:?} at {n} samples");
                 assert_eq!(traced, portable, "{unlocked:?} at {n} samples");
                 assert_eq!(traced, one, "{unlocked:?} at {n} samples");
@@ -466,6 +603,80 @@ mod tests {
                     assert!(traced.max_torque_nm > 0.0, "{unlocked:?} at {n} samples");
                 }
                 assert!(traced.max_kappa.is_finite(), "{unlocked:?} at {n} samples");
+            }
+        }
+    }
+
+    /// Runs evaluated apart and joined in order are the whole trajectory's evaluation, to the
+    /// bit (energy included: its steps are summed in sample order), and their figure traces
+    /// appended are its trace, wherever the runs are cut.
+    #[test]
+    fn runs_joined_in_order_are_the_whole_evaluation_to_the_bit() {
+        for n in [2, 3, 5, 8, 101, 1001] {
+            let (p, samples) = fixture(n);
+            for unlocked in [UnlockSet::NONE, UnlockSet::ALL] {
+                let m = Manipulator::new(&p, unlocked);
+                let input = TrajectoryInput {
+                    count_prismatic: unlocked.len() % 2 == 1,
+                };
+                let deltas = |k| {
+                    let mut d = moving(&samples, k);
+                    for i in 0..3 {
+                        if !unlocked.contains(i + 1) {
+                            d.delta_m[i] = m.locked_delta_m()[i];
+                            d.delta_dot[i] = 0.0;
+                            d.delta_ddot[i] = 0.0;
+                        }
+                    }
+                    d
+                };
+                let mut whole_trace = Trace::figures();
+                let whole = evaluate_run(&m, &samples, 0..n, deltas, input, Some(&mut whole_trace))
+                    .unwrap()
+                    .finish();
+                assert!(whole.energy_j > 0.0 || n == 2);
+                for cuts in [
+                    vec![0],
+                    vec![1],
+                    vec![n / 2],
+                    vec![n - 1],
+                    vec![n],
+                    vec![1, n / 2, n - 1],
+                ] {
+                    let mut bounds = vec![0];
+                    bounds.extend(cuts.iter().copied());
+                    bounds.push(n);
+                    let mut joined: Option<PartialEvaluation> = None;
+                    let mut trace = Trace::figures();
+                    for w in bounds.windows(2) {
+                        let mut part_trace = Trace::figures();
+                        let part = evaluate_run(
+                            &m,
+                            &samples,
+                            w[0]..w[1],
+                            deltas,
+                            input,
+                            Some(&mut part_trace),
+                        )
+                        .unwrap();
+                        trace.append(&part_trace);
+                        joined = Some(match joined {
+                            None => part,
+                            Some(j) => j.then(part, &samples),
+                        });
+                    }
+                    let joined = joined.unwrap().finish();
+                    assert_eq!(joined, whole, "{unlocked:?} at {n} samples cut at {cuts:?}");
+                    assert_eq!(
+                        joined.energy_j.to_bits(),
+                        whole.energy_j.to_bits(),
+                        "{unlocked:?} at {n} samples cut at {cuts:?}"
+                    );
+                    assert_eq!(
+                        trace, whole_trace,
+                        "{unlocked:?} at {n} samples cut at {cuts:?}"
+                    );
+                }
             }
         }
     }

@@ -23,8 +23,8 @@ pub use dynamics::{
     BodyJacobians, Jacobians, generalised_forces, jacobians, kinetic_energy_rate, motor_torques,
 };
 pub use evaluate::{
-    Evaluation, Trace, TrajectoryInput, TrajectoryUnreachable, batched_evaluation,
-    evaluate_trajectory,
+    Evaluation, PartialEvaluation, Trace, TrajectoryInput, TrajectoryUnreachable,
+    batched_evaluation, evaluate_run, evaluate_trajectory,
 };
 pub use forward::{
     AssemblyError, FORWARD_MAX_ITERATIONS, FORWARD_TOLERANCE, ForwardError, assembled_pose,

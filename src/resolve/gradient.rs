@@ -15,8 +15,10 @@ use super::objective::{CostEval, Objective, Problem};
 use super::scheme::SchemeKind;
 use super::spline::SplineBasis;
 use crate::model::{
-    DELTA_DIRECTIONS, Evaluation, Trace, TrajectoryInput, Workspace, sample_gradient,
+    DELTA_DIRECTIONS, Evaluation, SampleGradient, Trace, TrajectoryInput, Workspace,
+    sample_gradient,
 };
+use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The local method applies: a max-type objective (not the energy integral) with variables.
@@ -124,13 +126,14 @@ impl Bases {
 }
 
 /// Linearise the cost of `p` at x, whose evaluation is `ev` and samples `trace` (a trace of
-/// the figures); None where x is singular.
+/// the figures), on both cores where `both_cores`; None where x is singular.
 fn linearise(
     p: &Problem,
     x: &[f64],
     ev: &Evaluation,
     trace: &Trace,
     bases: &mut Bases,
+    both_cores: bool,
 ) -> Option<Linear> {
     let (a1, a2) = scales(p);
     let scheme = &p.scheme;
@@ -198,9 +201,15 @@ fn linearise(
         }
         g
     };
-    for &k in &samples {
-        let d = deltas(k);
-        let sg = sample_gradient(m, &p.samples.points[k], &d).ok()?;
+    // The dual-number samples, on both cores where asked (about one evaluation's work).
+    let gradient_at = |k: usize| sample_gradient(m, &p.samples.points[k], &deltas(k)).ok();
+    let gradients: Vec<Option<SampleGradient>> = if both_cores {
+        samples.par_iter().map(|&k| gradient_at(k)).collect()
+    } else {
+        samples.iter().map(|&k| gradient_at(k)).collect()
+    };
+    for (&k, sg) in samples.iter().zip(gradients) {
+        let sg = sg?;
         let b = bases.at(p, spline, k, &mut unit);
         for &(_, j) in torque_at.iter().filter(|&&(kk, _)| kk == k) {
             let tau = trace.tau_nm[k][j];
@@ -349,6 +358,10 @@ fn step_box(p: &Problem, x: &[f64], lo: &[f64], hi: &[f64], radius_m: f64) -> (V
     (l, u)
 }
 
+/// A local run on both cores splits its evaluations from this many samples (the fine sampling;
+/// a shorter one costs less than the hand-over).
+const BOTH_CORES_FROM: usize = 256;
+
 /// A point and its score.
 pub(crate) type Best = (Vec<f64>, CostEval);
 
@@ -371,6 +384,7 @@ pub(crate) fn refine(
     hi: &[f64],
     [first_step_m, min_step_m]: [f64; 2],
     budget: usize,
+    both_cores: bool,
     cancel: &AtomicBool,
     on_iteration: &mut dyn FnMut(&Best, usize),
 ) -> Refined {
@@ -379,6 +393,16 @@ pub(crate) fn refine(
     // figures its linearisation needs).
     let mut trace = Trace::figures();
     let mut trial = Trace::figures();
+    // The second half's samples, on both cores.
+    let mut half = Trace::figures();
+    let both_cores = both_cores && p.samples.t_s.len() >= BOTH_CORES_FROM;
+    let mut traced_cost = |x: &[f64], trace: &mut Trace, half: &mut Trace| {
+        if both_cores {
+            p.cost_on_both_cores(x, Some([trace, half]))
+        } else {
+            p.cost_traced(x, &mut ws, Some(trace))
+        }
+    };
     let mut traced: Option<CostEval> = None;
     let (mut x, mut e) = start;
     let mut evaluations = 0;
@@ -394,7 +418,7 @@ pub(crate) fn refine(
                 Some(at) => at,
                 None => {
                     evaluations += 1;
-                    p.cost_traced(&x, &mut ws, Some(&mut trace))
+                    traced_cost(&x, &mut trace, &mut half)
                 }
             };
             traced = Some(at);
@@ -402,7 +426,7 @@ pub(crate) fn refine(
             evaluations += 1;
             lin = at
                 .evaluation
-                .and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases));
+                .and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores));
         }
         let Some(model) = &lin else { break };
         let (l, u) = step_box(p, &x, lo, hi, radius);
@@ -416,7 +440,7 @@ pub(crate) fn refine(
         let xn: Vec<f64> = (0..x.len())
             .map(|j| (x[j] + d[j]).clamp(lo[j], hi[j]))
             .collect();
-        let en = p.cost_traced(&xn, &mut ws, Some(&mut trial));
+        let en = traced_cost(&xn, &mut trial, &mut half);
         evaluations += 1;
         let actual = e.cost - en.cost;
         let ratio = if en.feasible() { actual / pred } else { -1.0 };
@@ -492,6 +516,7 @@ mod tests {
             &hi,
             [0.02, 1e-5],
             usize::MAX,
+            false,
             &AtomicBool::new(false),
             &mut |_, _| {},
         );
@@ -503,6 +528,34 @@ mod tests {
         );
         for j in (2..x.len()).step_by(3) {
             assert_eq!(r.x[j], 0.3, "chain 3 stays at its stroke end");
+        }
+    }
+
+    /// A local run's evaluation on both cores is the one-core evaluation: the same cost and
+    /// figures to the bit, the same trace of the figures, for every scheme with variables.
+    #[test]
+    fn an_evaluation_on_both_cores_is_the_one_core_evaluation_to_the_bit() {
+        for kind in [
+            SchemeKind::Prepositioning,
+            SchemeKind::Ongoing,
+            SchemeKind::OngoingSpline { via: 3 },
+        ] {
+            let p = problem(kind, 1001);
+            let x: Vec<f64> = (0..p.scheme.n_vars())
+                .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
+                .collect();
+            let mut ws = Workspace::new();
+            let mut one = Trace::figures();
+            let e1 = p.cost_traced(&x, &mut ws, Some(&mut one));
+            let (mut both, mut half) = (Trace::figures(), Trace::figures());
+            // Twice: the scratch trace of the second half is reused.
+            for _ in 0..2 {
+                let e2 = p.cost_on_both_cores(&x, Some([&mut both, &mut half]));
+                assert!(e1.feasible(), "{kind}");
+                assert_eq!(e1, e2, "{kind}");
+                assert_eq!(one, both, "{kind}");
+            }
+            assert_eq!(e1, p.cost_on_both_cores(&x, None), "{kind}");
         }
     }
 
@@ -525,7 +578,7 @@ mod tests {
             let mut trace = Trace::figures();
             let ev = p.cost_traced(&x, &mut ws, Some(&mut trace));
             let ev = ev.evaluation.unwrap();
-            let lin = linearise(&p, &x, &ev, &trace, &mut Bases::default()).unwrap();
+            let lin = linearise(&p, &x, &ev, &trace, &mut Bases::default(), false).unwrap();
             // The row of the maximum torque sample (r = 0) predicts the first-order change of
             // the maximum along each axis; so does the kappa row of the max-kappa sample.
             for (bound, value, scale) in [

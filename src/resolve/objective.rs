@@ -4,11 +4,12 @@
 use super::scheme::{SamplerKind, Scheme, SchemeKind, ongoing_deltas};
 use super::spline::SplineBasis;
 use crate::model::{
-    Evaluation, Manipulator, TaskSamples, Trace, TrajectoryInput, TrajectoryUnreachable, Workspace,
-    evaluate_trajectory,
+    Evaluation, Manipulator, PartialEvaluation, TaskSamples, Trace, TrajectoryInput,
+    TrajectoryUnreachable, Workspace, evaluate_run,
 };
 use crate::profile::CostWeights;
 use std::fmt;
+use std::ops::Range;
 use std::str::FromStr;
 use std::sync::{Arc, OnceLock};
 
@@ -147,9 +148,47 @@ impl Problem {
     pub fn evaluate(
         &self,
         x: &[f64],
-        ws: &mut Workspace,
+        _ws: &mut Workspace,
         trace: Option<&mut Trace>,
     ) -> Result<(Evaluation, f64), TrajectoryUnreachable> {
+        let (run, violation) = self.evaluate_run(x, 0..self.samples.len(), trace)?;
+        Ok((run.finish(), violation))
+    }
+
+    /// [`Problem::evaluate`] on two cores: the two halves of the samples at once, joined in
+    /// order (the same figures to the bit). `traces`: the trace of the figures, and one to
+    /// hold the second half's before it is appended.
+    pub fn evaluate_on_both_cores(
+        &self,
+        x: &[f64],
+        traces: Option<[&mut Trace; 2]>,
+    ) -> Result<(Evaluation, f64), TrajectoryUnreachable> {
+        let n = self.samples.len();
+        // Whole batches of samples in the first half.
+        let mid = (n / 2) & !3;
+        let (mut first, mut second) = match traces {
+            Some([a, b]) => (Some(a), Some(b)),
+            None => (None, None),
+        };
+        let (a, b) = rayon::join(
+            || self.evaluate_run(x, 0..mid, first.as_deref_mut()),
+            || self.evaluate_run(x, mid..n, second.as_deref_mut()),
+        );
+        let (a, va) = a?;
+        let (b, vb) = b?;
+        if let (Some(first), Some(second)) = (first, second) {
+            first.append(second);
+        }
+        Ok((a.then(b, &self.samples).finish(), va.max(vb)))
+    }
+
+    /// The evaluation of the samples in `run` alone, and their largest stroke violation.
+    fn evaluate_run(
+        &self,
+        x: &[f64],
+        run: Range<usize>,
+        trace: Option<&mut Trace>,
+    ) -> Result<(PartialEvaluation, f64), TrajectoryUnreachable> {
         let sampler = self.scheme.sampler(x);
         let t_s = &self.samples.t_s;
         let input = TrajectoryInput {
@@ -160,51 +199,51 @@ impl Problem {
         // One loop per kind of sampler, each with its delta computation inlined.
         let basis = self.spline_basis();
         let ev = match (*sampler.kind(), basis) {
-            (SamplerKind::Fixed(d), _) => evaluate_trajectory(
+            (SamplerKind::Fixed(d), _) => evaluate_run(
                 m,
                 &self.samples,
+                run.clone(),
                 |_| {
                     violation = violation.max(sampler.stroke_violation(&d));
                     d
                 },
                 input,
-                ws,
                 trace,
             ),
-            (SamplerKind::Ongoing { inv_t, d0, span }, _) => evaluate_trajectory(
+            (SamplerKind::Ongoing { inv_t, d0, span }, _) => evaluate_run(
                 m,
                 &self.samples,
+                run.clone(),
                 |k| {
                     let d = ongoing_deltas(inv_t, &d0, &span, t_s[k]);
                     violation = violation.max(sampler.stroke_violation(&d));
                     d
                 },
                 input,
-                ws,
                 trace,
             ),
-            (SamplerKind::General, Some(basis)) => evaluate_trajectory(
+            (SamplerKind::General, Some(basis)) => evaluate_run(
                 m,
                 &self.samples,
+                run.clone(),
                 |k| {
                     let d = self.scheme.spline_deltas(x, basis.at(k));
                     violation = violation.max(sampler.stroke_violation(&d));
                     d
                 },
                 input,
-                ws,
                 trace,
             ),
-            (SamplerKind::General, None) => evaluate_trajectory(
+            (SamplerKind::General, None) => evaluate_run(
                 m,
                 &self.samples,
+                run.clone(),
                 |k| {
                     let d = sampler.at(t_s[k]);
                     violation = violation.max(sampler.stroke_violation(&d));
                     d
                 },
                 input,
-                ws,
                 trace,
             ),
         }?;
@@ -223,7 +262,17 @@ impl Problem {
         ws: &mut Workspace,
         trace: Option<&mut Trace>,
     ) -> CostEval {
-        let Ok((ev, violation)) = self.evaluate(x, ws, trace) else {
+        self.scored(self.evaluate(x, ws, trace))
+    }
+
+    /// [`Problem::cost`] on two cores ([`Problem::evaluate_on_both_cores`]): the same cost.
+    pub fn cost_on_both_cores(&self, x: &[f64], traces: Option<[&mut Trace; 2]>) -> CostEval {
+        self.scored(self.evaluate_on_both_cores(x, traces))
+    }
+
+    /// The objective of an evaluation and its stroke violation.
+    fn scored(&self, evaluated: Result<(Evaluation, f64), TrajectoryUnreachable>) -> CostEval {
+        let Ok((ev, violation)) = evaluated else {
             return CostEval::infeasible();
         };
         let w = &self.weights;

@@ -599,6 +599,7 @@ fn gradient_phase(
             hi,
             [0.02, 1e-5],
             budget,
+            false,
             cancel,
             &mut |_, _| iterations += 1,
         );
@@ -667,6 +668,9 @@ fn gradient_phase(
             hi,
             [1e-3, 1e-7],
             budget,
+            // A polish mostly runs alone: its evaluations and dual-number samples split
+            // over both cores (the same figures to the bit).
+            opts.parallel,
             cancel,
             on_iteration,
         )
