@@ -358,9 +358,9 @@ fn step_box(p: &Problem, x: &[f64], lo: &[f64], hi: &[f64], radius_m: f64) -> (V
     (l, u)
 }
 
-/// A local run on both cores splits its evaluations from this many samples (the fine sampling;
-/// a shorter one costs less than the hand-over).
-const BOTH_CORES_FROM: usize = 256;
+/// A local run on both cores splits its evaluations from this many samples (the mid and fine
+/// samplings: a split of the mid sampling's 101 still gains where a core is idle).
+const BOTH_CORES_FROM: usize = 64;
 
 /// A point and its score.
 pub(crate) type Best = (Vec<f64>, CostEval);

@@ -599,7 +599,8 @@ fn gradient_phase(
             hi,
             [0.02, 1e-5],
             budget,
-            false,
+            // Three starts on two cores: the one left running alone splits its work.
+            opts.parallel,
             cancel,
             &mut |_, _| iterations += 1,
         );
