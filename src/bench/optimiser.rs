@@ -22,6 +22,8 @@ pub struct OptimiserRow {
     pub reference: f64,
     pub median_evaluations: usize,
     pub median_wall_s: f64,
+    /// The slowest seeded run's wall and its seed.
+    pub max_wall: (f64, u64),
 }
 
 impl OptimiserRow {
@@ -91,10 +93,10 @@ pub fn run_case(
         });
         costs.push(r.eval.cost);
         evaluations.push(r.evaluations);
-        walls.push(r.wall_s);
+        walls.push((r.wall_s, seed));
     }
     evaluations.sort_unstable();
-    walls.sort_by(f64::total_cmp);
+    walls.sort_by(|a, b| a.0.total_cmp(&b.0));
     let median_evaluations = evaluations[evaluations.len() / 2];
     // The reference: restarts with a larger population and a longer global phase, on seeds the
     // figures do not use, until the budget is spent; the lowest cost seen anywhere.
@@ -123,16 +125,17 @@ pub fn run_case(
         costs,
         reference,
         median_evaluations,
-        median_wall_s: walls[walls.len() / 2],
+        median_wall_s: walls[walls.len() / 2].0,
+        max_wall: walls[walls.len() - 1],
     }
 }
 
-pub const TABLE_HEADER: &str = "| machine | unlocked | scheme | cost min | median | max | spread | reference | gap | evaluations | wall |\n|---|---|---|---|---|---|---|---|---|---|---|";
+pub const TABLE_HEADER: &str = "| machine | unlocked | scheme | cost min | median | max | spread | reference | gap | evaluations | wall median | wall max |\n|---|---|---|---|---|---|---|---|---|---|---|---|";
 
 /// One line of the table.
 pub fn row(r: &OptimiserRow) -> String {
     format!(
-        "| {} | {} | {} | {:.5} | {:.5} | {:.5} | {:.3} % | {:.5} | {:.3} % | {} | {:.0} ms |",
+        "| {} | {} | {} | {:.5} | {:.5} | {:.5} | {:.3} % | {:.5} | {:.3} % | {} | {:.0} ms | {:.0} ms |",
         r.unlocked.machine_name(),
         r.unlocked,
         r.scheme,
@@ -143,8 +146,36 @@ pub fn row(r: &OptimiserRow) -> String {
         r.reference,
         100.0 * r.gap(),
         r.median_evaluations,
-        r.median_wall_s * 1e3
+        r.median_wall_s * 1e3,
+        r.max_wall.0 * 1e3
     )
+}
+
+/// The wall issue 15 asks a single plan (K up to 8) to stay under: 0.5 s on two cores.
+pub const MAX_PLAN_WALL_S: f64 = 0.5;
+
+/// The slowest seeded run of `rows` against [`MAX_PLAN_WALL_S`]: a figure of this machine at
+/// this moment (a shared host is noisy), so it is printed, not part of the verdict.
+pub fn speed_line(rows: &[OptimiserRow]) -> String {
+    let slowest = rows
+        .iter()
+        .max_by(|a, b| a.max_wall.0.total_cmp(&b.max_wall.0));
+    match slowest {
+        Some(r) => format!(
+            "slowest seeded run {:.0} ms ({} {}, seed {}; a plan asks at most {:.0} ms on two cores): {}",
+            r.max_wall.0 * 1e3,
+            r.unlocked.machine_name(),
+            r.scheme,
+            r.max_wall.1,
+            MAX_PLAN_WALL_S * 1e3,
+            if r.max_wall.0 < MAX_PLAN_WALL_S {
+                "under"
+            } else {
+                "NOT under"
+            }
+        ),
+        None => String::from("no runs"),
+    }
 }
 
 /// The spread issue 15 asks for at most: 0.1 % over the seeds.
@@ -232,11 +263,22 @@ mod tests {
             reference: 0.8880,
             median_evaluations: 10,
             median_wall_s: 0.1,
+            max_wall: (0.2, 3),
         };
         assert_eq!((r.min(), r.median(), r.max()), (0.8884, 0.8885, 0.9));
         assert!((r.spread() - (0.9 - 0.8884) / 0.8884).abs() < 1e-15);
         assert!((r.gap() - (0.8885 - 0.888) / 0.888).abs() < 1e-15);
         assert!(row(&r).starts_with("| 3PRRR | {1,2,3} | ongoing | 0.88840 | 0.88850 | 0.90000 |"));
+        assert!(row(&r).ends_with("| 10 | 100 ms | 200 ms |"), "{}", row(&r));
+        let slow = OptimiserRow {
+            max_wall: (0.6, 7),
+            ..r.clone()
+        };
+        assert_eq!(
+            speed_line(&[r.clone(), slow]),
+            "slowest seeded run 600 ms (3PRRR ongoing, seed 7; a plan asks at most 500 ms on two cores): NOT under"
+        );
+        assert!(speed_line(std::slice::from_ref(&r)).ends_with("): under"));
         assert_eq!(cases(8).len(), 7 + 8);
         let spline = OptimiserRow {
             scheme: SchemeKind::OngoingSpline { via: 2 },

@@ -274,6 +274,7 @@ fn bench_optimiser(a: &BenchArgs) -> anyhow::Result<i32> {
     }
     let v = pkmctl::bench::optimiser::verdict(&rows);
     outln!()?;
+    outln!("{}", pkmctl::bench::optimiser::speed_line(&rows))?;
     outln!("{v}")?;
     Ok(if v.met() { 0 } else { 1 })
 }
