@@ -39,7 +39,6 @@ fn table5_3rrr_row_max_kappa_and_torque() {
     let p = profile();
     let m = Manipulator::new(&p, UnlockSet::NONE);
     let samples = paper_task().sample(1001);
-    let mut ws = Workspace::new();
     let d = locked(&m);
     let ev = evaluate_trajectory(
         &m,
@@ -48,7 +47,6 @@ fn table5_3rrr_row_max_kappa_and_torque() {
         TrajectoryInput {
             count_prismatic: false,
         },
-        &mut ws,
         None,
     )
     .unwrap();
@@ -75,15 +73,14 @@ fn an_unlocked_axis_held_still_leaves_the_3rrr_figures_and_reports_its_holding_e
     // (MODEL.md: about 0.0015 N.m) is reported apart, not counted.
     let p = profile();
     let samples = paper_task().sample(1001);
-    let mut ws = Workspace::new();
     let m0 = Manipulator::new(&p, UnlockSet::NONE);
     let m1 = Manipulator::new(&p, UnlockSet::from_chains(&[1]).unwrap());
     let d = locked(&m0);
     let input = TrajectoryInput {
         count_prismatic: false,
     };
-    let a = evaluate_trajectory(&m0, &samples, |_| d, input, &mut ws, None).unwrap();
-    let b = evaluate_trajectory(&m1, &samples, |_| d, input, &mut ws, None).unwrap();
+    let a = evaluate_trajectory(&m0, &samples, |_| d, input, None).unwrap();
+    let b = evaluate_trajectory(&m1, &samples, |_| d, input, None).unwrap();
     assert!((a.max_torque_nm - b.max_torque_nm).abs() < 1e-12);
     assert!((a.max_kappa - b.max_kappa).abs() < 1e-12);
     assert!(
@@ -97,7 +94,6 @@ fn an_unlocked_axis_held_still_leaves_the_3rrr_figures_and_reports_its_holding_e
 fn every_unlock_subset_evaluates() {
     let p = profile();
     let samples = paper_task().sample(201);
-    let mut ws = Workspace::new();
     for set in UnlockSet::all_subsets() {
         let m = Manipulator::new(&p, set);
         let ev = evaluate_trajectory(
@@ -107,7 +103,6 @@ fn every_unlock_subset_evaluates() {
             TrajectoryInput {
                 count_prismatic: true,
             },
-            &mut ws,
             None,
         )
         .unwrap_or_else(|e| panic!("{set}: {e}"));
@@ -279,7 +274,7 @@ fn unreachable_pose_names_chain_and_singular_pose_gives_infinite_kappa() {
             delta_m: [delta, 0.0, 0.0],
             ..DeltaRates::default()
         };
-        let ev = evaluate_trajectory(&m1, &samples, |_| d, input, &mut ws, None).unwrap();
+        let ev = evaluate_trajectory(&m1, &samples, |_| d, input, None).unwrap();
         assert!(!ev.max_kappa.is_nan() && !ev.max_torque_nm.is_nan());
         if ev.singular {
             singular_at.push(delta);
@@ -305,7 +300,6 @@ fn planned_joint_angles_are_continuous_across_plus_minus_pi() {
     let p = profile();
     let m = Manipulator::new(&p, UnlockSet::ALL);
     let samples = paper_task().sample(1001);
-    let mut ws = Workspace::new();
     let mut trace = Trace::default();
     evaluate_trajectory(
         &m,
@@ -321,7 +315,6 @@ fn planned_joint_angles_are_continuous_across_plus_minus_pi() {
         TrajectoryInput {
             count_prismatic: true,
         },
-        &mut ws,
         Some(&mut trace),
     )
     .unwrap();

@@ -106,12 +106,11 @@ fn the_ongoing_optimum_scores_the_same_as_a_spline_through_its_line() {
     };
     let x = [0.0361, 0.1419, 0.3, 0.0876, 0.0905, 0.3];
     let ongoing = spec(SchemeKind::Ongoing).problem(FINE_SAMPLES);
-    let mut ws = pkmctl::model::Workspace::new();
-    let want = ongoing.cost(&x, &mut ws).cost;
+    let want = ongoing.cost(&x).cost;
     for via in 1..=8 {
         let spline = spec(SchemeKind::OngoingSpline { via }).problem(FINE_SAMPLES);
         let y = spline.scheme.lift(&ongoing.scheme, &x).unwrap();
-        let got = spline.cost(&y, &mut ws).cost;
+        let got = spline.cost(&y).cost;
         assert!(
             (got - want).abs() <= 1e-12 * want,
             "spline:{via}: {got} vs {want}"
@@ -149,13 +148,12 @@ fn the_pareto_sweep_warm_starts_from_its_neighbour_and_keeps_only_the_front() {
     )
     .unwrap();
     assert_eq!((pts.len(), seen), (6, 6));
-    let mut ws = pkmctl::model::Workspace::new();
     for k in 1..pts.len() {
         let mut at_k = s.fine.clone();
         at_k.weights.w_torque = pts[k].w_torque;
         at_k.weights.w_kappa = pts[k].w_kappa;
-        let own = at_k.cost(&pts[k].x, &mut ws).cost;
-        let neighbour = at_k.cost(&pts[k - 1].x, &mut ws).cost;
+        let own = at_k.cost(&pts[k].x).cost;
+        let neighbour = at_k.cost(&pts[k - 1].x).cost;
         assert!(
             own <= neighbour * (1.0 + 1e-9),
             "w1 {}: its optimum {own} is worse than its neighbour's {neighbour}",

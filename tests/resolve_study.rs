@@ -1,7 +1,7 @@
 //! The optimiser finds the global optimum where that can be checked independently, respects the
 //! strokes at every sample, and reaches the reference costs of the study (issue 3).
 
-use pkmctl::model::{Task, UnlockSet, Workspace};
+use pkmctl::model::{Task, UnlockSet};
 use pkmctl::profile::{Profile, TaskFile};
 use pkmctl::resolve::study::{run_study, study_cases};
 use pkmctl::resolve::*;
@@ -67,11 +67,10 @@ fn assert_strokes_hold(prob: &Problem, x: &[f64]) {
 fn prrr_prepositioning_optimum_is_global_against_a_dense_scan() {
     let (p, task) = setup();
     let fine = problem(&p, &task, &[1], SchemeKind::Prepositioning, 101);
-    let mut ws = Workspace::new();
     // Dense scan of delta_1 over the stroke, 0.1 mm apart.
     let best_scan = (0..=6000)
         .map(|k| -0.3 + k as f64 * 1e-4)
-        .map(|d| fine.cost(&[d], &mut ws).cost)
+        .map(|d| fine.cost(&[d]).cost)
         .fold(f64::INFINITY, f64::min);
     let r = solve(&p, &task, &[1], SchemeKind::Prepositioning, 101, 7);
     assert!(
@@ -87,13 +86,12 @@ fn prrr_prepositioning_optimum_is_global_against_a_dense_scan() {
 fn prrr_ongoing_optimum_is_global_against_a_dense_grid() {
     let (p, task) = setup();
     let fine = problem(&p, &task, &[1], SchemeKind::Ongoing, 101);
-    let mut ws = Workspace::new();
     // A 5 mm grid over the box, then a 0.25 mm grid around its best cell.
     let mut best = (f64::INFINITY, [0.0, 0.0]);
     for i in 0..=120 {
         for j in 0..=120 {
             let x = [-0.3 + i as f64 * 0.005, -0.3 + j as f64 * 0.005];
-            let c = fine.cost(&x, &mut ws).cost;
+            let c = fine.cost(&x).cost;
             if c < best.0 {
                 best = (c, x);
             }
@@ -106,7 +104,7 @@ fn prrr_ongoing_optimum_is_global_against_a_dense_grid() {
                 (centre[0] + i as f64 * 2.5e-4).clamp(-0.3, 0.3),
                 (centre[1] + j as f64 * 2.5e-4).clamp(-0.3, 0.3),
             ];
-            let c = fine.cost(&x, &mut ws).cost;
+            let c = fine.cost(&x).cost;
             if c < best.0 {
                 best = (c, x);
             }

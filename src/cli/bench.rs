@@ -2,7 +2,7 @@
 
 use super::{ProfileArg, load_profile, load_task};
 use clap::{Args, ValueEnum};
-use pkmctl::model::{UnlockSet, Workspace};
+use pkmctl::model::UnlockSet;
 use pkmctl::resolve::{FINE_SAMPLES, Objective, ProblemSpec, SchemeKind, Weights};
 use std::time::Instant;
 
@@ -125,17 +125,16 @@ fn bench_model(a: &BenchArgs) -> anyhow::Result<i32> {
             weights,
         }
         .problem(FINE_SAMPLES);
-        let mut ws = Workspace::new();
         // Warm up, then the best of 7 rounds of ~0.15 s.
         for _ in 0..50 {
-            std::hint::black_box(p.cost(&x, &mut ws));
+            std::hint::black_box(p.cost(&x));
         }
         let mut best = f64::INFINITY;
         for _ in 0..7 {
             let t0 = Instant::now();
             let mut n = 0usize;
             while t0.elapsed().as_secs_f64() < 0.15 {
-                std::hint::black_box(p.cost(std::hint::black_box(&x), &mut ws));
+                std::hint::black_box(p.cost(std::hint::black_box(&x)));
                 n += 1;
             }
             let ns = t0.elapsed().as_secs_f64() * 1e9 / (n as f64 * FINE_SAMPLES as f64);

@@ -337,14 +337,12 @@ fn lane_kappa<T: Real>(ws: &Workspace<T>, kappa: &T, lane: usize) -> f64 {
 
 /// Evaluate the task with the prismatic axes at `deltas(k)` for sample k (called once per
 /// sample, in order), [`LANES`] samples side by side, with a trace or without (see
-/// `evaluate_batched`). `_ws`, the one-sample workspace, is not needed: the batches keep
-/// theirs on the stack.
+/// `evaluate_batched`; the batches keep their workspace on the stack).
 pub fn evaluate_trajectory<F>(
     m: &Manipulator,
     samples: &TaskSamples,
     deltas: F,
     input: TrajectoryInput,
-    _ws: &mut Workspace,
     trace: Option<&mut Trace>,
 ) -> Result<Evaluation, TrajectoryUnreachable>
 where
@@ -569,13 +567,10 @@ mod tests {
                     }
                     d
                 };
-                let mut ws = Workspace::new();
                 let mut trace = Trace::default();
                 let traced =
-                    evaluate_trajectory(&m, &samples, deltas, input, &mut ws, Some(&mut trace))
-                        .unwrap();
-                let dispatched =
-                    evaluate_trajectory(&m, &samples, deltas, input, &mut ws, None).unwrap();
+                    evaluate_trajectory(&m, &samples, deltas, input, Some(&mut trace)).unwrap();
+                let dispatched = evaluate_trajectory(&m, &samples, deltas, input, None).unwrap();
                 // The portable (SSE2) body, whatever the processor.
                 let portable =
                     evaluate_batched::<LANES, _>(&m, &samples, 0..n, deltas, input, None)
@@ -696,11 +691,10 @@ mod tests {
             }
             d
         };
-        let mut ws = Workspace::new();
         let mut trace = Trace::default();
-        let traced = evaluate_trajectory(&m, &samples, deltas, input, &mut ws, Some(&mut trace))
-            .unwrap_err();
-        let batched = evaluate_trajectory(&m, &samples, deltas, input, &mut ws, None).unwrap_err();
+        let traced =
+            evaluate_trajectory(&m, &samples, deltas, input, Some(&mut trace)).unwrap_err();
+        let batched = evaluate_trajectory(&m, &samples, deltas, input, None).unwrap_err();
         assert_eq!(traced, batched);
         assert_eq!((batched.sample, batched.inner.chain), (6, 2));
     }

@@ -17,7 +17,7 @@ pub use optimise::{PlanningError, optimise_plan};
 
 use crate::model::{
     Evaluation, Manipulator, Task, Trace, TrajectoryInput, TrajectoryUnreachable, UnlockSet,
-    Workspace, evaluate_trajectory,
+    evaluate_trajectory,
 };
 use crate::resolve::{CostEval, Objective, Problem, SchemeKind, Weights};
 use serde::Serialize;
@@ -43,7 +43,6 @@ pub struct Plan {
 impl Plan {
     /// Sample the problem's trajectory for x into a plan.
     pub fn build(problem: &Problem, task: &Task, x: &[f64]) -> Result<Plan, TrajectoryUnreachable> {
-        let mut ws = Workspace::new();
         let mut trace = Trace::default();
         let evaluation = evaluate_trajectory(
             &problem.manipulator,
@@ -52,10 +51,9 @@ impl Plan {
             TrajectoryInput {
                 count_prismatic: problem.scheme.moves_prismatic(),
             },
-            &mut ws,
             Some(&mut trace),
         )?;
-        let cost = problem.cost(x, &mut ws);
+        let cost = problem.cost(x);
         Ok(Plan {
             task: task.name.clone(),
             unlocked: problem.scheme.unlocked,

@@ -15,8 +15,7 @@ use super::objective::{CostEval, Objective, Problem};
 use super::scheme::SchemeKind;
 use super::spline::SplineBasis;
 use crate::model::{
-    DELTA_DIRECTIONS, Evaluation, SampleGradient, Trace, TrajectoryInput, Workspace,
-    sample_gradient,
+    DELTA_DIRECTIONS, Evaluation, SampleGradient, Trace, TrajectoryInput, sample_gradient,
 };
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -388,7 +387,6 @@ pub(crate) fn refine(
     cancel: &AtomicBool,
     on_iteration: &mut dyn FnMut(&Best, usize),
 ) -> Refined {
-    let mut ws = Workspace::new();
     // The samples of x, and of the step tried (the cost of an accepted step comes with the
     // figures its linearisation needs).
     let mut trace = Trace::figures();
@@ -396,11 +394,11 @@ pub(crate) fn refine(
     // The second half's samples, on both cores.
     let mut half = Trace::figures();
     let both_cores = both_cores && p.samples.t_s.len() >= BOTH_CORES_FROM;
-    let mut traced_cost = |x: &[f64], trace: &mut Trace, half: &mut Trace| {
+    let traced_cost = |x: &[f64], trace: &mut Trace, half: &mut Trace| {
         if both_cores {
             p.cost_on_both_cores(x, Some([trace, half]))
         } else {
-            p.cost_traced(x, &mut ws, Some(trace))
+            p.cost_traced(x, Some(trace))
         }
     };
     let mut traced: Option<CostEval> = None;
@@ -505,8 +503,7 @@ mod tests {
             frozen(&p, &x),
             (0..x.len()).map(|j| j % 3 == 2).collect::<Vec<_>>()
         );
-        let mut ws = Workspace::new();
-        let e = p.cost(&x, &mut ws);
+        let e = p.cost(&x);
         let [lo, hi] = p.scheme.stroke_m;
         let (lo, hi) = (vec![lo; x.len()], vec![hi; x.len()]);
         let r = refine(
@@ -544,9 +541,8 @@ mod tests {
             let x: Vec<f64> = (0..p.scheme.n_vars())
                 .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
                 .collect();
-            let mut ws = Workspace::new();
             let mut one = Trace::figures();
-            let e1 = p.cost_traced(&x, &mut ws, Some(&mut one));
+            let e1 = p.cost_traced(&x, Some(&mut one));
             let (mut both, mut half) = (Trace::figures(), Trace::figures());
             // Twice: the scratch trace of the second half is reused.
             for _ in 0..2 {
@@ -574,9 +570,8 @@ mod tests {
                 .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
                 .collect();
             let (a1, a2) = scales(&p);
-            let mut ws = Workspace::new();
             let mut trace = Trace::figures();
-            let ev = p.cost_traced(&x, &mut ws, Some(&mut trace));
+            let ev = p.cost_traced(&x, Some(&mut trace));
             let ev = ev.evaluation.unwrap();
             let lin = linearise(&p, &x, &ev, &trace, &mut Bases::default(), false).unwrap();
             // The row of the maximum torque sample (r = 0) predicts the first-order change of
@@ -592,10 +587,10 @@ mod tests {
                     .expect("a row at the maximum");
                 for j in 0..n {
                     let h = 1e-6;
-                    let mut at = |v: f64| {
+                    let at = |v: f64| {
                         let mut y = x.clone();
                         y[j] += v;
-                        let e = p.cost(&y, &mut ws).evaluation.unwrap();
+                        let e = p.cost(&y).evaluation.unwrap();
                         if bound == Bound::Torque {
                             e.max_torque_nm
                         } else {

@@ -12,7 +12,6 @@
 use super::objective::{CostEval, Problem};
 use super::optimise::{OptimiseOptions, OptimiseResult, Phase, Progress, search};
 use super::scheme::{Scheme, SchemeKind};
-use crate::model::Workspace;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -65,7 +64,6 @@ pub fn optimise_sharing(
     let mut shown = Shown {
         fine,
         start: Instant::now(),
-        ws: Workspace::new(),
         best: None,
         evaluations: 0,
         progress,
@@ -106,7 +104,6 @@ pub fn optimise_sharing(
 struct Shown<'a> {
     fine: &'a Problem,
     start: Instant,
-    ws: Workspace,
     best: Option<(Vec<f64>, CostEval)>,
     /// Evaluations spent scoring the contained schemes' points.
     evaluations: usize,
@@ -126,7 +123,7 @@ impl Shown<'_> {
             if shown.phase == Phase::Done {
                 shown.phase = Phase::Local;
             }
-            let e = self.fine.cost(&p.best_x, &mut self.ws);
+            let e = self.fine.cost(&p.best_x);
             self.evaluations += 1;
             shown.evaluations += 1;
             if self.best.as_ref().is_none_or(|b| e.cost < b.1.cost) {
@@ -220,7 +217,7 @@ fn nested(
             let x = up(&r.x).unwrap_or_default();
             let eval = if x.len() == fine.scheme.n_vars() {
                 inner_evaluations += 1;
-                fine.cost(&x, &mut Workspace::new())
+                fine.cost(&x)
             } else {
                 CostEval::infeasible()
             };

@@ -5,7 +5,7 @@ use super::scheme::{SamplerKind, Scheme, SchemeKind, ongoing_deltas};
 use super::spline::SplineBasis;
 use crate::model::{
     Evaluation, Manipulator, PartialEvaluation, TaskSamples, Trace, TrajectoryInput,
-    TrajectoryUnreachable, Workspace, evaluate_run,
+    TrajectoryUnreachable, evaluate_run,
 };
 use crate::profile::CostWeights;
 use std::fmt;
@@ -148,7 +148,6 @@ impl Problem {
     pub fn evaluate(
         &self,
         x: &[f64],
-        _ws: &mut Workspace,
         trace: Option<&mut Trace>,
     ) -> Result<(Evaluation, f64), TrajectoryUnreachable> {
         let (run, violation) = self.evaluate_run(x, 0..self.samples.len(), trace)?;
@@ -251,18 +250,13 @@ impl Problem {
     }
 
     /// The objective at x; +inf where infeasible.
-    pub fn cost(&self, x: &[f64], ws: &mut Workspace) -> CostEval {
-        self.cost_traced(x, ws, None)
+    pub fn cost(&self, x: &[f64]) -> CostEval {
+        self.cost_traced(x, None)
     }
 
     /// [`Problem::cost`], tracing the samples into `trace` where given.
-    pub fn cost_traced(
-        &self,
-        x: &[f64],
-        ws: &mut Workspace,
-        trace: Option<&mut Trace>,
-    ) -> CostEval {
-        self.scored(self.evaluate(x, ws, trace))
+    pub fn cost_traced(&self, x: &[f64], trace: Option<&mut Trace>) -> CostEval {
+        self.scored(self.evaluate(x, trace))
     }
 
     /// [`Problem::cost`] on two cores ([`Problem::evaluate_on_both_cores`]): the same cost.

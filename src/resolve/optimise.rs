@@ -7,7 +7,6 @@
 use super::gradient;
 use super::objective::{CostEval, Problem};
 use super::scheme::SchemeKind;
-use crate::model::Workspace;
 use direct::{compass, nelder_mead};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -150,7 +149,6 @@ struct Tracker<'a> {
     history: Vec<(usize, f64)>,
     progress: &'a mut dyn FnMut(&Progress),
     fine: &'a Problem,
-    ws: Workspace,
     best: Option<(Vec<f64>, CostEval)>,
     /// The last point offered, so an unchanged best is not scored again.
     last_offered: Vec<f64>,
@@ -165,7 +163,7 @@ impl Tracker<'_> {
             return;
         }
         self.last_offered = x.to_vec();
-        let e = self.fine.cost(x, &mut self.ws);
+        let e = self.fine.cost(x);
         self.evaluations += 1;
         self.offer_scored(x, e);
     }
@@ -199,12 +197,9 @@ impl Tracker<'_> {
 
 fn score_all(problem: &Problem, xs: &[Vec<f64>], parallel: bool) -> Vec<CostEval> {
     if parallel {
-        xs.par_iter()
-            .map_init(Workspace::new, |ws, x| problem.cost(x, ws))
-            .collect()
+        xs.par_iter().map(|x| problem.cost(x)).collect()
     } else {
-        let mut ws = Workspace::new();
-        xs.iter().map(|x| problem.cost(x, &mut ws)).collect()
+        xs.iter().map(|x| problem.cost(x)).collect()
     }
 }
 
@@ -226,16 +221,14 @@ pub fn search(
         history: Vec::new(),
         progress,
         fine,
-        ws: Workspace::new(),
         best: None,
         last_offered: Vec::new(),
         local_end: usize::MAX,
     };
     let bounds = fine.bounds();
     let dim = bounds.len();
-    let mut ws = Workspace::new();
     if dim == 0 {
-        let eval = fine.cost(&[], &mut ws);
+        let eval = fine.cost(&[]);
         t.evaluations = 1;
         let best = (Vec::new(), eval);
         t.report(Phase::Done, 0, &best);
@@ -397,18 +390,9 @@ pub fn search(
             cancelled = true;
             break;
         }
-        let e0 = mid.cost(&x0, &mut ws);
+        let e0 = mid.cost(&x0);
         t.evaluations += 1;
-        let local = nelder_mead(
-            mid,
-            (x0, e0),
-            &lo,
-            &hi,
-            &mut ws,
-            &mut t,
-            &mut iteration,
-            cancel,
-        );
+        let local = nelder_mead(mid, (x0, e0), &lo, &hi, &mut t, &mut iteration, cancel);
         if coarse_best.as_ref().is_none_or(|b| local.1.cost < b.1.cost) {
             coarse_best = Some(local);
         }
@@ -416,7 +400,7 @@ pub fn search(
     // Polish the local phase's best on the fine sampling; and the best seen, where that is
     // another point and lower (a warm start can be): the better of the two polishes stands.
     let x0 = coarse_best.map_or(best.0, |b| b.0);
-    let e0 = fine.cost(&x0, &mut ws);
+    let e0 = fine.cost(&x0);
     t.evaluations += 1;
     let seen = t.best.clone();
     t.offer_scored(&x0, e0);
@@ -426,24 +410,13 @@ pub fn search(
         &lo,
         &hi,
         1e-4,
-        &mut ws,
         &mut t,
         &mut iteration,
         cancel,
     );
     if let Some(seen) = seen.filter(|s| s.0 != x0 && s.1.cost < e0.cost) {
         t.offer_scored(&best.0, best.1);
-        let other = compass(
-            fine,
-            seen,
-            &lo,
-            &hi,
-            1e-4,
-            &mut ws,
-            &mut t,
-            &mut iteration,
-            cancel,
-        );
+        let other = compass(fine, seen, &lo, &hi, 1e-4, &mut t, &mut iteration, cancel);
         if other.1.cost < best.1.cost {
             best = other;
         }
@@ -568,10 +541,9 @@ fn gradient_phase(
                 project(&mut x, lo, hi);
                 // A bend can carry the spline past a stroke end between its knots (a chain
                 // at its end often is): halve it until the start is feasible.
-                let mut ws = Workspace::new();
                 for _ in 0..6 {
                     t.evaluations += 1;
-                    if mid.cost(&x, &mut ws).feasible() {
+                    if mid.cost(&x).feasible() {
                         starts.push(x);
                         break;
                     }
@@ -584,13 +556,12 @@ fn gradient_phase(
     }
     t.local_end = t.evaluations.saturating_add(opts.local_budget);
     let mut iteration = 0;
-    let mut ws = Workspace::new();
     // Each start on the mid sampling; its result scored on the fine one. The starts are
     // independent: on both cores where the budget is unbounded (a bounded one is spent in
     // order), their results taken in the starts' order, so the answer does not depend on
     // which finishes first.
-    let run_start = |x0: Vec<f64>, budget: usize, ws: &mut Workspace| {
-        let e0 = mid.cost(&x0, ws);
+    let run_start = |x0: Vec<f64>, budget: usize| {
+        let e0 = mid.cost(&x0);
         let mut iterations = 0;
         let r = gradient::refine(
             mid,
@@ -604,7 +575,7 @@ fn gradient_phase(
             cancel,
             &mut |_, _| iterations += 1,
         );
-        let e = fine.cost(&r.x, ws);
+        let e = fine.cost(&r.x);
         (r, e, iterations)
     };
     let parallel = opts.parallel && opts.local_budget == usize::MAX;
@@ -614,7 +585,7 @@ fn gradient_phase(
     } else if parallel {
         runs = starts
             .into_par_iter()
-            .map_init(Workspace::new, |ws, x0| run_start(x0, usize::MAX, ws))
+            .map(|x0| run_start(x0, usize::MAX))
             .collect();
         // Each run: its start and its result scored besides the refinement's own.
         t.evaluations += runs.iter().map(|r| r.0.evaluations + 2).sum::<usize>();
@@ -625,7 +596,7 @@ fn gradient_phase(
                 break;
             }
             let budget = t.local_end.saturating_sub(t.evaluations + 1);
-            let run = run_start(x0, budget, &mut ws);
+            let run = run_start(x0, budget);
             t.evaluations += run.0.evaluations + 2;
             runs.push(run);
         }

@@ -91,11 +91,10 @@ mod tests {
         assert_eq!(s.fine.samples.t_s.len(), FINE_SAMPLES);
         assert_eq!(s.opts.seed, 7);
         let x = [0.036, 0.142, 0.29, 0.088, 0.091, 0.29];
-        let mut ws = crate::model::Workspace::new();
         // The fine sampling scores as a problem built at that density directly.
         assert_eq!(
-            s.fine.cost(&x, &mut ws).cost,
-            spec.problem(FINE_SAMPLES).cost(&x, &mut ws).cost
+            s.fine.cost(&x).cost,
+            spec.problem(FINE_SAMPLES).cost(&x).cost
         );
     }
 }

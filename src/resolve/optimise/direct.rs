@@ -3,7 +3,6 @@
 //! the worst sample changes; direct search handles those kinks without gradients).
 
 use super::{Phase, Tracker, project};
-use crate::model::Workspace;
 use crate::resolve::objective::{CostEval, Problem};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -14,7 +13,6 @@ pub(super) fn nelder_mead(
     start: (Vec<f64>, CostEval),
     lo: &[f64],
     hi: &[f64],
-    ws: &mut Workspace,
     t: &mut Tracker<'_>,
     iteration: &mut usize,
     cancel: &AtomicBool,
@@ -28,7 +26,7 @@ pub(super) fn nelder_mead(
             let mut x = best.0.clone();
             x[j] += if x[j] + step <= hi[j] { step } else { -step };
             project(&mut x, lo, hi);
-            let e = p.cost(&x, ws);
+            let e = p.cost(&x);
             t.evaluations += 1;
             simplex.push((x, e));
         }
@@ -58,11 +56,11 @@ pub(super) fn nelder_mead(
                 x
             };
             let xr = point(-1.0);
-            let er = p.cost(&xr, ws);
+            let er = p.cost(&xr);
             t.evaluations += 1;
             if er.cost < simplex[0].1.cost {
                 let xe = point(-2.0);
-                let ee = p.cost(&xe, ws);
+                let ee = p.cost(&xe);
                 t.evaluations += 1;
                 simplex[dim] = if ee.cost < er.cost {
                     (xe, ee)
@@ -77,7 +75,7 @@ pub(super) fn nelder_mead(
                 } else {
                     point(0.5)
                 };
-                let ec = p.cost(&xc, ws);
+                let ec = p.cost(&xc);
                 t.evaluations += 1;
                 if ec.cost < worst.1.cost.min(er.cost) {
                     simplex[dim] = (xc, ec);
@@ -88,7 +86,7 @@ pub(super) fn nelder_mead(
                         for (v, bj) in s.0.iter_mut().zip(&b) {
                             *v = bj + 0.5 * (*v - bj);
                         }
-                        s.1 = p.cost(&s.0, ws);
+                        s.1 = p.cost(&s.0);
                         t.evaluations += 1;
                     }
                 }
@@ -118,7 +116,6 @@ pub(super) fn compass(
     lo: &[f64],
     hi: &[f64],
     first_step: f64,
-    ws: &mut Workspace,
     t: &mut Tracker<'_>,
     iteration: &mut usize,
     cancel: &AtomicBool,
@@ -136,7 +133,7 @@ pub(super) fn compass(
                 let mut x = best.0.clone();
                 x[j] += sign * step;
                 project(&mut x, lo, hi);
-                let e = p.cost(&x, ws);
+                let e = p.cost(&x);
                 t.evaluations += 1;
                 if e.cost < best.1.cost {
                     best = (x, e);
@@ -153,7 +150,7 @@ pub(super) fn compass(
                         x[a] += sa * step;
                         x[b] += sb * step;
                         project(&mut x, lo, hi);
-                        let e = p.cost(&x, ws);
+                        let e = p.cost(&x);
                         t.evaluations += 1;
                         if e.cost < best.1.cost {
                             best = (x, e);
