@@ -361,6 +361,9 @@ fn step_box(p: &Problem, x: &[f64], lo: &[f64], hi: &[f64], radius_m: f64) -> (V
 /// samplings: a split of the mid sampling's 101 still gains where a core is idle).
 const BOTH_CORES_FROM: usize = 64;
 
+/// A local run's window of iterations for its stall test (see [`refine`]).
+const STALL_ITERATIONS: usize = 50;
+
 /// A point and its score.
 pub(crate) type Best = (Vec<f64>, CostEval);
 
@@ -372,16 +375,18 @@ pub(crate) struct Refined {
 }
 
 /// Sequential linear programming from `start` on `p` within the box [lo, hi], the trust region
-/// first `first_step_m` wide (max norm), until it is below `min_step_m` or `budget` evaluations are spent (a linearisation counts as
-/// two: the traced evaluation and the dual-number samples, about one evaluation's work).
-/// `on_iteration` sees the best point after every step.
+/// first `first_step_m` wide (max norm), until it is below `min_step_m`, the last
+/// [`STALL_ITERATIONS`] iterations gained at most `stall` of the cost (0: none), or `budget`
+/// evaluations are spent (a step's trial evaluation counts one, the dual-number samples of a
+/// linearisation one). Its evaluations split over both cores where `both_cores` and the
+/// sampling is long enough. `on_iteration` sees the best point after every step.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn refine(
     p: &Problem,
     start: (Vec<f64>, CostEval),
     lo: &[f64],
     hi: &[f64],
-    [first_step_m, min_step_m]: [f64; 2],
+    [first_step_m, min_step_m, stall]: [f64; 3],
     budget: usize,
     both_cores: bool,
     cancel: &AtomicBool,
@@ -407,6 +412,8 @@ pub(crate) fn refine(
     let mut radius = first_step_m;
     let mut lin: Option<Linear> = None;
     let mut bases = Bases::default();
+    // The cost at each of the last STALL_ITERATIONS iterations.
+    let mut recent = std::collections::VecDeque::with_capacity(STALL_ITERATIONS + 1);
     while radius > min_step_m && evaluations < budget && e.feasible() {
         if cancel.load(Ordering::Relaxed) {
             break;
@@ -458,6 +465,15 @@ pub(crate) fn refine(
             radius = 0.5 * length.min(radius);
         }
         on_iteration(&(x.clone(), e), evaluations);
+        // A trust region that swings between accepted and refused steps without the cost
+        // moving (a ridge the linear model cannot follow) ends here, not at its floor.
+        recent.push_back(e.cost);
+        if recent.len() > STALL_ITERATIONS {
+            let old = recent.pop_front().unwrap_or(e.cost);
+            if old - e.cost <= stall * e.cost.abs() {
+                break;
+            }
+        }
     }
     Refined {
         x,
@@ -511,7 +527,7 @@ mod tests {
             (x.clone(), e),
             &lo,
             &hi,
-            [0.02, 1e-5],
+            [0.02, 1e-5, 0.0],
             usize::MAX,
             false,
             &AtomicBool::new(false),
@@ -526,6 +542,38 @@ mod tests {
         for j in (2..x.len()).step_by(3) {
             assert_eq!(r.x[j], 0.3, "chain 3 stays at its stroke end");
         }
+        // The stall test, on the polish of that result on the fine sampling: it leaves a run
+        // that gains alone (this one never stalls at the polish's threshold), and ends one
+        // that gains too little for it (here a threshold no run meets) at its window's end.
+        let fine = problem(SchemeKind::OngoingSpline { via: 4 }, 1001);
+        let polish = |stall: f64| {
+            let mut iterations = 0;
+            let r = refine(
+                &fine,
+                (r.x.clone(), fine.cost(&r.x)),
+                &lo,
+                &hi,
+                [1e-3, 1e-7, stall],
+                usize::MAX,
+                false,
+                &AtomicBool::new(false),
+                &mut |_, _| iterations += 1,
+            );
+            (r, iterations)
+        };
+        let (plain, plain_iterations) = polish(0.0);
+        let (gaining, _) = polish(1e-6);
+        assert!(
+            plain_iterations > STALL_ITERATIONS + 1,
+            "{plain_iterations}"
+        );
+        assert_eq!(
+            (&gaining.x, gaining.evaluations),
+            (&plain.x, plain.evaluations)
+        );
+        let (stalled, iterations) = polish(1.0);
+        assert_eq!(iterations, STALL_ITERATIONS + 1);
+        assert!(stalled.evaluations < plain.evaluations);
     }
 
     /// A local run's evaluation on both cores is the one-core evaluation: the same cost and

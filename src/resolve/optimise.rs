@@ -454,6 +454,13 @@ fn local_only(p: &Problem, opts: &OptimiseOptions) -> bool {
 /// generations, and at its end.
 const GLOBAL_REPORT_EVERY: usize = 4;
 
+/// A local run on the mid sampling ends where 50 iterations gained at most this fraction of its
+/// cost, the fine polish at this much less (measured: the paper line's runs never stall so,
+/// its optima and evaluations are the same to the bit; the excitation task's spline:8 walked
+/// a ridge for 160 000 evaluations, 48 s, and now ends in 2 s within 1e-5 of that cost).
+const MID_STALL: f64 = 1e-5;
+const FINE_STALL: f64 = 1e-6;
+
 /// The fine polish of a rival to the best: only within this fraction of its cost.
 const POLISH_WITHIN: f64 = 0.002;
 
@@ -568,7 +575,7 @@ fn gradient_phase(
             (x0, e0),
             lo,
             hi,
-            [0.02, 1e-5],
+            [0.02, 1e-5, MID_STALL],
             budget,
             // Three starts on two cores: the one left running alone splits its work.
             opts.parallel,
@@ -638,7 +645,7 @@ fn gradient_phase(
             start,
             lo,
             hi,
-            [1e-3, 1e-7],
+            [1e-3, 1e-7, FINE_STALL],
             budget,
             // A polish mostly runs alone: its evaluations and dual-number samples split
             // over both cores (the same figures to the bit).
