@@ -546,6 +546,19 @@ mod tests {
         }
     }
 
+    /// `moving`'s deltas with the axes `unlocked` leaves locked held where they lock.
+    fn held(m: &Manipulator, unlocked: UnlockSet, samples: &TaskSamples, k: usize) -> DeltaRates {
+        let mut d = moving(samples, k);
+        for i in 0..3 {
+            if !unlocked.contains(i + 1) {
+                d.delta_m[i] = m.locked_delta_m()[i];
+                d.delta_dot[i] = 0.0;
+                d.delta_ddot[i] = 0.0;
+            }
+        }
+        d
+    }
+
     #[test]
     fn batched_traced_and_one_sample_evaluations_agree_to_the_bit_for_every_unlock_set_and_length()
     {
@@ -556,17 +569,7 @@ mod tests {
                 let input = TrajectoryInput {
                     count_prismatic: unlocked.len() % 2 == 1,
                 };
-                let deltas = |k| {
-                    let mut d = moving(&samples, k);
-                    for i in 0..3 {
-                        if !unlocked.contains(i + 1) {
-                            d.delta_m[i] = m.locked_delta_m()[i];
-                            d.delta_dot[i] = 0.0;
-                            d.delta_ddot[i] = 0.0;
-                        }
-                    }
-                    d
-                };
+                let deltas = |k| held(&m, unlocked, &samples, k);
                 let mut trace = Trace::default();
                 let traced =
                     evaluate_trajectory(&m, &samples, deltas, input, Some(&mut trace)).unwrap();
@@ -614,17 +617,7 @@ mod tests {
                 let input = TrajectoryInput {
                     count_prismatic: unlocked.len() % 2 == 1,
                 };
-                let deltas = |k| {
-                    let mut d = moving(&samples, k);
-                    for i in 0..3 {
-                        if !unlocked.contains(i + 1) {
-                            d.delta_m[i] = m.locked_delta_m()[i];
-                            d.delta_dot[i] = 0.0;
-                            d.delta_ddot[i] = 0.0;
-                        }
-                    }
-                    d
-                };
+                let deltas = |k| held(&m, unlocked, &samples, k);
                 let mut whole_trace = Trace::figures();
                 let whole = evaluate_run(&m, &samples, 0..n, deltas, input, Some(&mut whole_trace))
                     .unwrap()

@@ -505,6 +505,20 @@ mod tests {
         )
     }
 
+    /// A scheme of each kind with decision variables.
+    const WITH_VARIABLES: [SchemeKind; 3] = [
+        SchemeKind::Prepositioning,
+        SchemeKind::Ongoing,
+        SchemeKind::OngoingSpline { via: 3 },
+    ];
+
+    /// A feasible point of `p`'s scheme, each chain's knots rising a little.
+    fn a_point(p: &Problem) -> Vec<f64> {
+        (0..p.scheme.n_vars())
+            .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
+            .collect()
+    }
+
     /// The lifted ongoing optimum (chain 3 at its stroke end, 0.3 m, at every knot) is no
     /// resting place for the spline: with chain 3 left standing, the steps are taken.
     #[test]
@@ -580,15 +594,9 @@ mod tests {
     /// figures to the bit, the same trace of the figures, for every scheme with variables.
     #[test]
     fn an_evaluation_on_both_cores_is_the_one_core_evaluation_to_the_bit() {
-        for kind in [
-            SchemeKind::Prepositioning,
-            SchemeKind::Ongoing,
-            SchemeKind::OngoingSpline { via: 3 },
-        ] {
+        for kind in WITH_VARIABLES {
             let p = problem(kind, 1001);
-            let x: Vec<f64> = (0..p.scheme.n_vars())
-                .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
-                .collect();
+            let x = a_point(&p);
             let mut one = Trace::figures();
             let e1 = p.cost_traced(&x, Some(&mut one));
             let (mut both, mut half) = (Trace::figures(), Trace::figures());
@@ -607,16 +615,10 @@ mod tests {
     /// differences of the sampled torque and kappa, for every scheme with variables.
     #[test]
     fn the_linear_model_has_the_costs_exact_derivatives() {
-        for kind in [
-            SchemeKind::Prepositioning,
-            SchemeKind::Ongoing,
-            SchemeKind::OngoingSpline { via: 3 },
-        ] {
+        for kind in WITH_VARIABLES {
             let p = problem(kind, 201);
             let n = p.scheme.n_vars();
-            let x: Vec<f64> = (0..n)
-                .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
-                .collect();
+            let x = a_point(&p);
             let (a1, a2) = scales(&p);
             let mut trace = Trace::figures();
             let ev = p.cost_traced(&x, Some(&mut trace));
