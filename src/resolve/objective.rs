@@ -290,6 +290,18 @@ impl Problem {
         }
     }
 
+    /// The same problem at every `stride`-th of its samples, and its last.
+    pub fn every(&self, stride: usize) -> Problem {
+        let n = self.samples.len();
+        let keep: Vec<usize> = (0..n)
+            .filter(|k| k % stride.max(1) == 0 || k + 1 == n)
+            .collect();
+        self.resampled(TaskSamples {
+            t_s: keep.iter().map(|&k| self.samples.t_s[k]).collect(),
+            points: keep.iter().map(|&k| self.samples.points[k]).collect(),
+        })
+    }
+
     /// The same problem sampled at `n` points.
     pub fn resampled(&self, samples: TaskSamples) -> Problem {
         Problem {

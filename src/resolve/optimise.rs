@@ -461,6 +461,11 @@ const GLOBAL_REPORT_EVERY: usize = 4;
 const MID_STALL: f64 = 1e-5;
 const FINE_STALL: f64 = 1e-6;
 
+/// The polish runs on every this many samples of the fine sampling first (measured over seeds
+/// 1..10 on the paper line: every K reaches its lowest optimum, the spread 0.000 % where it was
+/// 0.024 % at K = 8, in less time; the excitation task's spline:8 in half the time).
+const POLISH_STRIDE: usize = 4;
+
 /// The fine polish of a rival to the best: only within this fraction of its cost.
 const POLISH_WITHIN: f64 = 0.002;
 
@@ -637,22 +642,47 @@ fn gradient_phase(
         }
         chosen.push(start);
     }
+    // The polish first runs on every POLISH_STRIDE-th sample of the fine sampling, then on the
+    // fine one from there (its evaluations a quarter of the price while it walks the longest).
+    let coarser = fine.every(POLISH_STRIDE);
     let polish = |start: (Vec<f64>, CostEval),
                   budget: usize,
                   on_iteration: &mut dyn FnMut(&gradient::Best, usize)| {
-        gradient::refine(
+        let e0 = coarser.cost(&start.0);
+        // A polish mostly runs alone: its evaluations and dual-number samples split over both
+        // cores (the same figures to the bit).
+        let first = gradient::refine(
+            &coarser,
+            (start.0.clone(), e0),
+            lo,
+            hi,
+            [1e-3, 1e-6, MID_STALL],
+            budget,
+            opts.parallel,
+            cancel,
+            &mut |_, _| {},
+        );
+        let e1 = fine.cost(&first.x);
+        let spent = first.evaluations + 2;
+        // The coarser sampling's optimum stands only where the fine sampling agrees.
+        let start = if e1.cost < start.1.cost {
+            (first.x, e1)
+        } else {
+            start
+        };
+        let mut r = gradient::refine(
             fine,
             start,
             lo,
             hi,
-            [1e-3, 1e-7, FINE_STALL],
-            budget,
-            // A polish mostly runs alone: its evaluations and dual-number samples split
-            // over both cores (the same figures to the bit).
+            [1e-4, 1e-7, FINE_STALL],
+            budget.saturating_sub(spent),
             opts.parallel,
             cancel,
-            on_iteration,
-        )
+            &mut |best, evaluations| on_iteration(best, spent + evaluations),
+        );
+        r.evaluations += spent;
+        r
     };
     let polish = &polish;
     let mut chosen = chosen.into_iter();
