@@ -96,5 +96,14 @@ mod tests {
             s.fine.cost(&x).cost,
             spec.problem(FINE_SAMPLES).cost(&x).cost
         );
+        // Every 4th of the fine sampling's samples and its last: the polish's first pass.
+        let every = s.fine.every(4);
+        assert_eq!(every.samples.t_s.len(), 251);
+        assert_eq!(every.samples.t_s[1], s.fine.samples.t_s[4]);
+        assert_eq!(every.samples.t_s.last(), s.fine.samples.t_s.last());
+        let odd = s.mid.every(3);
+        assert_eq!(odd.samples.t_s.len(), 35);
+        assert_eq!(odd.samples.t_s.last(), s.mid.samples.t_s.last());
+        assert!(every.cost(&x).feasible());
     }
 }

@@ -348,8 +348,9 @@ pub struct RigConfig {
     /// `limits.streamed_torque_ratio_limit`: the streamed peak torque over the plan's above
     /// which an execution is refused.
     pub streamed_torque_ratio_limit: f64,
-    /// `limits.torque_limit_nm`: 1 % of it is the floor below which a streamed excess is
-    /// noise, not a reason to refuse (a slow move to the start whose torques are tiny).
+    /// `limits.torque_limit_nm`: a streamed excess below 1 % of it, or in a motion whose
+    /// streamed peak stays under 5 % of it, is noise, not a reason to refuse (a slow move to
+    /// the start whose torques are tiny).
     pub torque_limit_nm: f64,
     /// `motor.position_loop_bandwidth_hz`: the drives' loop the CSP prediction runs.
     pub position_loop_bandwidth_hz: f64,
@@ -601,7 +602,7 @@ impl Rig {
 
     /// The records `plan` would be streamed as and the torques of the motion they make
     /// beside the plan's: refused where the streamed peak exceeds the plan's by more than
-    /// `limits.streamed_torque_ratio_limit` (and by more than 1 % of the nominal torque).
+    /// `limits.streamed_torque_ratio_limit` (see `streamed::refusal` for the floors).
     pub fn predict(
         &self,
         plan: &CheckedPlan,

@@ -335,11 +335,14 @@ pub fn streamed_prediction(
 }
 
 /// Why `p` may not be executed: its streamed peak above `ratio_limit` times the plan's, by
-/// more than 1 % of the nominal torque `torque_limit_nm` (below that the excess is noise on
-/// tiny torques, a slow move to the start, not a reason to refuse).
+/// more than 1 % of the nominal torque `torque_limit_nm`, in a motion whose streamed peak
+/// reaches 5 % of it. Below either the excess is noise on tiny torques (a slow move to the
+/// start: a soak run once saw 0.0161 N.m streamed against 0.0074 planned, 2 % of nominal),
+/// not a reason to refuse.
 pub fn refusal(p: &StreamedPrediction, ratio_limit: f64, torque_limit_nm: f64) -> Option<String> {
     let excess = p.streamed.peak_nm - p.plan.peak_nm;
-    (p.peak_ratio > ratio_limit && excess > 0.01 * torque_limit_nm).then(|| {
+    let loaded = p.streamed.peak_nm >= 0.05 * torque_limit_nm;
+    (p.peak_ratio > ratio_limit && excess > 0.01 * torque_limit_nm && loaded).then(|| {
         format!(
             "the streamed motion's peak torque {:.4} N.m is {:.3} of the plan's {:.4} N.m, above limits.streamed_torque_ratio_limit = {ratio_limit}",
             p.streamed.peak_nm, p.peak_ratio, p.plan.peak_nm
@@ -433,6 +436,10 @@ mod tests {
         );
         // 1.5 times a tiny torque: an excess of 0.005 N.m, below 1 % of 0.82 N.m.
         assert_eq!(refusal(&p(0.01, 0.015), 1.05, 0.82), None);
+        // Twice a tiny torque: an excess of 1 % of 0.82 N.m in a motion that stays under 5 %
+        // of it (a move to the start); the same excess at 5 % is refused.
+        assert_eq!(refusal(&p(0.0074, 0.0161), 1.05, 0.82), None);
+        assert!(refusal(&p(0.032, 0.042), 1.05, 0.82).is_some());
     }
 
     #[test]
