@@ -406,7 +406,8 @@ pub(crate) fn refine(
             p.cost_traced(x, Some(trace))
         }
     };
-    let mut traced: Option<CostEval> = None;
+    // `trace` holds x's samples.
+    let mut traced = false;
     let (mut x, mut e) = start;
     let mut evaluations = 0;
     let mut radius = first_step_m;
@@ -419,19 +420,17 @@ pub(crate) fn refine(
             break;
         }
         if lin.is_none() {
-            let at = match traced {
-                Some(at) => at,
-                None => {
-                    evaluations += 1;
-                    traced_cost(&x, &mut trace, &mut half)
-                }
+            // The start's samples are traced once; every accepted step brings its own.
+            let ev = if traced {
+                e.evaluation
+            } else {
+                traced = true;
+                evaluations += 1;
+                traced_cost(&x, &mut trace, &mut half).evaluation
             };
-            traced = Some(at);
             // The dual-number samples: about one evaluation's work.
             evaluations += 1;
-            lin = at
-                .evaluation
-                .and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores));
+            lin = ev.and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores));
         }
         let Some(model) = &lin else { break };
         let (l, u) = step_box(p, &x, lo, hi, radius);
@@ -454,7 +453,6 @@ pub(crate) fn refine(
             x = xn;
             e = en;
             std::mem::swap(&mut trace, &mut trial);
-            traced = Some(en);
             lin = None;
             if ratio > 0.75 && length >= 0.99 * radius {
                 radius = (2.0 * radius).min(0.2);

@@ -182,12 +182,13 @@ impl Profile {
                 ),
             ));
         }
-        if !(1..=127).contains(&b.master_node_id) {
-            return Err(invalid(
-                "bus.master_node_id",
-                format!("expected a node id in 1..=127, got {}", b.master_node_id),
-            ));
-        }
+        within(
+            "bus.master_node_id",
+            b.master_node_id,
+            1..=127,
+            "a node id",
+            "",
+        )?;
         for (f, v) in [
             ("bus.heartbeat_period_ms", b.heartbeat_period_ms),
             ("bus.heartbeat_timeout_ms", b.heartbeat_timeout_ms),
@@ -198,15 +199,13 @@ impl Profile {
                 return Err(invalid(f, "expected a positive time in ms, got 0"));
             }
         }
-        if !(1..=MAX_CONNECT_TIMEOUT_MS).contains(&b.connect_timeout_ms) {
-            return Err(invalid(
-                "bus.connect_timeout_ms",
-                format!(
-                    "expected a time in 1..={MAX_CONNECT_TIMEOUT_MS} ms, got {}",
-                    b.connect_timeout_ms
-                ),
-            ));
-        }
+        within(
+            "bus.connect_timeout_ms",
+            b.connect_timeout_ms,
+            1..=MAX_CONNECT_TIMEOUT_MS,
+            "a time",
+            " ms",
+        )?;
         if b.heartbeat_timeout_ms <= b.heartbeat_period_ms {
             return Err(invalid(
                 "bus.heartbeat_timeout_ms",
@@ -216,24 +215,20 @@ impl Profile {
                 ),
             ));
         }
-        if !(1..=255).contains(&b.ipm_record_ms) {
-            return Err(invalid(
-                "bus.ipm_record_ms",
-                format!(
-                    "expected a PVT record time in 1..=255 ms (EPOS2 0x20C1's time byte), got {}",
-                    b.ipm_record_ms
-                ),
-            ));
-        }
-        if !(1..=MAX_FEEDBACK_TIMEOUT_SYNCS).contains(&b.feedback_timeout_syncs) {
-            return Err(invalid(
-                "bus.feedback_timeout_syncs",
-                format!(
-                    "expected a count of SYNC periods in 1..={MAX_FEEDBACK_TIMEOUT_SYNCS}, got {}",
-                    b.feedback_timeout_syncs
-                ),
-            ));
-        }
+        within(
+            "bus.ipm_record_ms",
+            b.ipm_record_ms,
+            1..=255,
+            "a PVT record time",
+            " ms (EPOS2 0x20C1's time byte)",
+        )?;
+        within(
+            "bus.feedback_timeout_syncs",
+            b.feedback_timeout_syncs,
+            1..=MAX_FEEDBACK_TIMEOUT_SYNCS,
+            "a count of SYNC periods",
+            "",
+        )?;
         self.validate_axes()?;
         in_range("sim.current_noise", self.sim.current_noise, 0.0, 1.0)?;
         non_negative("sim.revolute_friction_nm", self.sim.revolute_friction_nm)?;
@@ -249,12 +244,7 @@ impl Profile {
                     format!("expected a chain number 1, 2 or 3, got {}", a.chain),
                 ));
             }
-            if !(1..=127).contains(&a.node_id) {
-                return Err(invalid(
-                    f("node_id"),
-                    format!("expected a node id in 1..=127, got {}", a.node_id),
-                ));
-            }
+            within(f("node_id"), a.node_id, 1..=127, "a node id", "")?;
             if a.node_id == self.bus.master_node_id {
                 return Err(invalid(
                     f("node_id"),
@@ -353,4 +343,26 @@ fn dynamics_checks(
     )?;
     non_negative(&fr("revolute_coulomb_nm"), f.revolute_coulomb_nm)?;
     Ok(())
+}
+
+/// `value` within `range`, else the error naming `field`: "expected {what} in {range}{unit},
+/// got {value}".
+fn within<T: PartialOrd + std::fmt::Display>(
+    field: impl Into<String>,
+    value: T,
+    range: std::ops::RangeInclusive<T>,
+    what: &str,
+    unit: &str,
+) -> Result<(), Invalid> {
+    if range.contains(&value) {
+        return Ok(());
+    }
+    Err(invalid(
+        field,
+        format!(
+            "expected {what} in {}..={}{unit}, got {value}",
+            range.start(),
+            range.end()
+        ),
+    ))
 }
