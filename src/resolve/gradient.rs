@@ -1,17 +1,23 @@
-//! The gradient-based local method: sequential linear programming with a trust region on the
-//! epigraph form of the cost (the paper's SQP, with exact derivatives). The cost is
+//! The gradient-based local method: sequential quadratic programming with a trust region on
+//! the epigraph form of the cost (the paper's SQP, with exact derivatives). The cost is
 //! a1 max|tau| + a2 max kappa over the samples; written as minimise a1 t1 + a2 t2 subject to
 //! every sample's |tau_j| <= t1 and kappa <= t2, each step linearises the samples near either
 //! maximum (their torques and kappa with exact derivatives from the model's dual numbers,
 //! chained through the scheme's deltas, which are linear in the decision variables) and solves
-//! the linear program for the step within a box (the strokes, and the trust region); the true
-//! cost on the same sampling accepts or refuses it, and the box grows or shrinks by how well
-//! the linear model predicted the decrease. A max-type cost's optimum sits on a kink where
-//! several samples tie: the linear program finds that corner directly, where a derivative-free
-//! search walks towards it along the ridge.
+//! for the step within a box (the strokes, and the trust region) the quadratic program of those
+//! rows and a quasi-Newton model of the Lagrangian's curvature (damped BFGS on the change of
+//! the binding rows' gradients, weighted by their multipliers; `qp.rs`), or where that fails
+//! the linear program of the rows alone; the true cost on the same sampling accepts or refuses
+//! the step, and the box grows or shrinks by how well the model predicted the decrease. A
+//! max-type cost's optimum sits on a kink where several samples tie: the program finds that
+//! corner directly, where a derivative-free search walks towards it along the ridge; and where
+//! fewer rows bind than there are variables (a curved ridge), the curvature model takes the
+//! long steps a linear model cannot (measured: the excitation task's spline:8 runs on the mid
+//! sampling took 800-1300 evaluations with linear steps, 90-130 with these).
 
 use super::lp;
 use super::objective::{CostEval, Objective, Problem};
+use super::qp::{self, Curvature};
 use super::scheme::SchemeKind;
 use super::spline::SplineBasis;
 use crate::model::{
@@ -48,7 +54,13 @@ enum Bound {
 /// The linear model at one point: rows `g.d - t <= r` (r >= 0 at d = 0).
 struct Linear {
     rows: Vec<(Vec<f64>, f64, Bound)>,
+    /// Each row's function: its sample and joint ([`KAPPA_ROW`] for kappa, the chain for a
+    /// stroke row), so the same function's gradient is found at the next point.
+    keys: Vec<(usize, usize)>,
 }
+
+/// The joint index of a kappa row's key.
+const KAPPA_ROW: usize = usize::MAX;
 
 /// A sample is linearised where its value is a local maximum over the samples within this
 /// fraction of the range below the maximum (its neighbours too: the peak moves between samples).
@@ -133,6 +145,7 @@ fn linearise(
     trace: &Trace,
     bases: &mut Bases,
     both_cores: bool,
+    also: &[(usize, usize)],
 ) -> Option<Linear> {
     let (a1, a2) = scales(p);
     let scheme = &p.scheme;
@@ -181,6 +194,19 @@ fn linearise(
     if a2 > 0.0 {
         peaks(&trace.kappa, &mut kappa_at);
     }
+    // The rows asked for besides (the last point's binding ones, for the curvature).
+    for &(k, j) in also {
+        if k >= t_s.len() {
+            continue;
+        }
+        if j == KAPPA_ROW {
+            if a2 > 0.0 && !kappa_at.contains(&k) {
+                kappa_at.push(k);
+            }
+        } else if a1 > 0.0 && counted.contains(&j) && !torque_at.contains(&(k, j)) {
+            torque_at.push((k, j));
+        }
+    }
     let mut samples: Vec<usize> = torque_at
         .iter()
         .map(|&(k, _)| k)
@@ -190,6 +216,7 @@ fn linearise(
     samples.dedup();
     let mut unit = vec![0.0; n];
     let mut rows = Vec::new();
+    let mut keys = Vec::new();
     // d(quantity)/dx from its derivatives along the nine delta directions.
     let chain_rule = |dq: &[f64; DELTA_DIRECTIONS], b: &[[f64; 3]]| -> Vec<f64> {
         let mut g = vec![0.0; n];
@@ -218,10 +245,12 @@ fn linearise(
                 .map(|v| s * a1 * v)
                 .collect();
             rows.push((g, a1 * (ev.max_torque_nm - tau.abs()), Bound::Torque));
+            keys.push((k, j));
         }
         if kappa_at.contains(&k) {
             let g: Vec<f64> = chain_rule(&sg.dkappa, &b).iter().map(|v| a2 * v).collect();
             rows.push((g, a2 * (ev.max_kappa - trace.kappa[k]), Bound::Kappa));
+            keys.push((k, KAPPA_ROW));
         }
     }
     // A spline can pass beyond the stroke between its knots: its extrema near a stroke end
@@ -252,10 +281,11 @@ fn linearise(
                 }
                 let r = if top { hi - v[k] } else { v[k] - lo };
                 rows.push((g, r.max(0.0), Bound::Stroke));
+                keys.push((k, ci));
             }
         }
     }
-    Some(Linear { rows })
+    Some(Linear { rows, keys })
 }
 
 /// The step of the linear model within [l, u] (l <= 0 <= u) and its predicted decrease.
@@ -311,6 +341,60 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
     // c.z = -(t1 + t2): the decrease the linear model predicts.
     let pred = c.iter().zip(&z).map(|(c, z)| c * z).sum::<f64>();
     Some((d, pred))
+}
+
+/// The step of the quadratic model within [l, u]: the linear model's rows with the curvature
+/// `hess` (n x n) of the Lagrangian, its predicted decrease and each row's multiplier; None
+/// where the program fails (the linear step stands in).
+fn quadratic_step(
+    lin: &Linear,
+    curvature: &Curvature,
+    l: &[f64],
+    u: &[f64],
+    warm: &mut Vec<i8>,
+) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    let has = |b: Bound| lin.rows.iter().any(|r| r.2 == b);
+    let kappa_group = usize::from(has(Bound::Torque));
+    let groups = kappa_group + usize::from(has(Bound::Kappa));
+    // Each function once (a sample near two peaks is linearised twice): a repeated row would
+    // make the working set singular.
+    let mut seen = std::collections::HashSet::new();
+    let mut index = Vec::with_capacity(lin.rows.len());
+    let mut rows: Vec<qp::Row> = Vec::with_capacity(lin.rows.len());
+    for (i, ((g, r, bound), key)) in lin.rows.iter().zip(&lin.keys).enumerate() {
+        if !seen.insert((*key, *bound == Bound::Stroke)) {
+            continue;
+        }
+        index.push(i);
+        rows.push(qp::Row {
+            g,
+            group: match bound {
+                Bound::Torque => Some(0),
+                Bound::Kappa => Some(kappa_group),
+                Bound::Stroke => None,
+            },
+            r: *r,
+        });
+    }
+    let n = l.len();
+    let c = curvature;
+    let sol = qp::minimise(
+        &c.model,
+        &c.inv,
+        groups,
+        &rows,
+        l,
+        u,
+        4 * (rows.len() + n),
+        warm,
+    )?;
+    *warm = sol.bounds.clone();
+    let d: Vec<f64> = (0..n).map(|j| sol.d[j].clamp(l[j], u[j])).collect();
+    let mut lambda = vec![0.0; lin.rows.len()];
+    for (&i, &v) in index.iter().zip(&sol.lambda) {
+        lambda[i] = v;
+    }
+    Some((d, -sol.objective, lambda))
 }
 
 /// The variables a step leaves alone: the knots of a spline's chain that stands flat at a
@@ -374,7 +458,7 @@ pub(crate) struct Refined {
     pub evaluations: usize,
 }
 
-/// Sequential linear programming from `start` on `p` within the box [lo, hi], the trust region
+/// Sequential quadratic programming from `start` on `p` within the box [lo, hi], the trust region
 /// first `first_step_m` wide (max norm), until it is below `min_step_m`, the last
 /// [`STALL_ITERATIONS`] iterations gained at most `stall` of the cost (0: none), or `budget`
 /// evaluations are spent (a step's trial evaluation counts one, the dual-number samples of a
@@ -413,6 +497,13 @@ pub(crate) fn refine(
     let mut radius = first_step_m;
     let mut lin: Option<Linear> = None;
     let mut bases = Bases::default();
+    let mut curvature: Option<Curvature> = None;
+    // The last accepted quadratic step: its binding rows (key, multiplier, sign of the torque),
+    // their weighted gradient at the point it left, and the step.
+    type Pending = (Vec<((usize, usize), f64, bool)>, Vec<f64>, Vec<f64>);
+    let mut pending: Option<Pending> = None;
+    // The last program's bounds, its successor's start.
+    let mut warm_bounds: Vec<i8> = Vec::new();
     // The cost at each of the last STALL_ITERATIONS iterations.
     let mut recent = std::collections::VecDeque::with_capacity(STALL_ITERATIONS + 1);
     while radius > min_step_m && evaluations < budget && e.feasible() {
@@ -430,12 +521,58 @@ pub(crate) fn refine(
             };
             // The dual-number samples: about one evaluation's work.
             evaluations += 1;
-            lin = ev.and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores));
+            let also: Vec<(usize, usize)> = pending
+                .as_ref()
+                .map(|p| p.0.iter().map(|k| k.0).collect())
+                .unwrap_or_default();
+            lin = ev.and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores, &also));
+            // The curvature along the step just taken: the change of the Lagrangian's gradient.
+            if let (Some(model), Some((keyed, old, s))) = (&lin, pending.take())
+                && let Some(c) = curvature.as_mut()
+            {
+                let mut y: Vec<f64> = old.iter().map(|v| -v).collect();
+                let mut whole = true;
+                for &(key, lambda, positive) in &keyed {
+                    let found = model
+                        .keys
+                        .iter()
+                        .zip(&model.rows)
+                        .find(|(k, r)| **k == key && r.2 != Bound::Stroke);
+                    let same_sign =
+                        key.1 == KAPPA_ROW || (trace.tau_nm[key.0][key.1] >= 0.0) == positive;
+                    match found {
+                        Some((_, r)) if same_sign => {
+                            for (yj, gj) in y.iter_mut().zip(&r.0) {
+                                *yj += lambda * gj;
+                            }
+                        }
+                        _ => whole = false,
+                    }
+                }
+                if whole {
+                    c.update(&s, &y);
+                }
+            }
         }
         let Some(model) = &lin else { break };
         let (l, u) = step_box(p, &x, lo, hi, radius);
-        let Some((d, pred)) = step(model, &l, &u) else {
-            break;
+        if curvature.is_none() {
+            let g_max = model
+                .rows
+                .iter()
+                .flat_map(|r| r.0.iter())
+                .fold(0.0_f64, |a, v| a.max(v.abs()));
+            curvature = Some(Curvature::new(x.len(), 1e-3 * g_max.max(1e-9) / radius));
+        }
+        let quadratic = curvature
+            .as_ref()
+            .and_then(|c| quadratic_step(model, c, &l, &u, &mut warm_bounds));
+        let (d, pred, multipliers) = match quadratic {
+            Some((d, pred, m)) => (d, pred, Some(m)),
+            None => match step(model, &l, &u) {
+                Some((d, pred)) => (d, pred, None),
+                None => break,
+            },
         };
         // No decrease left in the linear model: a stationary point of the max, to rounding.
         if pred <= 1e-10 * e.cost.abs().max(1e-9) {
@@ -450,6 +587,21 @@ pub(crate) fn refine(
         let ratio = if en.feasible() { actual / pred } else { -1.0 };
         let length = d.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
         if ratio > 1e-2 {
+            pending = multipliers.map(|m| {
+                let mut keyed = Vec::new();
+                let mut old = vec![0.0; x.len()];
+                for ((row, key), lambda) in model.rows.iter().zip(&model.keys).zip(m) {
+                    if lambda > 0.0 && row.2 != Bound::Stroke {
+                        let positive = key.1 == KAPPA_ROW || trace.tau_nm[key.0][key.1] >= 0.0;
+                        keyed.push((*key, lambda, positive));
+                        for (o, g) in old.iter_mut().zip(&row.0) {
+                            *o += lambda * g;
+                        }
+                    }
+                }
+                let s: Vec<f64> = xn.iter().zip(&x).map(|(a, b)| a - b).collect();
+                (keyed, old, s)
+            });
             x = xn;
             e = en;
             std::mem::swap(&mut trace, &mut trial);
@@ -481,178 +633,4 @@ pub(crate) fn refine(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::model::{Task, UnlockSet};
-    use crate::profile::{Profile, TaskFile};
-    use crate::resolve::Weights;
-    use std::path::Path;
-
-    fn problem(kind: SchemeKind, n: usize) -> Problem {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles");
-        let p = Profile::load(&dir.join("usp-3prrr.toml")).unwrap();
-        let task = Task::from_file(&TaskFile::load(&dir.join("tasks/paper-line.toml")).unwrap());
-        Problem::new(
-            &p,
-            &task,
-            UnlockSet::ALL,
-            kind,
-            Objective::Weighted,
-            Weights::from(&p.cost),
-            n,
-        )
-    }
-
-    /// A scheme of each kind with decision variables.
-    const WITH_VARIABLES: [SchemeKind; 3] = [
-        SchemeKind::Prepositioning,
-        SchemeKind::Ongoing,
-        SchemeKind::OngoingSpline { via: 3 },
-    ];
-
-    /// A feasible point of `p`'s scheme, each chain's knots rising a little.
-    fn a_point(p: &Problem) -> Vec<f64> {
-        (0..p.scheme.n_vars())
-            .map(|j| [0.03, 0.13, 0.27][j % 3] + 0.004 * (j / 3) as f64)
-            .collect()
-    }
-
-    /// The lifted ongoing optimum (chain 3 at its stroke end, 0.3 m, at every knot) is no
-    /// resting place for the spline: with chain 3 left standing, the steps are taken.
-    #[test]
-    fn a_spline_leaves_the_lifted_ongoing_optimum_with_its_chain_at_the_stroke_end_left_alone() {
-        let ongoing = problem(SchemeKind::Ongoing, 101);
-        let p = problem(SchemeKind::OngoingSpline { via: 4 }, 101);
-        let x = p
-            .scheme
-            .lift(&ongoing.scheme, &[0.0361, 0.1415, 0.3, 0.0875, 0.0901, 0.3])
-            .unwrap();
-        assert_eq!(
-            frozen(&p, &x),
-            (0..x.len()).map(|j| j % 3 == 2).collect::<Vec<_>>()
-        );
-        let e = p.cost(&x);
-        let [lo, hi] = p.scheme.stroke_m;
-        let (lo, hi) = (vec![lo; x.len()], vec![hi; x.len()]);
-        let r = refine(
-            &p,
-            (x.clone(), e),
-            &lo,
-            &hi,
-            [0.02, 1e-5, 0.0],
-            usize::MAX,
-            false,
-            &AtomicBool::new(false),
-            &mut |_, _| {},
-        );
-        assert!(
-            r.eval.cost < 0.99 * e.cost,
-            "{} from {}",
-            r.eval.cost,
-            e.cost
-        );
-        for j in (2..x.len()).step_by(3) {
-            assert_eq!(r.x[j], 0.3, "chain 3 stays at its stroke end");
-        }
-        // The stall test, on the polish of that result on the fine sampling: it leaves a run
-        // that gains alone (this one never stalls at the polish's threshold), and ends one
-        // that gains too little for it (here a threshold no run meets) at its window's end.
-        let fine = problem(SchemeKind::OngoingSpline { via: 4 }, 1001);
-        let polish = |stall: f64| {
-            let mut iterations = 0;
-            let r = refine(
-                &fine,
-                (r.x.clone(), fine.cost(&r.x)),
-                &lo,
-                &hi,
-                [1e-3, 1e-7, stall],
-                usize::MAX,
-                false,
-                &AtomicBool::new(false),
-                &mut |_, _| iterations += 1,
-            );
-            (r, iterations)
-        };
-        let (plain, plain_iterations) = polish(0.0);
-        let (gaining, _) = polish(1e-6);
-        assert!(
-            plain_iterations > STALL_ITERATIONS + 1,
-            "{plain_iterations}"
-        );
-        assert_eq!(
-            (&gaining.x, gaining.evaluations),
-            (&plain.x, plain.evaluations)
-        );
-        let (stalled, iterations) = polish(1.0);
-        assert_eq!(iterations, STALL_ITERATIONS + 1);
-        assert!(stalled.evaluations < plain.evaluations);
-    }
-
-    /// A local run's evaluation on both cores is the one-core evaluation: the same cost and
-    /// figures to the bit, the same trace of the figures, for every scheme with variables.
-    #[test]
-    fn an_evaluation_on_both_cores_is_the_one_core_evaluation_to_the_bit() {
-        for kind in WITH_VARIABLES {
-            let p = problem(kind, 1001);
-            let x = a_point(&p);
-            let mut one = Trace::figures();
-            let e1 = p.cost_traced(&x, Some(&mut one));
-            let (mut both, mut half) = (Trace::figures(), Trace::figures());
-            // Twice: the scratch trace of the second half is reused.
-            for _ in 0..2 {
-                let e2 = p.cost_on_both_cores(&x, Some([&mut both, &mut half]));
-                assert!(e1.feasible(), "{kind}");
-                assert_eq!(e1, e2, "{kind}");
-                assert_eq!(one, both, "{kind}");
-            }
-            assert_eq!(e1, p.cost_on_both_cores(&x, None), "{kind}");
-        }
-    }
-
-    /// The rows' gradients (exact, from dual numbers through the scheme) against central
-    /// differences of the sampled torque and kappa, for every scheme with variables.
-    #[test]
-    fn the_linear_model_has_the_costs_exact_derivatives() {
-        for kind in WITH_VARIABLES {
-            let p = problem(kind, 201);
-            let n = p.scheme.n_vars();
-            let x = a_point(&p);
-            let (a1, a2) = scales(&p);
-            let mut trace = Trace::figures();
-            let ev = p.cost_traced(&x, Some(&mut trace));
-            let ev = ev.evaluation.unwrap();
-            let lin = linearise(&p, &x, &ev, &trace, &mut Bases::default(), false).unwrap();
-            // The row of the maximum torque sample (r = 0) predicts the first-order change of
-            // the maximum along each axis; so does the kappa row of the max-kappa sample.
-            for (bound, value, scale) in [
-                (Bound::Torque, ev.max_torque_nm, a1),
-                (Bound::Kappa, ev.max_kappa, a2),
-            ] {
-                let (g, _, _) = lin
-                    .rows
-                    .iter()
-                    .find(|r| r.2 == bound && r.1 == 0.0)
-                    .expect("a row at the maximum");
-                for j in 0..n {
-                    let h = 1e-6;
-                    let at = |v: f64| {
-                        let mut y = x.clone();
-                        y[j] += v;
-                        let e = p.cost(&y).evaluation.unwrap();
-                        if bound == Bound::Torque {
-                            e.max_torque_nm
-                        } else {
-                            e.max_kappa
-                        }
-                    };
-                    let fd = (at(h) - at(-h)) / (2.0 * h) * scale;
-                    assert!(
-                        (fd - g[j]).abs() <= 1e-5 * (1.0 + g[j].abs()),
-                        "{kind} {j}: exact {} vs central difference {fd} (value {value})",
-                        g[j]
-                    );
-                }
-            }
-        }
-    }
-}
+mod tests;

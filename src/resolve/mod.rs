@@ -8,6 +8,7 @@ mod nested;
 mod objective;
 mod optimise;
 pub mod pareto;
+mod qp;
 mod samplings;
 mod scheme;
 mod spline;

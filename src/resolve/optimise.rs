@@ -84,7 +84,7 @@ pub enum LocalMethod {
     /// Nelder-Mead restarts on the mid sampling, then a compass polish on the fine one: no
     /// derivatives.
     Direct,
-    /// Sequential linear programming with a trust region on the epigraph form, with exact
+    /// Sequential quadratic programming with a trust region on the epigraph form, with exact
     /// derivatives, on the fine sampling (`gradient.rs`); the energy objective, not a max,
     /// falls back to `Direct`.
     Gradient,
@@ -475,7 +475,7 @@ const BENDS: usize = 2;
 /// The largest random bend of a spline's warm start (m, each knot).
 const BEND_M: f64 = 0.03;
 
-/// The gradient local phase: sequential linear programming on the mid sampling from the warm
+/// The gradient local phase: sequential quadratic programming on the mid sampling from the warm
 /// starts and the best distinct members of the population (`members`, best first), each start
 /// farther than 1 cm (max norm) from the others; then on the fine sampling from the best two
 /// of those results (scored on the fine sampling), to 0.1 um. The lowest result stands.
