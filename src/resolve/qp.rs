@@ -2,10 +2,13 @@
 //! (`gradient.rs`): minimise sum_g t_g + 1/2 d'Bd subject to rows g_i.d - t_{group(i)} <= r_i
 //! (a row of no group bounds d alone, with r_i >= 0) and l <= d <= u (l <= 0 <= u), B
 //! positive definite. The primal active-set method (Nocedal and Wright, Algorithm 16.3) from
-//! d = 0 with each t_g on its lowest row: every iteration solves the equality problem of the
-//! working set (its KKT system, dense LU) and steps to the first blocking constraint, or drops
-//! the constraint of the most negative multiplier. Each group keeps a row in the working set
-//! (their multipliers sum to one), so every equality problem is bounded.
+//! d = 0 (or the last program's bounds) with each t_g on its binding row: every iteration
+//! solves the equality problem of the working set in the range space of B (with H = B^-1 and
+//! the Cholesky factor of C H C', a row added to it per constraint added, Givens rotations per
+//! one dropped) and steps to the first blocking constraint, or drops the constraint of the most
+//! negative multiplier. Each group keeps a row in the working set (their multipliers sum to
+//! one), so every equality problem is bounded; a constraint dependent on the working set to
+//! rounding (neighbouring samples) never joins it.
 
 /// One constraint row: g.d - t_group <= r (no t where `group` is None).
 pub(crate) struct Row<'a> {
@@ -234,8 +237,7 @@ fn backward(l: &[Vec<f64>], v: &mut [f64]) {
     }
 }
 
-/// The minimiser, or None where a group has no row, the working set's system is singular
-/// or the iterations run out (the caller falls back to the linear step). `b` and its inverse
+/// The minimiser, or None where a group has no row or the iterations run out (the caller falls back to the linear step). `b` and its inverse
 /// `h` are n x n, row-major; `warm` the bounds to start from (see [`Solution::bounds`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn minimise(
@@ -309,9 +311,9 @@ pub(crate) fn minimise(
     let span = (0..n).map(|j| u[j] - l[j]).fold(0.0, f64::max);
     let mut ignored = vec![false; rows.len()];
     let mut ignored_bound = vec![false; n];
-    // Each row's g.d, kept up with the steps, and g.p of the step.
     // A lower bound on each row's slack (exact where last worked out, less the most each step
-    // since could take off): a row whose bound exceeds the step's reach cannot block it.
+    // since could take off): a row whose bound exceeds the step's reach cannot block it, and
+    // its g.d and g.p are not worked out.
     let norm: Vec<f64> = rows.iter().map(|r| dot(r.g, r.g).sqrt()).collect();
     let mut slack_lb = vec![0.0_f64; rows.len()];
     let mut change = vec![0.0_f64; rows.len()];
