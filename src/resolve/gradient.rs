@@ -189,6 +189,10 @@ fn linearise(
                     .map(|&k| (k, j)),
             );
         }
+        // Each function once (two peaks share their neighbours): a repeated row would make the
+        // quadratic program's working set singular.
+        let mut seen = std::collections::HashSet::new();
+        torque_at.retain(|kj| seen.insert(*kj));
     }
     let mut kappa_at = Vec::new();
     if a2 > 0.0 {
@@ -343,9 +347,10 @@ fn step(lin: &Linear, l: &[f64], u: &[f64]) -> Option<(Vec<f64>, f64)> {
     Some((d, pred))
 }
 
-/// The step of the quadratic model within [l, u]: the linear model's rows with the curvature
-/// `hess` (n x n) of the Lagrangian, its predicted decrease and each row's multiplier; None
-/// where the program fails (the linear step stands in).
+/// The step of the quadratic model within [l, u]: the linear model's rows with the
+/// `curvature` of the Lagrangian, its predicted decrease and each row's multiplier; None where
+/// the program fails (the linear step stands in). `warm`: the last program's bounds, then this
+/// one's.
 fn quadratic_step(
     lin: &Linear,
     curvature: &Curvature,
@@ -356,17 +361,10 @@ fn quadratic_step(
     let has = |b: Bound| lin.rows.iter().any(|r| r.2 == b);
     let kappa_group = usize::from(has(Bound::Torque));
     let groups = kappa_group + usize::from(has(Bound::Kappa));
-    // Each function once (a sample near two peaks is linearised twice): a repeated row would
-    // make the working set singular.
-    let mut seen = std::collections::HashSet::new();
-    let mut index = Vec::with_capacity(lin.rows.len());
-    let mut rows: Vec<qp::Row> = Vec::with_capacity(lin.rows.len());
-    for (i, ((g, r, bound), key)) in lin.rows.iter().zip(&lin.keys).enumerate() {
-        if !seen.insert((*key, *bound == Bound::Stroke)) {
-            continue;
-        }
-        index.push(i);
-        rows.push(qp::Row {
+    let rows: Vec<qp::Row> = lin
+        .rows
+        .iter()
+        .map(|(g, r, bound)| qp::Row {
             g,
             group: match bound {
                 Bound::Torque => Some(0),
@@ -374,8 +372,8 @@ fn quadratic_step(
                 Bound::Stroke => None,
             },
             r: *r,
-        });
-    }
+        })
+        .collect();
     let n = l.len();
     let c = curvature;
     let sol = qp::minimise(
@@ -388,13 +386,9 @@ fn quadratic_step(
         4 * (rows.len() + n),
         warm,
     )?;
-    *warm = sol.bounds.clone();
     let d: Vec<f64> = (0..n).map(|j| sol.d[j].clamp(l[j], u[j])).collect();
-    let mut lambda = vec![0.0; lin.rows.len()];
-    for (&i, &v) in index.iter().zip(&sol.lambda) {
-        lambda[i] = v;
-    }
-    Some((d, -sol.objective, lambda))
+    *warm = sol.bounds;
+    Some((d, -sol.objective, sol.lambda))
 }
 
 /// The variables a step leaves alone: the knots of a spline's chain that stands flat at a
