@@ -19,7 +19,7 @@ use super::lp;
 use super::objective::{CostEval, Objective, Problem};
 use super::qp::{self, Curvature};
 use super::scheme::SchemeKind;
-use super::spline::SplineBasis;
+use super::spline::{SplineBasis, knot_weights_at, natural_spline, spline_extrema};
 use crate::model::{
     DELTA_DIRECTIONS, Evaluation, SampleGradient, Trace, TrajectoryInput, sample_gradient,
 };
@@ -54,13 +54,19 @@ enum Bound {
 /// The linear model at one point: rows `g.d - t <= r` (r >= 0 at d = 0).
 struct Linear {
     rows: Vec<(Vec<f64>, f64, Bound)>,
-    /// Each row's function: its sample and joint ([`KAPPA_ROW`] for kappa, the chain for a
-    /// stroke row), so the same function's gradient is found at the next point.
+    /// Each row's function: its sample and joint ([`KAPPA_ROW`] for kappa, [`stroke_row`] of
+    /// the chain for a stroke row), so the same function's gradient is found at the next point.
     keys: Vec<(usize, usize)>,
 }
 
 /// The joint index of a kappa row's key.
 const KAPPA_ROW: usize = usize::MAX;
+
+/// The joint index of the key of a stroke row of the `ci`-th unlocked chain (below
+/// [`KAPPA_ROW`], above every joint).
+fn stroke_row(ci: usize) -> usize {
+    KAPPA_ROW - 1 - ci
+}
 
 /// A sample is linearised where its value is a local maximum over the samples within this
 /// fraction of the range below the maximum (its neighbours too: the peak moves between samples).
@@ -257,39 +263,103 @@ fn linearise(
             keys.push((k, KAPPA_ROW));
         }
     }
-    // A spline can pass beyond the stroke between its knots: its extrema near a stroke end
-    // bound the step (the knots themselves are bounded as variables).
+    // A spline can pass beyond the stroke between its knots (the knots themselves are bounded
+    // as variables): its extrema there near a stroke end bound the step. The gradient of an
+    // extremum's value is the knots' weights at its place (the slope there is zero).
     if matches!(scheme.kind, SchemeKind::OngoingSpline { .. }) {
         let [lo, hi] = scheme.stroke_m;
-        // A chain flat at a stroke end is an extremum at every sample: there, rows a few per
-        // spline segment apart (a knot moved inwards lifts its neighbours' segments).
         let points = n / mm.max(1);
-        let stride = (t_s.len() / (4 * points)).max(1);
-        for (ci, &c) in chains.iter().enumerate() {
-            let v: Vec<f64> = trace.delta_m.iter().map(|d| d[c]).collect();
-            for k in 1..v.len().saturating_sub(1) {
-                let strict = v[k] != v[k - 1] || v[k] != v[k + 1];
-                if !strict && k % stride != 0 {
+        let mut at = Vec::new();
+        for ci in 0..mm {
+            let y: Vec<f64> = (0..points).map(|q| x[q * mm + ci]).collect();
+            at.clear();
+            spline_extrema(&y, &mut at);
+            for (e, &s) in at.iter().enumerate() {
+                let v = natural_spline(&y, s).0;
+                let top = hi - v <= v - lo;
+                let r = if top { hi - v } else { v - lo };
+                if r >= NEAR_STROKE_M {
                     continue;
                 }
-                let top = v[k] >= v[k - 1] && v[k] >= v[k + 1] && hi - v[k] < NEAR_STROKE_M;
-                let bottom = v[k] <= v[k - 1] && v[k] <= v[k + 1] && v[k] - lo < NEAR_STROKE_M;
-                if !(top || bottom) {
-                    continue;
-                }
-                let b = bases.at(p, spline, k, &mut unit);
-                let s = if top { 1.0 } else { -1.0 };
+                let w = knot_weights_at(points, s);
+                let sign = if top { 1.0 } else { -1.0 };
                 let mut g = vec![0.0; n];
-                for (q, bq) in b.iter().enumerate() {
-                    g[q * mm + ci] = s * bq[0];
+                for q in 0..points {
+                    g[q * mm + ci] = sign * w[q];
                 }
-                let r = if top { hi - v[k] } else { v[k] - lo };
                 rows.push((g, r.max(0.0), Bound::Stroke));
-                keys.push((k, ci));
+                keys.push((e, stroke_row(ci)));
             }
         }
     }
     Some(Linear { rows, keys })
+}
+
+/// Missed peaks taken per function from a refused step.
+const MISSED_PEAKS: usize = 4;
+
+/// The rows a refused step found missing from `model`, where the step's maximum is at one: for
+/// each joint and kappa, the highest few of its peaks on the step's samples `trial` above the
+/// cost at x (`ev`), with their neighbours. Such a function rose past the maximum unseen (a
+/// prismatic force between its peaks rises steeply with a knot).
+fn unmodelled(p: &Problem, model: &Linear, ev: &Evaluation, trial: &Trace) -> Vec<(usize, usize)> {
+    let (a1, a2) = scales(p);
+    let count_prismatic = p.scheme.moves_prismatic();
+    let n = trial.tau_nm.len();
+    let modelled = |key: &(usize, usize)| model.keys.contains(key);
+    let mut out = Vec::new();
+    // The unmodelled local maxima of `value` above `floor` (the highest MISSED_PEAKS of them),
+    // with their neighbours, per function.
+    let mut worst = |value: &dyn Fn(usize) -> f64, j: usize, floor: f64| {
+        let v = |k: usize| {
+            if modelled(&(k, j)) {
+                f64::NEG_INFINITY
+            } else {
+                value(k)
+            }
+        };
+        let mut found: Vec<(usize, f64)> = (0..n)
+            .map(|k| (k, v(k)))
+            .filter(|&(k, vk)| {
+                vk > floor && (k == 0 || vk >= v(k - 1)) && (k + 1 == n || vk >= v(k + 1))
+            })
+            .collect();
+        found.sort_by(|a, b| b.1.total_cmp(&a.1));
+        for &(k, _) in found.iter().take(MISSED_PEAKS) {
+            for q in k.saturating_sub(1)..(k + 2).min(n) {
+                if !modelled(&(q, j)) && !out.contains(&(q, j)) {
+                    out.push((q, j));
+                }
+            }
+        }
+    };
+    // Only where the step's maximum is at an unmodelled row: a modelled one rose by the
+    // model's error, which the trust region answers.
+    let joints: Vec<usize> = (0..trial.n_theta)
+        .filter(|&j| j < 3 || count_prismatic)
+        .collect();
+    let top = (0..n)
+        .flat_map(|k| joints.iter().map(move |&j| (k, j)))
+        .max_by(|a, b| {
+            let v = |(k, j): (usize, usize)| trial.tau_nm[k][j].abs();
+            v(*a).total_cmp(&v(*b))
+        });
+    if a1 > 0.0
+        && let Some(top) = top
+        && !modelled(&top)
+    {
+        for &j in &joints {
+            worst(&|k| trial.tau_nm[k][j].abs(), j, ev.max_torque_nm);
+        }
+    }
+    let top = (0..n).max_by(|a, b| trial.kappa[*a].total_cmp(&trial.kappa[*b]));
+    if a2 > 0.0
+        && let Some(top) = top
+        && !modelled(&(top, KAPPA_ROW))
+    {
+        worst(&|k| trial.kappa[k], KAPPA_ROW, ev.max_kappa);
+    }
+    out
 }
 
 /// The step of the linear model within [l, u] (l <= 0 <= u) and its predicted decrease.
@@ -450,6 +520,8 @@ pub(crate) struct Refined {
     pub x: Vec<f64>,
     pub eval: CostEval,
     pub evaluations: usize,
+    /// The curvature model at the end: the next refinement of the same point starts from it.
+    pub curvature: Option<Curvature>,
 }
 
 /// Sequential quadratic programming from `start` on `p` within the box [lo, hi], the trust region
@@ -462,6 +534,7 @@ pub(crate) struct Refined {
 pub(crate) fn refine(
     p: &Problem,
     start: (Vec<f64>, CostEval),
+    mut curvature: Option<Curvature>,
     lo: &[f64],
     hi: &[f64],
     [first_step_m, min_step_m, stall]: [f64; 3],
@@ -491,13 +564,14 @@ pub(crate) fn refine(
     let mut radius = first_step_m;
     let mut lin: Option<Linear> = None;
     let mut bases = Bases::default();
-    let mut curvature: Option<Curvature> = None;
     // The last accepted quadratic step: its binding rows (key, multiplier, sign of the torque),
     // their weighted gradient at the point it left, and the step.
     type Pending = (Vec<((usize, usize), f64, bool)>, Vec<f64>, Vec<f64>);
     let mut pending: Option<Pending> = None;
     // The last program's bounds, its successor's start.
     let mut warm_bounds: Vec<i8> = Vec::new();
+    // Rows a refused step found above the cost outside the model, linearised from then on.
+    let mut found: Vec<(usize, usize)> = Vec::new();
     // The cost at each of the last STALL_ITERATIONS iterations.
     let mut recent = std::collections::VecDeque::with_capacity(STALL_ITERATIONS + 1);
     while radius > min_step_m && evaluations < budget && e.feasible() {
@@ -517,8 +591,10 @@ pub(crate) fn refine(
             evaluations += 1;
             let also: Vec<(usize, usize)> = pending
                 .as_ref()
-                .map(|p| p.0.iter().map(|k| k.0).collect())
-                .unwrap_or_default();
+                .into_iter()
+                .flat_map(|p| p.0.iter().map(|k| k.0))
+                .chain(found.iter().copied())
+                .collect();
             lin = ev.and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores, &also));
             // The curvature along the step just taken: the change of the Lagrangian's gradient.
             if let (Some(model), Some((keyed, old, s))) = (&lin, pending.take())
@@ -606,7 +682,20 @@ pub(crate) fn refine(
                 radius = 0.5 * length.min(radius);
             }
         } else {
-            radius = 0.5 * length.min(radius);
+            let missed = e
+                .evaluation
+                .as_ref()
+                .filter(|_| en.feasible())
+                .map(|ev| unmodelled(p, model, ev, &trial))
+                .unwrap_or_default();
+            if missed.is_empty() {
+                radius = 0.5 * length.min(radius);
+            } else {
+                // The model missed a row the step lifted above the cost: the same box again,
+                // the model with it.
+                found.extend(missed);
+                lin = None;
+            }
         }
         on_iteration(&(x.clone(), e), evaluations);
         // A trust region that swings between accepted and refused steps without the cost
@@ -623,6 +712,7 @@ pub(crate) fn refine(
         x,
         eval: e,
         evaluations,
+        curvature,
     }
 }
 

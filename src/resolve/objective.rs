@@ -193,7 +193,9 @@ impl Problem {
         let input = TrajectoryInput {
             count_prismatic: self.scheme.moves_prismatic(),
         };
-        let mut violation: f64 = 0.0;
+        // A spline's excursion between the samples too, so that feasibility does not depend
+        // on the sampling.
+        let mut violation: f64 = self.scheme.spline_excursion_m(x).max(0.0);
         let m = &self.manipulator;
         // One loop per kind of sampler, each with its delta computation inlined.
         let basis = self.spline_basis();

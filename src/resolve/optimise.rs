@@ -6,6 +6,7 @@
 
 use super::gradient;
 use super::objective::{CostEval, Problem};
+use super::qp::Curvature;
 use super::scheme::SchemeKind;
 use direct::{compass, nelder_mead};
 use rayon::prelude::*;
@@ -578,6 +579,7 @@ fn gradient_phase(
         let r = gradient::refine(
             mid,
             (x0, e0),
+            None,
             lo,
             hi,
             [0.02, 1e-5, MID_STALL],
@@ -613,21 +615,26 @@ fn gradient_phase(
             runs.push(run);
         }
     }
-    let mut results: Vec<(Vec<f64>, CostEval)> = Vec::new();
+    // Each result with the curvature model its run ended with.
+    let mut results: Vec<(Vec<f64>, CostEval, Option<Curvature>)> = Vec::new();
     for (r, e, iterations) in runs {
         iteration += iterations;
         t.offer_scored(&r.x, e);
         t.report(Phase::Local, iteration, &(r.x.clone(), e));
-        results.push((r.x, e));
+        results.push((r.x, e, r.curvature));
     }
     results.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
     // The best seen so far (a warm start scored on the fine sampling can be lower still).
     if let Some(b) = t.best.clone() {
-        results.insert(0, b);
+        let curvature = results
+            .iter()
+            .find(|r| r.0 == b.0)
+            .and_then(|r| r.2.clone());
+        results.insert(0, (b.0, b.1, curvature));
     }
     // The polishes: the best, and a rival within POLISH_WITHIN of it (polishing a distant one
     // on the fine sampling cost up to 4 s and never won), chosen before either runs.
-    let mut chosen: Vec<(Vec<f64>, CostEval)> = Vec::new();
+    let mut chosen: Vec<(Vec<f64>, CostEval, Option<Curvature>)> = Vec::new();
     for start in results {
         if chosen.len() >= 2 || cancelled || cancel.load(Ordering::Relaxed) {
             break;
@@ -645,15 +652,17 @@ fn gradient_phase(
     // The polish first runs on every POLISH_STRIDE-th sample of the fine sampling, then on the
     // fine one from there (its evaluations a quarter of the price while it walks the longest).
     let coarser = fine.every(POLISH_STRIDE);
-    let polish = |start: (Vec<f64>, CostEval),
+    let polish = |(x, e, curvature): (Vec<f64>, CostEval, Option<Curvature>),
                   budget: usize,
                   on_iteration: &mut dyn FnMut(&gradient::Best, usize)| {
+        let start = (x, e);
         let e0 = coarser.cost(&start.0);
         // A polish mostly runs alone: its evaluations and dual-number samples split over both
         // cores (the same figures to the bit).
         let first = gradient::refine(
             &coarser,
             (start.0.clone(), e0),
+            curvature.clone(),
             lo,
             hi,
             [1e-3, 1e-6, MID_STALL],
@@ -664,15 +673,17 @@ fn gradient_phase(
         );
         let e1 = fine.cost(&first.x);
         let spent = first.evaluations + 2;
-        // The coarser sampling's optimum stands only where the fine sampling agrees.
-        let start = if e1.cost < start.1.cost {
-            (first.x, e1)
+        // The coarser sampling's optimum stands only where the fine sampling agrees (its
+        // curvature model with it).
+        let (start, curvature) = if e1.cost < start.1.cost {
+            ((first.x, e1), first.curvature)
         } else {
-            start
+            (start, curvature)
         };
         let mut r = gradient::refine(
             fine,
             start,
+            curvature,
             lo,
             hi,
             [1e-4, 1e-7, FINE_STALL],

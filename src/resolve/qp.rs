@@ -548,6 +548,7 @@ pub(crate) fn inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
 
 /// The quasi-Newton model of the Lagrangian's curvature: damped BFGS (Powell), so it stays
 /// positive definite.
+#[derive(Clone)]
 pub(crate) struct Curvature {
     n: usize,
     hess: Vec<f64>,
@@ -616,11 +617,19 @@ impl Curvature {
         if shs.is_nan() || shs <= 0.0 {
             return;
         }
-        let theta = if sy >= 0.2 * shs {
-            1.0
-        } else {
-            0.8 * shs / (shs - sy)
-        };
+        if sy < 0.2 * shs {
+            // Little or negative curvature along s: the model's curvature there falls to a
+            // fifth and nothing else changes (Powell's damping adds a rank-one term along y
+            // that grew the largest eigenvalue to 1e9 on a ridge).
+            for i in 0..n {
+                for j in 0..n {
+                    self.hess[i * n + j] -= 0.8 * hs[i] * hs[j] / shs;
+                }
+            }
+            self.refresh();
+            return;
+        }
+        let theta = 1.0;
         let r: Vec<f64> = (0..n)
             .map(|i| theta * y[i] + (1.0 - theta) * hs[i])
             .collect();

@@ -1,6 +1,6 @@
 //! Schemes: how the unlocked prismatic axes stand or move during the task.
 
-use super::spline::{KnotWeights, natural_spline};
+use super::spline::{KnotWeights, MAX_POINTS, natural_spline, spline_extrema};
 use crate::model::{DeltaRates, TimeLaw, UnlockSet};
 use std::fmt;
 use std::str::FromStr;
@@ -165,6 +165,41 @@ impl Scheme {
             d.delta_ddot[c - 1] = ddy;
         }
         d
+    }
+
+    /// A spline's largest excursion beyond the stroke between any two instants, not only at
+    /// the samples (negative when within; -inf for the other schemes): from its extrema
+    /// between the knots and the knots themselves. A plan feasible on one sampling is then
+    /// feasible on every other.
+    pub fn spline_excursion_m(&self, x: &[f64]) -> f64 {
+        let SchemeKind::OngoingSpline { via } = self.kind else {
+            return f64::NEG_INFINITY;
+        };
+        let m = self.unlocked.len();
+        let points = via + 2;
+        if m == 0 || x.len() != points * m {
+            return f64::NEG_INFINITY;
+        }
+        let [lo, hi] = self.stroke_m;
+        let mut out = f64::NEG_INFINITY;
+        let mut at = Vec::new();
+        let mut y = [0.0; MAX_POINTS];
+        for k in 0..m {
+            for (q, yq) in y.iter_mut().enumerate().take(points) {
+                *yq = x[q * m + k];
+            }
+            let y = &y[..points];
+            at.clear();
+            spline_extrema(y, &mut at);
+            let values = y
+                .iter()
+                .copied()
+                .chain(at.iter().map(|&s| natural_spline(y, s).0));
+            for v in values {
+                out = out.max(lo - v).max(v - hi);
+            }
+        }
+        out
     }
 
     /// `deltas` for one x with everything that does not change from sample to sample worked out
@@ -437,6 +472,28 @@ mod tests {
             assert!((d.delta_dot[1] - fd).abs() < 1e-7, "rate at {t}");
             assert!((d.delta_ddot[1] - fdd).abs() < 1e-5, "acceleration at {t}");
         }
+    }
+
+    /// A spline whose knots are all within the stroke can pass beyond it between them: the
+    /// excursion is the spline's, from its extrema, and a sampling of it never reads more.
+    #[test]
+    fn a_spline_passing_beyond_the_stroke_between_its_knots_is_beyond_it() {
+        let s = scheme(SchemeKind::OngoingSpline { via: 2 }, &[1, 2]);
+        // Chain 1 rises to its stroke end at two knots and rings past it between them; chain
+        // 2 stays well within.
+        let x = [0.0, 0.0, 0.3, 0.05, 0.3, 0.05, 0.0, 0.0];
+        let excursion = s.spline_excursion_m(&x);
+        let mut sampled = f64::NEG_INFINITY;
+        for k in 0..=10_000 {
+            let v = s.deltas(&x, f64::from(k) / 10_000.0).delta_m[0];
+            sampled = sampled.max(v - 0.3);
+        }
+        assert!(excursion > 0.01, "{excursion}");
+        assert!(sampled <= excursion + 1e-12 && sampled > excursion - 1e-6, "{sampled}");
+        // Within the stroke everywhere (the line of an ongoing motion), and not a spline.
+        assert!(s.spline_excursion_m(&[0.0, 0.0, 0.1, 0.0, 0.2, 0.0, 0.29, 0.0]) < 0.0);
+        let ongoing = scheme(SchemeKind::Ongoing, &[1]);
+        assert_eq!(ongoing.spline_excursion_m(&[0.0, 0.4]), f64::NEG_INFINITY);
     }
 
     #[test]

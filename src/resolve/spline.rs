@@ -103,7 +103,26 @@ pub(crate) fn natural_spline(y: &[f64], s: f64) -> (f64, f64, f64) {
         return (y[0] + (y[1] - y[0]) * s, y[1] - y[0], 0.0);
     }
     let h = 1.0 / (n - 1) as f64;
-    // Second derivatives M_i: M_0 = M_{n-1} = 0, tridiagonal (1, 4, 1) system (Thomas algorithm).
+    let mm = second_derivatives(y);
+    let s = s.clamp(0.0, 1.0);
+    let k = ((s / h) as usize).min(n - 2);
+    // The segment as the chord plus the curvature terms.
+    let u = ((s - k as f64 * h) / h).clamp(0.0, 1.0);
+    let w = 1.0 - u;
+    let chord = y[k + 1] - y[k];
+    let val =
+        y[k] + chord * u + h * h / 6.0 * (mm[k] * (w * w * w - w) + mm[k + 1] * (u * u * u - u));
+    let der = chord / h + h / 6.0 * (mm[k + 1] * (3.0 * u * u - 1.0) - mm[k] * (3.0 * w * w - 1.0));
+    let dd = mm[k] * w + mm[k + 1] * u;
+    (val, der, dd)
+}
+
+/// The second derivatives M_i of the natural cubic spline through y (3..=10 knots equally
+/// spaced on [0, 1]): M_0 = M_{n-1} = 0, the tridiagonal (1, 4, 1) system by the Thomas
+/// algorithm.
+fn second_derivatives(y: &[f64]) -> [f64; MAX_POINTS] {
+    let n = y.len();
+    let h = 1.0 / (n - 1) as f64;
     let mut mm = [0.0; MAX_POINTS];
     let mut c = [0.0; MAX_POINTS];
     let mut r = [0.0; MAX_POINTS];
@@ -123,17 +142,72 @@ pub(crate) fn natural_spline(y: &[f64], s: f64) -> (f64, f64, f64) {
     for i in (1..n - 2).rev() {
         mm[i] = r[i] - c[i] * mm[i + 1];
     }
-    let s = s.clamp(0.0, 1.0);
-    let k = ((s / h) as usize).min(n - 2);
-    // The segment as the chord plus the curvature terms.
-    let u = ((s - k as f64 * h) / h).clamp(0.0, 1.0);
-    let w = 1.0 - u;
-    let chord = y[k + 1] - y[k];
-    let val =
-        y[k] + chord * u + h * h / 6.0 * (mm[k] * (w * w * w - w) + mm[k + 1] * (u * u * u - u));
-    let der = chord / h + h / 6.0 * (mm[k + 1] * (3.0 * u * u - 1.0) - mm[k] * (3.0 * w * w - 1.0));
-    let dd = mm[k] * w + mm[k + 1] * u;
-    (val, der, dd)
+    mm
+}
+
+/// Where the natural spline through y (2..=10 knots) may reach its extremes between the knots:
+/// each segment's interior zeros of the derivative, and the quarter points of a segment on
+/// which the spline stands still (every point of it is an extremum). Pushed onto `out` as
+/// path parameters s in (0, 1), in order.
+pub(crate) fn spline_extrema(y: &[f64], out: &mut Vec<f64>) {
+    let n = y.len();
+    if n < 2 {
+        return;
+    }
+    let h = 1.0 / (n - 1) as f64;
+    let mm = if n > 2 {
+        second_derivatives(y)
+    } else {
+        [0.0; MAX_POINTS]
+    };
+    for k in 0..n - 1 {
+        let (a_m, b_m) = (mm[k], mm[k + 1]);
+        let chord = y[k + 1] - y[k];
+        // d(value)/du on the segment: a u^2 + b u + c (u in [0, 1]).
+        let a = 0.5 * (b_m - a_m) * h * h;
+        let b = a_m * h * h;
+        let c = chord - (2.0 * a_m + b_m) * h * h / 6.0;
+        let at = |u: f64| (k as f64 + u) * h;
+        let scale = a.abs() + b.abs() + c.abs();
+        if scale == 0.0 {
+            out.extend([0.25, 0.5, 0.75].map(at));
+            continue;
+        }
+        let mut roots = [f64::NAN; 2];
+        if a.abs() <= 1e-12 * scale {
+            if b != 0.0 {
+                roots[0] = -c / b;
+            }
+        } else {
+            let disc = b * b - 4.0 * a * c;
+            if disc >= 0.0 {
+                // The stable pair of roots.
+                let q = -0.5 * (b + b.signum() * disc.sqrt());
+                roots = [q / a, if q != 0.0 { c / q } else { f64::NAN }];
+                if roots[0] > roots[1] {
+                    roots.swap(0, 1);
+                }
+            }
+        }
+        for u in roots {
+            if u > 0.0 && u < 1.0 {
+                out.push(at(u));
+            }
+        }
+    }
+}
+
+/// Each knot's weight in the value of the natural spline of `points` knots at s.
+pub(crate) fn knot_weights_at(points: usize, s: f64) -> [f64; MAX_POINTS] {
+    let n = points.clamp(2, MAX_POINTS);
+    let mut unit = [0.0; MAX_POINTS];
+    let mut w = [0.0; MAX_POINTS];
+    for (q, wq) in w.iter_mut().enumerate().take(n) {
+        unit[q] = 1.0;
+        *wq = natural_spline(&unit[..n], s).0;
+        unit[q] = 0.0;
+    }
+    w
 }
 
 #[cfg(test)]
@@ -162,5 +236,39 @@ mod tests {
                 assert_eq!(flat, (0.3, 0.0, 0.0));
             }
         }
+    }
+
+    /// The extrema found are where the derivative vanishes, and no sample of a fine grid lies
+    /// beyond the largest and smallest of them and the knots.
+    #[test]
+    fn the_extrema_bound_the_spline_between_its_knots() {
+        for points in 2..=MAX_POINTS {
+            for trial in 0..20 {
+                let y: Vec<f64> = (0..points)
+                    .map(|q| (0.7 * q as f64 + 1.9 * f64::from(trial)).sin() * 0.1)
+                    .collect();
+                let mut at = Vec::new();
+                spline_extrema(&y, &mut at);
+                let mut hi = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mut lo = y.iter().copied().fold(f64::INFINITY, f64::min);
+                for &s in &at {
+                    let (v, d, _) = natural_spline(&y, s);
+                    assert!(
+                        d.abs() < 1e-9,
+                        "{points} knots, trial {trial}: slope {d} at {s}"
+                    );
+                    hi = hi.max(v);
+                    lo = lo.min(v);
+                }
+                for k in 0..=4000 {
+                    let (v, ..) = natural_spline(&y, f64::from(k) / 4000.0);
+                    assert!(v <= hi + 1e-12 && v >= lo - 1e-12, "{points} knots at {k}");
+                }
+            }
+        }
+        // A spline standing still on a segment: its quarter points.
+        let mut at = Vec::new();
+        spline_extrema(&[0.3, 0.3, 0.3], &mut at);
+        assert_eq!(at, vec![0.125, 0.25, 0.375, 0.625, 0.75, 0.875]);
     }
 }

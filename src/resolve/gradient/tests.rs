@@ -56,6 +56,7 @@ fn a_spline_leaves_the_lifted_ongoing_optimum_with_its_chain_at_the_stroke_end_l
     let r = refine(
         &p,
         (x.clone(), e),
+        None,
         &lo,
         &hi,
         [0.02, 1e-5, 0.0],
@@ -73,8 +74,9 @@ fn a_spline_leaves_the_lifted_ongoing_optimum_with_its_chain_at_the_stroke_end_l
     for j in (2..x.len()).step_by(3) {
         assert_eq!(r.x[j], 0.3, "chain 3 stays at its stroke end");
     }
-    // The stall test, on a run from the same start on the fine sampling: it leaves a run
-    // that gains alone (this one never stalls at the polish's threshold), and ends one
+    // The stall test, on a run from the same start on the fine sampling with the polish's
+    // first step (from 2 cm it ends within the window): it leaves a run that gains alone
+    // (this one never stalls at the polish's threshold), and ends one
     // that gains too little for it (here a threshold no run meets) at its window's end.
     let fine = problem(SchemeKind::OngoingSpline { via: 4 }, 1001);
     let polish = |stall: f64| {
@@ -82,9 +84,10 @@ fn a_spline_leaves_the_lifted_ongoing_optimum_with_its_chain_at_the_stroke_end_l
         let r = refine(
             &fine,
             (x.clone(), fine.cost(&x)),
+            None,
             &lo,
             &hi,
-            [0.02, 1e-7, stall],
+            [1e-4, 1e-7, stall],
             usize::MAX,
             false,
             &AtomicBool::new(false),
