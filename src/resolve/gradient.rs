@@ -306,7 +306,8 @@ fn unmodelled(p: &Problem, model: &Linear, ev: &Evaluation, trial: &Trace) -> Ve
     let (a1, a2) = scales(p);
     let count_prismatic = p.scheme.moves_prismatic();
     let n = trial.tau_nm.len();
-    let modelled = |key: &(usize, usize)| model.keys.contains(key);
+    let keys: std::collections::HashSet<(usize, usize)> = model.keys.iter().copied().collect();
+    let modelled = |key: &(usize, usize)| keys.contains(key);
     let mut out = Vec::new();
     // The unmodelled local maxima of `value` above `floor` (the highest MISSED_PEAKS of them),
     // with their neighbours, per function.
@@ -696,6 +697,21 @@ pub(crate) fn refine(
                 found.extend(missed);
                 lin = None;
             }
+        }
+        if std::env::var("PKM_DBG2").is_ok_and(|v| v.parse::<usize>().ok() == Some(x.len()))
+            && std::env::var("PKM_N").map_or(true, |v| {
+                v.parse::<usize>().ok() == Some(p.samples.t_s.len())
+            })
+        {
+            eprintln!(
+                "it {} cost {:.9} r {:.2e} ratio {:.2} pred {:.2e} found {}",
+                evaluations,
+                e.cost,
+                radius,
+                ratio,
+                pred,
+                found.len()
+            );
         }
         on_iteration(&(x.clone(), e), evaluations);
         // A trust region that swings between accepted and refused steps without the cost

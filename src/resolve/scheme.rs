@@ -489,7 +489,10 @@ mod tests {
             sampled = sampled.max(v - 0.3);
         }
         assert!(excursion > 0.01, "{excursion}");
-        assert!(sampled <= excursion + 1e-12 && sampled > excursion - 1e-6, "{sampled}");
+        assert!(
+            sampled <= excursion + 1e-12 && sampled > excursion - 1e-6,
+            "{sampled}"
+        );
         // Within the stroke everywhere (the line of an ongoing motion), and not a spline.
         assert!(s.spline_excursion_m(&[0.0, 0.0, 0.1, 0.0, 0.2, 0.0, 0.29, 0.0]) < 0.0);
         let ongoing = scheme(SchemeKind::Ongoing, &[1]);
