@@ -75,7 +75,10 @@ pub struct OptimiseOptions {
     /// The local phase's method.
     pub local: LocalMethod,
     /// The gradient method starts from this many points at most: the warm starts, then the
-    /// best distinct members of the population.
+    /// best distinct members of the final and the random first population in turn (8, was 4:
+    /// the excitation task's ongoing scheme has three optima, 1.6030, 1.6075 and 1.6151; over
+    /// seeds 1..10 the final population's members alone found the lowest in 3, in turn with the
+    /// first one's in 7, and its spline:8 reached 1.3167 in 8 where it did in 6).
     pub local_starts: usize,
     /// Points scored on the fine sampling besides the warm starts, so the answer is never
     /// worse than they are, but no starts of the local phase.
@@ -106,7 +109,7 @@ impl Default for OptimiseOptions {
             warm_starts: Vec::new(),
             local_budget: usize::MAX,
             local: LocalMethod::Gradient,
-            local_starts: 4,
+            local_starts: 8,
             offered: Vec::new(),
         }
     }
@@ -265,6 +268,13 @@ pub fn search(
     }
     let mut scores = score_all(coarse, &pop, opts.parallel);
     t.evaluations += np;
+    // The random population's best, before the search gathers it into one basin: local starts
+    // after the final population's (a multimodal task's other basins).
+    let initial: Vec<Vec<f64>> = {
+        let mut order: Vec<usize> = (0..np).filter(|&i| scores[i].feasible()).collect();
+        order.sort_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
+        order.into_iter().map(|i| pop[i].clone()).collect()
+    };
     let argmin = |s: &[CostEval]| {
         (0..s.len())
             .min_by(|&a, &b| s[a].cost.total_cmp(&s[b].cost))
@@ -357,11 +367,17 @@ pub fn search(
     let mut order: Vec<usize> = (0..np).collect();
     order.sort_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
     if opts.local == LocalMethod::Gradient && gradient::supported(fine) {
-        let members: Vec<Vec<f64>> = order
+        let last: Vec<Vec<f64>> = order
             .iter()
             .filter(|&&i| scores[i].feasible())
             .map(|&i| pop[i].clone())
             .collect();
+        // In turn: the final population's best, the random one's best, and so on.
+        let mut members = Vec::new();
+        for q in 0..last.len().max(initial.len()) {
+            members.extend(last.get(q).cloned());
+            members.extend(initial.get(q).cloned());
+        }
         return gradient_phase(t, mid, fine, opts, &members, &lo, &hi, cancelled, cancel);
     }
     // Local phase on the fine sampling, from the best few distinct population members.
