@@ -143,7 +143,9 @@ impl Bases {
 }
 
 /// Linearise the cost of `p` at x, whose evaluation is `ev` and samples `trace` (a trace of
-/// the figures), on both cores where `both_cores`; None where x is singular.
+/// the figures), on both cores where `both_cores`; None where x is singular. `known`: the
+/// dual-number samples of x worked out before (each sample's added to it).
+#[allow(clippy::too_many_arguments)]
 fn linearise(
     p: &Problem,
     x: &[f64],
@@ -152,6 +154,7 @@ fn linearise(
     bases: &mut Bases,
     both_cores: bool,
     also: &[(usize, usize)],
+    known: &mut Vec<(usize, SampleGradient)>,
 ) -> Option<Linear> {
     let (a1, a2) = scales(p);
     let scheme = &p.scheme;
@@ -237,15 +240,24 @@ fn linearise(
         }
         g
     };
-    // The dual-number samples, on both cores where asked (about one evaluation's work).
+    // The dual-number samples, on both cores where asked (about one evaluation's work); those
+    // of x already worked out are taken from `known`.
     let gradient_at = |k: usize| sample_gradient(m, &p.samples.points[k], &deltas(k)).ok();
+    let missing: Vec<usize> = samples
+        .iter()
+        .copied()
+        .filter(|&k| known.iter().all(|(kk, _)| *kk != k))
+        .collect();
     let gradients: Vec<Option<SampleGradient>> = if both_cores {
-        samples.par_iter().map(|&k| gradient_at(k)).collect()
+        missing.par_iter().map(|&k| gradient_at(k)).collect()
     } else {
-        samples.iter().map(|&k| gradient_at(k)).collect()
+        missing.iter().map(|&k| gradient_at(k)).collect()
     };
-    for (&k, sg) in samples.iter().zip(gradients) {
-        let sg = sg?;
+    for (&k, sg) in missing.iter().zip(gradients) {
+        known.push((k, sg?));
+    }
+    for &k in &samples {
+        let sg = known.iter().find(|(kk, _)| *kk == k)?.1;
         let b = bases.at(p, spline, k, &mut unit);
         for &(_, j) in torque_at.iter().filter(|&&(kk, _)| kk == k) {
             let tau = trace.tau_nm[k][j];
@@ -573,6 +585,8 @@ pub(crate) fn refine(
     let mut warm_bounds: Vec<i8> = Vec::new();
     // Rows a refused step found above the cost outside the model, linearised from then on.
     let mut found: Vec<(usize, usize)> = Vec::new();
+    // The dual-number samples of x worked out so far (x linearised again with the rows found).
+    let mut known: Vec<(usize, SampleGradient)> = Vec::new();
     // The cost at each of the last STALL_ITERATIONS iterations.
     let mut recent = std::collections::VecDeque::with_capacity(STALL_ITERATIONS + 1);
     while radius > min_step_m && evaluations < budget && e.feasible() {
@@ -596,7 +610,11 @@ pub(crate) fn refine(
                 .flat_map(|p| p.0.iter().map(|k| k.0))
                 .chain(found.iter().copied())
                 .collect();
-            lin = ev.and_then(|ev| linearise(p, &x, &ev, &trace, &mut bases, both_cores, &also));
+            lin = ev.and_then(|ev| {
+                linearise(
+                    p, &x, &ev, &trace, &mut bases, both_cores, &also, &mut known,
+                )
+            });
             // The curvature along the step just taken: the change of the Lagrangian's gradient.
             if let (Some(model), Some((keyed, old, s))) = (&lin, pending.take())
                 && let Some(c) = curvature.as_mut()
@@ -677,6 +695,7 @@ pub(crate) fn refine(
             e = en;
             std::mem::swap(&mut trace, &mut trial);
             lin = None;
+            known.clear();
             if ratio > 0.75 && length >= 0.99 * radius {
                 radius = (2.0 * radius).min(0.2);
             } else if ratio < 0.25 {
@@ -697,21 +716,6 @@ pub(crate) fn refine(
                 found.extend(missed);
                 lin = None;
             }
-        }
-        if std::env::var("PKM_DBG2").is_ok_and(|v| v.parse::<usize>().ok() == Some(x.len()))
-            && std::env::var("PKM_N").map_or(true, |v| {
-                v.parse::<usize>().ok() == Some(p.samples.t_s.len())
-            })
-        {
-            eprintln!(
-                "it {} cost {:.9} r {:.2e} ratio {:.2} pred {:.2e} found {}",
-                evaluations,
-                e.cost,
-                radius,
-                ratio,
-                pred,
-                found.len()
-            );
         }
         on_iteration(&(x.clone(), e), evaluations);
         // A trust region that swings between accepted and refused steps without the cost

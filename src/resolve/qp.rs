@@ -441,7 +441,14 @@ pub(crate) fn minimise(
                 change[i] = -reach;
                 continue;
             }
-            let (mut ap, mut value) = (dot(row.g, &p), dot(row.g, &d));
+            // g.p, g.d and the largest term of g.p in one pass over g.
+            let (mut ap, mut value, mut size_of) = (0.0, 0.0, 0.0_f64);
+            for ((g, pj), dj) in row.g.iter().zip(&p).zip(&d) {
+                let gp = g * pj;
+                ap += gp;
+                value += g * dj;
+                size_of = size_of.max(gp.abs());
+            }
             if let Some(g) = row.group {
                 ap -= p_t[g];
                 value -= t[g];
@@ -449,12 +456,7 @@ pub(crate) fn minimise(
             slack_lb[i] = (row.r - value).max(0.0);
             change[i] = -ap;
             // A row the step only grazes (rounding, or one parallel to the working set's)
-            // does not block.
-            let size_of = row
-                .g
-                .iter()
-                .zip(&p)
-                .fold(0.0_f64, |a, (g, p)| a.max((g * p).abs()));
+            // does not block (`size_of`).
             if ap > 1e-12 * size_of {
                 let a = (row.r - value).max(0.0) / ap;
                 if a < alpha {

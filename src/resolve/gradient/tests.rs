@@ -143,7 +143,17 @@ fn the_linear_model_has_the_costs_exact_derivatives() {
         let mut trace = Trace::figures();
         let ev = p.cost_traced(&x, Some(&mut trace));
         let ev = ev.evaluation.unwrap();
-        let lin = linearise(&p, &x, &ev, &trace, &mut Bases::default(), false, &[]).unwrap();
+        let lin = linearise(
+            &p,
+            &x,
+            &ev,
+            &trace,
+            &mut Bases::default(),
+            false,
+            &[],
+            &mut Vec::new(),
+        )
+        .unwrap();
         // The row of the maximum torque sample (r = 0) predicts the first-order change of
         // the maximum along each axis; so does the kappa row of the max-kappa sample.
         for (bound, value, scale) in [
