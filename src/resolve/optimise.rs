@@ -56,8 +56,9 @@ pub struct OptimiseOptions {
     pub max_generations: usize,
     /// Stop the global phase after this many generations without improvement (5: the gradient
     /// phase from the population's best distinct members finishes the search; measured over
-    /// seeds 1..10, the ongoing scheme's optima on every shipped task are the same as after 10,
-    /// on half the evaluations, and `bench optimiser` spreads 0.000 % on every row).
+    /// seeds 1..10, the range of the ongoing scheme's optima on every shipped task is the same
+    /// as after 10 or narrower, on half the evaluations, and `bench optimiser` spreads 0.000 %
+    /// on every row).
     pub stall_generations: usize,
     /// An improvement of the global phase's best is one of more than this fraction of it. The
     /// local phase finishes the last digits: 1e-4 over 10 generations (was 1e-6 over 25) gave
