@@ -19,7 +19,7 @@ use super::lp;
 use super::objective::{CostEval, Objective, Problem};
 use super::qp::{self, Curvature};
 use super::scheme::SchemeKind;
-use super::spline::{SplineBasis, knot_weights_at, natural_spline, spline_extrema};
+use super::spline::{SplineBasis, spline_extrema, unit_responses};
 use crate::model::{
     DELTA_DIRECTIONS, Evaluation, SampleGradient, Trace, TrajectoryInput, sample_gradient,
 };
@@ -83,20 +83,23 @@ fn peaks(v: &[f64], out: &mut Vec<usize>) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
             (a.min(x), b.max(x))
         });
-    let floor = hi - NEAR_MAX * (hi - lo);
-    for k in 0..n {
+    for k in local_maxima(v, hi - NEAR_MAX * (hi - lo)) {
+        out.extend(k.saturating_sub(1)..(k + 2).min(n));
+    }
+}
+
+/// The samples where `v` is at least `floor` and no lower than its neighbours.
+fn local_maxima(v: &[f64], floor: f64) -> impl Iterator<Item = usize> + '_ {
+    let n = v.len();
+    (0..n).filter(move |&k| {
         let left = if k > 0 { v[k - 1] } else { f64::NEG_INFINITY };
         let right = if k + 1 < n {
             v[k + 1]
         } else {
             f64::NEG_INFINITY
         };
-        if v[k] >= floor && v[k] >= left && v[k] >= right {
-            for q in k.saturating_sub(1)..(k + 2).min(n) {
-                out.push(q);
-            }
-        }
-    }
+        v[k] >= floor && v[k] >= left && v[k] >= right
+    })
 }
 
 /// The derivative of each chain's delta, rate and acceleration at `t_s` with respect to the
@@ -286,18 +289,17 @@ fn linearise(
             let y: Vec<f64> = (0..points).map(|q| x[q * mm + ci]).collect();
             at.clear();
             spline_extrema(&y, &mut at);
-            for (e, &s) in at.iter().enumerate() {
-                let v = natural_spline(&y, s).0;
+            for (e, &(s, v)) in at.iter().enumerate() {
                 let top = hi - v <= v - lo;
                 let r = if top { hi - v } else { v - lo };
                 if r >= NEAR_STROKE_M {
                     continue;
                 }
-                let w = knot_weights_at(points, s);
+                let w = unit_responses(points, s);
                 let sign = if top { 1.0 } else { -1.0 };
                 let mut g = vec![0.0; n];
                 for q in 0..points {
-                    g[q * mm + ci] = sign * w[q];
+                    g[q * mm + ci] = sign * w[q][0];
                 }
                 rows.push((g, r.max(0.0), Bound::Stroke));
                 keys.push((e, stroke_row(ci)));
@@ -324,18 +326,18 @@ fn unmodelled(p: &Problem, model: &Linear, ev: &Evaluation, trial: &Trace) -> Ve
     // The unmodelled local maxima of `value` above `floor` (the highest MISSED_PEAKS of them),
     // with their neighbours, per function.
     let mut worst = |value: &dyn Fn(usize) -> f64, j: usize, floor: f64| {
-        let v = |k: usize| {
-            if modelled(&(k, j)) {
-                f64::NEG_INFINITY
-            } else {
-                value(k)
-            }
-        };
-        let mut found: Vec<(usize, f64)> = (0..n)
-            .map(|k| (k, v(k)))
-            .filter(|&(k, vk)| {
-                vk > floor && (k == 0 || vk >= v(k - 1)) && (k + 1 == n || vk >= v(k + 1))
+        let v: Vec<f64> = (0..n)
+            .map(|k| {
+                if modelled(&(k, j)) {
+                    f64::NEG_INFINITY
+                } else {
+                    value(k)
+                }
             })
+            .collect();
+        let mut found: Vec<(usize, f64)> = local_maxima(&v, floor)
+            .filter(|&k| v[k] > floor)
+            .map(|k| (k, v[k]))
             .collect();
         found.sort_by(|a, b| b.1.total_cmp(&a.1));
         for &(k, _) in found.iter().take(MISSED_PEAKS) {

@@ -616,32 +616,18 @@ impl Curvature {
             .map(|i| dot(&self.hess[i * n..(i + 1) * n], s))
             .collect();
         let shs = dot(s, &hs);
-        if shs.is_nan() || shs <= 0.0 {
+        if shs.is_nan() || shs <= 0.0 || sy.is_nan() {
             return;
         }
-        if sy < 0.2 * shs {
-            // Little or negative curvature along s: the model's curvature there falls to a
-            // fifth and nothing else changes (Powell's damping adds a rank-one term along y
-            // that grew the largest eigenvalue to 1e9 on a ridge).
-            for i in 0..n {
-                for j in 0..n {
-                    self.hess[i * n + j] -= 0.8 * hs[i] * hs[j] / shs;
-                }
-            }
-            self.refresh();
-            return;
-        }
-        let theta = 1.0;
-        let r: Vec<f64> = (0..n)
-            .map(|i| theta * y[i] + (1.0 - theta) * hs[i])
-            .collect();
-        let sr = dot(s, &r);
-        if sr.is_nan() || sr <= 0.0 {
-            return;
-        }
+        // BFGS where s'y shows curvature along s. Where it shows little or none, the model's
+        // curvature there falls to a fifth and nothing else changes (Powell's damping adds a
+        // rank-one term along y instead, which grew the largest eigenvalue to 1e9 on a ridge).
+        let bfgs = sy >= 0.2 * shs;
+        let drop = if bfgs { 1.0 } else { 0.8 };
         for i in 0..n {
             for j in 0..n {
-                self.hess[i * n + j] += r[i] * r[j] / sr - hs[i] * hs[j] / shs;
+                let along_y = if bfgs { y[i] * y[j] / sy } else { 0.0 };
+                self.hess[i * n + j] += along_y - drop * hs[i] * hs[j] / shs;
             }
         }
         self.refresh();

@@ -191,10 +191,7 @@ impl Scheme {
             let y = &y[..points];
             at.clear();
             spline_extrema(y, &mut at);
-            let values = y
-                .iter()
-                .copied()
-                .chain(at.iter().map(|&s| natural_spline(y, s).0));
+            let values = y.iter().copied().chain(at.iter().map(|a| a.1));
             for v in values {
                 out = out.max(lo - v).max(v - hi);
             }

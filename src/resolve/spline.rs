@@ -28,12 +28,9 @@ impl KnotWeights {
         let (s, sd, sdd) = TimeLaw::Quintic.eval(t_s / t);
         let (sdot, sddot) = (sd / t, sdd / (t * t));
         let n = points.clamp(2, MAX_POINTS);
-        let mut w = [[0.0; 3]; MAX_POINTS];
-        let mut unit = [0.0; MAX_POINTS];
-        for (q, wq) in w.iter_mut().enumerate().take(n) {
-            unit[q] = 1.0;
-            let (y, dy, ddy) = natural_spline(&unit[..n], s);
-            unit[q] = 0.0;
+        let mut w = unit_responses(n, s);
+        for wq in w.iter_mut().take(n) {
+            let [y, dy, ddy] = *wq;
             *wq = [y, dy * sdot, ddy * sdot * sdot + dy * sddot];
         }
         let h = 1.0 / (n - 1) as f64;
@@ -102,8 +99,13 @@ pub(crate) fn natural_spline(y: &[f64], s: f64) -> (f64, f64, f64) {
     if n == 2 {
         return (y[0] + (y[1] - y[0]) * s, y[1] - y[0], 0.0);
     }
+    at_with(y, &second_derivatives(y), s)
+}
+
+/// [`natural_spline`] with its second derivatives `mm` worked out (3..=10 knots).
+fn at_with(y: &[f64], mm: &[f64; MAX_POINTS], s: f64) -> (f64, f64, f64) {
+    let n = y.len();
     let h = 1.0 / (n - 1) as f64;
-    let mm = second_derivatives(y);
     let s = s.clamp(0.0, 1.0);
     let k = ((s / h) as usize).min(n - 2);
     // The segment as the chord plus the curvature terms.
@@ -148,8 +150,8 @@ fn second_derivatives(y: &[f64]) -> [f64; MAX_POINTS] {
 /// Where the natural spline through y (2..=10 knots) may reach its extremes between the knots:
 /// each segment's interior zeros of the derivative, and the quarter points of a segment on
 /// which the spline stands still (every point of it is an extremum). Pushed onto `out` as
-/// path parameters s in (0, 1), in order.
-pub(crate) fn spline_extrema(y: &[f64], out: &mut Vec<f64>) {
+/// (path parameter s in (0, 1), the spline's value there), in order.
+pub(crate) fn spline_extrema(y: &[f64], out: &mut Vec<(f64, f64)>) {
     let n = y.len();
     if n < 2 {
         return;
@@ -167,7 +169,16 @@ pub(crate) fn spline_extrema(y: &[f64], out: &mut Vec<f64>) {
         let a = 0.5 * (b_m - a_m) * h * h;
         let b = a_m * h * h;
         let c = chord - (2.0 * a_m + b_m) * h * h / 6.0;
-        let at = |u: f64| (k as f64 + u) * h;
+        // The place and the value there, as `natural_spline` works it out.
+        let at = |u: f64| {
+            let s = (k as f64 + u) * h;
+            let v = if n > 2 {
+                at_with(y, &mm, s).0
+            } else {
+                natural_spline(y, s).0
+            };
+            (s, v)
+        };
         let scale = a.abs() + b.abs() + c.abs();
         if scale == 0.0 {
             out.extend([0.25, 0.5, 0.75].map(at));
@@ -197,15 +208,16 @@ pub(crate) fn spline_extrema(y: &[f64], out: &mut Vec<f64>) {
     }
 }
 
-/// Each knot's weight in the value of the natural spline of `points` knots at s.
-pub(crate) fn knot_weights_at(points: usize, s: f64) -> [f64; MAX_POINTS] {
-    let n = points.clamp(2, MAX_POINTS);
+/// Each knot's weight in the value, slope and curvature (in s) of the natural spline of
+/// `points` knots (2..=10) at s: the spline through that knot at 1 and the others at 0.
+pub(crate) fn unit_responses(points: usize, s: f64) -> [[f64; 3]; MAX_POINTS] {
     let mut unit = [0.0; MAX_POINTS];
-    let mut w = [0.0; MAX_POINTS];
-    for (q, wq) in w.iter_mut().enumerate().take(n) {
+    let mut w = [[0.0; 3]; MAX_POINTS];
+    for (q, wq) in w.iter_mut().enumerate().take(points) {
         unit[q] = 1.0;
-        *wq = natural_spline(&unit[..n], s).0;
+        let (y, dy, ddy) = natural_spline(&unit[..points], s);
         unit[q] = 0.0;
+        *wq = [y, dy, ddy];
     }
     w
 }
@@ -251,8 +263,9 @@ mod tests {
                 spline_extrema(&y, &mut at);
                 let mut hi = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                 let mut lo = y.iter().copied().fold(f64::INFINITY, f64::min);
-                for &s in &at {
+                for &(s, value) in &at {
                     let (v, d, _) = natural_spline(&y, s);
+                    assert!((v - value).abs() < 1e-15, "{points} knots: value at {s}");
                     assert!(
                         d.abs() < 1e-9,
                         "{points} knots, trial {trial}: slope {d} at {s}"
@@ -269,6 +282,8 @@ mod tests {
         // A spline standing still on a segment: its quarter points.
         let mut at = Vec::new();
         spline_extrema(&[0.3, 0.3, 0.3], &mut at);
-        assert_eq!(at, vec![0.125, 0.25, 0.375, 0.625, 0.75, 0.875]);
+        let places: Vec<f64> = at.iter().map(|a| a.0).collect();
+        assert_eq!(places, vec![0.125, 0.25, 0.375, 0.625, 0.75, 0.875]);
+        assert!(at.iter().all(|a| a.1 == 0.3));
     }
 }
